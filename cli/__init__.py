@@ -1,0 +1,1 @@
+"""The ``svcctl`` command line: thin typer wrappers around :mod:`svcctl.core`."""

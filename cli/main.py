@@ -1,0 +1,49 @@
+"""Entry point of the ``svcctl`` console script.
+
+Exit codes (DESIGN.md): 0 ok; 1 finished but not compliant / sheet invalid; 2 bad input, one line
+per problem on stderr and no traceback; 3 internal failure.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import traceback
+
+import click
+
+from svcctl.cli.app import app
+from svcctl.core.errors import SvcctlError
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; map svcctl's errors to the contract's exit codes."""
+    try:
+        rv = app(args=argv, prog_name="svcctl", standalone_mode=False)
+    except SvcctlError as exc:
+        for line in exc.lines():
+            sys.stderr.write(f"error: {line}\n")
+        return exc.exit_code
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        return 2
+    except click.exceptions.Abort:
+        sys.stderr.write("aborted\n")
+        return 130
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        return 130
+    except Exception as exc:
+        if os.environ.get("SVCCTL_DEBUG"):
+            traceback.print_exc()
+        sys.stderr.write(
+            f"internal error: {type(exc).__name__}: {exc} (set SVCCTL_DEBUG=1 for a traceback)\n"
+        )
+        return 3
+    return rv if isinstance(rv, int) else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,38 @@
+"""svcctl: safe velocity constraint control for human-robot workspace sharing.
+
+Implements Joseph, Pickard, Padois, Daney, *Online velocity constraint adaptation for safe and
+efficient human-robot workspace sharing* (IROS 2020). The public API::
+
+    import svcctl
+    profile = svcctl.load_robot_profile("franka-panda")
+    svcctl.stopping_time(profile.arrays().qd_max, profile)       # Eq. 3 -> 0.295 s
+    t = svcctl.available_stop_time(t_col=0.5, dt=0.001, t_acq=0.03)   # Eq. 4
+    svcctl.braking_velocity_limits(t, profile)                   # Eq. 5 [rad/s]
+"""
+
+from svcctl.core.braking import (
+    available_stop_time,
+    braking_rollout,
+    braking_velocity_limits,
+    stopping_time,
+)
+from svcctl.core.errors import InputError, ProfileInvalid, SvcctlError
+from svcctl.core.robot_profile import RobotProfile, load_robot_profile
+from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "InputError",
+    "ProfileInvalid",
+    "RobotProfile",
+    "SensorProfile",
+    "SvcctlError",
+    "__version__",
+    "available_stop_time",
+    "braking_rollout",
+    "braking_velocity_limits",
+    "load_robot_profile",
+    "load_sensor_profile",
+    "stopping_time",
+]

@@ -1,0 +1,1 @@
+"""Bundled robot, sensor and pipeline profiles (TOML), found by name."""

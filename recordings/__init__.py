@@ -1,0 +1,1 @@
+"""Bundled approach scripts and sample recordings."""
