@@ -15,3 +15,8 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
+
+
+@app.callback()
+def _root() -> None:
+    """Safe velocity constraint control (Joseph et al., IROS 2020)."""

@@ -10,7 +10,7 @@ import os
 import sys
 import traceback
 
-import click
+import typer
 
 from svcctl.cli.app import app
 from svcctl.core.errors import SvcctlError
@@ -24,12 +24,16 @@ def main(argv: list[str] | None = None) -> int:
         for line in exc.lines():
             sys.stderr.write(f"error: {line}\n")
         return exc.exit_code
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return int(exc.exit_code)
-    except click.ClickException as exc:
-        exc.show()
+    except typer.TyperException as exc:  # usage errors: bad option, missing argument
+        show = getattr(exc, "show", None)
+        if callable(show):
+            show()
+        else:
+            sys.stderr.write(f"error: {exc.format_message()}\n")
         return 2
-    except click.exceptions.Abort:
+    except typer.Abort:
         sys.stderr.write("aborted\n")
         return 130
     except KeyboardInterrupt:
