@@ -82,6 +82,8 @@ def problems_from_validation(
             msg = "unknown key (not part of this profile's format)"
         elif err["type"] == "missing":
             msg = "required key is missing"
+        elif err["type"] == "value_error":
+            msg = msg.removeprefix("Value error, ")  # pydantic's prefix to a validator's text
         elif "input" in err and err["type"] not in ("value_error", "assertion_error"):
             msg = f"{msg}, found {err['input']!r}"
         out.append(Problem(msg, file, field, joint))

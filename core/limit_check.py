@@ -319,6 +319,10 @@ def check_robot_sheet(
             problems.extend(_unit_problems(entry, name, file))
     problems.extend(_urdf_problems(data, path.resolve().parent, raw, file))
 
+    # One joint's problems together, in file order; sheet-level problems first.
+    order = {e.get("name"): i for i, e in reversed(list(enumerate(raw)))}
+    problems.sort(key=lambda p: -1 if p.joint is None else order.get(p.joint, len(raw)))
+
     sheets: list[JointSheet] = []
     for entry in raw:
         try:
