@@ -1,0 +1,230 @@
+"""``sensor_msgs/PointCloud2`` to xyz and back, for any field layout, without per-point Python.
+
+A PointCloud2 is ``height`` rows of ``width`` points; point ``(r, c)`` starts at byte
+``r * row_step + c * point_step`` of ``data``, and field ``f`` of it at ``+ f.offset``, stored
+as ``f.datatype`` (INT8 .. FLOAT64) in the byte order ``is_bigendian`` says. Decoding builds a
+numpy structured dtype for x, y, z at their offsets and lays it over ``data`` with those two
+strides, so padding, unaligned ``point_step`` (e.g. 15), ``row_step`` padding and big-endian
+data cost nothing extra.
+
+Points without a return are NaN in the output, whatever ``is_dense`` claims: any coordinate
+NaN or +-Inf, and the exact ``(0, 0, 0)`` many drivers (Ouster) write for "no return". An
+organized cloud (``height > 1``) keeps its ``(H, W, 3)`` shape so pixel neighbourhoods survive.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from svcctl.core.bags.messages import POINTCLOUD2, make_header
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+#: ``sensor_msgs/PointField`` datatype constants -> numpy type codes (byte order added later).
+POINTFIELD_DTYPES: dict[int, str] = {
+    1: "i1",  # INT8
+    2: "u1",  # UINT8
+    3: "i2",  # INT16
+    4: "u2",  # UINT16
+    5: "i4",  # INT32
+    6: "u4",  # UINT32
+    7: "f4",  # FLOAT32
+    8: "f8",  # FLOAT64
+}
+POINTFIELD_NAMES: dict[int, str] = {
+    1: "INT8",
+    2: "UINT8",
+    3: "INT16",
+    4: "UINT16",
+    5: "INT32",
+    6: "UINT32",
+    7: "FLOAT32",
+    8: "FLOAT64",
+}
+FLOAT32 = 7
+
+Points = npt.NDArray[np.float32]
+
+
+class CloudLayoutError(ValueError):
+    """A PointCloud2 whose fields, steps or data length do not describe a readable cloud."""
+
+
+class PointFieldLike(Protocol):
+    """The parts of ``sensor_msgs/PointField`` the decoder reads."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def offset(self) -> int: ...
+    @property
+    def datatype(self) -> int: ...
+
+
+class PointCloud2Like(Protocol):
+    """The parts of ``sensor_msgs/PointCloud2`` the decoder reads (any typestore's class)."""
+
+    @property
+    def height(self) -> int: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def fields(self) -> Sequence[PointFieldLike]: ...
+    @property
+    def is_bigendian(self) -> bool: ...
+    @property
+    def point_step(self) -> int: ...
+    @property
+    def row_step(self) -> int: ...
+    @property
+    def data(self) -> npt.NDArray[np.uint8] | bytes: ...
+
+
+def xyz_dtype(
+    fields: Sequence[PointFieldLike], point_step: int, is_bigendian: bool
+) -> np.dtype[Any]:
+    """The structured dtype of fields x, y, z at their offsets (itemsize: the end of the last).
+
+    Raises:
+        CloudLayoutError: a field is missing, has an unknown datatype, or ends past
+            ``point_step``.
+    """
+    first: dict[str, PointFieldLike] = {}
+    for f in fields:
+        first.setdefault(f.name, f)  # like PCL, the first field of a name wins
+    missing = [n for n in ("x", "y", "z") if n not in first]
+    if missing:
+        have = ", ".join(f.name for f in fields) or "none"
+        raise CloudLayoutError(f"PointCloud2 has no field {', '.join(missing)} (fields: {have})")
+    order = ">" if is_bigendian else "<"
+    formats: list[np.dtype[Any]] = []
+    offsets: list[int] = []
+    for n in ("x", "y", "z"):
+        f = first[n]
+        code = POINTFIELD_DTYPES.get(int(f.datatype))
+        if code is None:
+            raise CloudLayoutError(
+                f"PointCloud2 field {n} has datatype {int(f.datatype)}; expected 1-8 (INT8..FLOAT64)"
+            )
+        dt = np.dtype(order + code)
+        offset = int(f.offset)
+        if offset < 0 or offset + dt.itemsize > point_step:
+            raise CloudLayoutError(
+                f"PointCloud2 field {n} ({POINTFIELD_NAMES[int(f.datatype)]} at offset {offset}) "
+                f"does not fit in point_step {point_step}"
+            )
+        formats.append(dt)
+        offsets.append(offset)
+    itemsize = max(o + dt.itemsize for o, dt in zip(offsets, formats, strict=True))
+    return np.dtype(
+        {"names": ["x", "y", "z"], "formats": formats, "offsets": offsets, "itemsize": itemsize}
+    )
+
+
+def decode_xyz(msg: PointCloud2Like) -> Points:
+    """The cloud's points as float32 xyz [m]: ``(H, W, 3)`` if ``height > 1``, else ``(W, 3)``.
+
+    Points without a return (any coordinate NaN/Inf, or exactly ``(0, 0, 0)``) are all-NaN
+    rows, kept in place: use :func:`valid_mask` / :func:`valid_points` to drop them.
+
+    Raises:
+        CloudLayoutError: fields, steps and data length that do not describe a cloud.
+    """
+    h, w = int(msg.height), int(msg.width)
+    step, row = int(msg.point_step), int(msg.row_step)
+    dtype = xyz_dtype(msg.fields, step, bool(msg.is_bigendian))
+    shape: tuple[int, ...] = (h, w, 3) if h > 1 else (h * w, 3)
+    if h == 0 or w == 0:
+        return np.empty(shape, dtype=np.float32)
+    if row < w * step:
+        raise CloudLayoutError(
+            f"PointCloud2 row_step {row} is shorter than width {w} x point_step {step}"
+        )
+    raw = msg.data
+    buf = (
+        np.frombuffer(raw, dtype=np.uint8)
+        if isinstance(raw, bytes | bytearray | memoryview)
+        else np.ascontiguousarray(raw, dtype=np.uint8).reshape(-1)
+    )
+    need = (h - 1) * row + (w - 1) * step + dtype.itemsize
+    if buf.size < need:
+        raise CloudLayoutError(
+            f"PointCloud2 data has {buf.size} bytes; {h}x{w} points with point_step {step} and "
+            f"row_step {row} need {need}"
+        )
+    rec = np.ndarray(shape=(h, w), dtype=dtype, buffer=buf, offset=0, strides=(row, step))
+    with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 -> inf -> NaN
+        x, y, z = (rec[n].astype(np.float32) for n in ("x", "y", "z"))  # contiguous (H, W)
+    no_return = ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(z))
+    no_return |= (x == 0.0) & (y == 0.0) & (z == 0.0)
+    for column in (x, y, z):
+        column[no_return] = np.nan
+    return np.stack((x, y, z), axis=-1).reshape(shape)
+
+
+def valid_mask(points: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.bool_]:
+    """Which points are real returns (all three coordinates finite); shape ``points.shape[:-1]``."""
+    mask: npt.NDArray[np.bool_] = np.isfinite(points).all(axis=-1)
+    return mask
+
+
+def count_valid(points: npt.NDArray[np.floating[Any]]) -> int:
+    """How many points are real returns (decoded no-return points are NaN)."""
+    return int(np.count_nonzero(valid_mask(points)))
+
+
+def valid_points(points: npt.NDArray[np.floating[Any]]) -> Points:
+    """The real returns as a flat ``(M, 3)`` float32 array (organized layout dropped)."""
+    flat = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    return flat[valid_mask(flat)]
+
+
+def encode_pointcloud2(
+    points: npt.ArrayLike,
+    *,
+    typestore: Typestore,
+    stamp_ns: int,
+    frame_id: str,
+    point_step: int = 16,
+) -> Any:
+    """A ``sensor_msgs/msg/PointCloud2`` of ``typestore`` holding ``points`` [m].
+
+    ``points`` is ``(N, 3)`` (an unorganized cloud, ``height = 1``) or ``(H, W, 3)`` (organized).
+    Fields x, y, z are little-endian FLOAT32 at offsets 0, 4, 8; ``point_step`` is 16 (4 bytes
+    of zero padding, the PCL layout) or 12. ``is_dense`` is true iff every coordinate is finite.
+
+    Raises:
+        ValueError: a shape other than ``(N, 3)`` / ``(H, W, 3)``, or another point_step.
+    """
+    pts = np.asarray(points, dtype=np.float32)
+    if pts.ndim == 2 and pts.shape[1] == 3:
+        h, w = 1, pts.shape[0]
+    elif pts.ndim == 3 and pts.shape[2] == 3:
+        h, w = pts.shape[0], pts.shape[1]
+    else:
+        raise ValueError(f"points must have shape (N, 3) or (H, W, 3), not {pts.shape}")
+    if point_step not in (12, 16):
+        raise ValueError(f"point_step must be 12 or 16, not {point_step}")
+    packed = np.zeros((h, w, point_step // 4), dtype="<f4")
+    packed[..., :3] = pts.reshape(h, w, 3)
+    point_field = typestore.types["sensor_msgs/msg/PointField"]
+    fields = [
+        point_field(name=n, offset=4 * i, datatype=FLOAT32, count=1)
+        for i, n in enumerate(("x", "y", "z"))
+    ]
+    return typestore.types[POINTCLOUD2](
+        header=make_header(typestore, stamp_ns, frame_id),
+        height=h,
+        width=w,
+        fields=fields,
+        is_bigendian=False,
+        point_step=point_step,
+        row_step=point_step * w,
+        data=packed.reshape(-1).view(np.uint8),
+        is_dense=bool(np.isfinite(pts).all()),
+    )
