@@ -1,0 +1,387 @@
+"""Streaming reads of ROS 1 and ROS 2 bags: clouds, scans, joint states and the tf tree.
+
+:func:`open_bags` opens every path with its own rosbags ``AnyReader`` (so an error names the
+one file at fault, and ROS 1 and ROS 2 bags can be mixed) and returns a :class:`BagSet` that
+merges their messages by receive time. Messages are read one at a time: a bag is never loaded
+whole. Accepted paths:
+
+- a ROS 1 ``.bag`` file;
+- a ROS 2 bag folder (with ``metadata.yaml``; sqlite3 or mcap storage, file- or
+  message-level zstd compression), or its ``metadata.yaml``, or a compressed storage file
+  (``*.db3.zstd``) inside it;
+- a bare ROS 2 ``.db3`` or ``.mcap`` storage file, or a folder holding exactly one of them
+  without ``metadata.yaml``.
+
+Every failure, on open or mid-iteration, is a :class:`BagError` naming the file.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, Literal, Self
+
+import numpy as np
+import numpy.typing as npt
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from svcctl.core.bags.failures import READ_ERRORS, bag_error, describe
+from svcctl.core.bags.laserscan import scan_to_points
+from svcctl.core.bags.messages import (
+    CLOUD_TYPES,
+    JOINTSTATE,
+    LASERSCAN,
+    POINTCLOUD2,
+    TF_TYPES,
+    normalise_frame,
+    stamp_seconds,
+)
+from svcctl.core.bags.pointcloud2 import CloudLayoutError, decode_xyz
+from svcctl.core.bags.tf import TfTree
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
+
+ROS2_STORAGE_SUFFIXES = (".db3", ".mcap")
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic across the bag set: its message type(s), message count and files."""
+
+    name: str
+    msgtypes: tuple[str, ...]
+    count: int
+    files: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One deserialised message: where it came from, when it was recorded, and the message."""
+
+    file: str
+    topic: str
+    msgtype: str
+    t_ns: int
+    msg: Any
+
+    @property
+    def bag_time_s(self) -> float:
+        """Receive time in the bag [s]."""
+        return self.t_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class CloudFrame:
+    """One cloud or scan: its stamps [s], sensor frame and points [m] in that frame.
+
+    ``points`` is float32 ``(N, 3)``, or ``(H, W, 3)`` for an organized PointCloud2; points
+    without a return are all-NaN rows (PointCloud2) or dropped (LaserScan).
+    """
+
+    topic: str
+    stamp_s: float
+    bag_time_s: float
+    frame_id: str
+    points: npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class JointStateFrame:
+    """One ``sensor_msgs/JointState``: joint names, positions [rad] and velocities [rad/s].
+
+    ``velocity`` is empty when the publisher left it out (allowed by the message).
+    """
+
+    stamp_s: float
+    bag_time_s: float
+    names: tuple[str, ...]
+    position: npt.NDArray[np.float64]
+    velocity: npt.NDArray[np.float64]
+
+
+def resolve_bag_path(path: Path) -> Path:
+    """The path rosbags' ``AnyReader`` can open for ``path`` (see the module docstring).
+
+    Raises:
+        BagError: the path does not exist or is not a bag rosbags can read.
+    """
+    if not path.exists():
+        raise bag_error(path, "no such file or directory")
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return path
+        storage = sorted(p for p in path.iterdir() if p.suffix in ROS2_STORAGE_SUFFIXES)
+        if len(storage) == 1:
+            return storage[0]
+        raise bag_error(
+            path,
+            "not a ROS 2 bag folder: no metadata.yaml"
+            + (f" and {len(storage)} storage files" if storage else " and no .db3/.mcap file"),
+        )
+    if path.suffix == ".bag" or path.suffix in ROS2_STORAGE_SUFFIXES:
+        return path
+    if (path.parent / "metadata.yaml").is_file():
+        return path.parent  # metadata.yaml itself, or compressed storage (*.db3.zstd)
+    raise bag_error(
+        path, "unrecognised bag format: expected a .bag, .db3 or .mcap file or a ROS 2 bag folder"
+    )
+
+
+def _open_reader(path: Path) -> AnyReader:
+    """An open ``AnyReader`` on one resolved path, or a BagError saying why it cannot be."""
+    store = Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(store))
+        reader.open()
+    except READ_ERRORS as exc:
+        what = describe(exc)
+        if "Profile is not ros2" in what:
+            what += " (a ROS 1-profile MCAP; rosbags reads only ROS 2 MCAP)"
+        raise bag_error(path, f"cannot open bag: {what}") from exc
+    return reader
+
+
+_Raw = tuple[int, int, "Connection", bytes]
+
+
+class BagSet:
+    """Several open bags read as one, messages merged by receive time. Use as a context manager.
+
+    ``files`` are the paths as given (used in error messages); every method streams.
+    """
+
+    def __init__(self, paths: Sequence[Path]) -> None:
+        if not paths:
+            raise bag_error(None, "no bag given")
+        self.files: tuple[Path, ...] = tuple(Path(p) for p in paths)
+        self._readers: list[AnyReader] = []
+        try:
+            for file in self.files:
+                reader = _open_reader(resolve_bag_path(file))
+                self._readers.append(reader)
+                if reader.message_count == 0:
+                    raise bag_error(file, "bag contains no messages")
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def source(self) -> str:
+        """The files, comma-separated, as error messages name them."""
+        return ", ".join(str(f) for f in self.files)
+
+    def close(self) -> None:
+        """Close every reader (idempotent)."""
+        readers, self._readers = self._readers, []
+        for reader in readers:
+            reader.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> Literal[False]:
+        self.close()
+        return False
+
+    # --- topics -------------------------------------------------------------------------
+
+    def topics(self) -> list[TopicInfo]:
+        """Every topic in the set, sorted by name (counts from the bags' indexes)."""
+        types: dict[str, set[str]] = {}
+        counts: dict[str, int] = {}
+        files: dict[str, list[str]] = {}
+        for file, reader in zip(self.files, self._readers, strict=True):
+            for c in reader.connections:
+                types.setdefault(c.topic, set()).add(c.msgtype)
+                counts[c.topic] = counts.get(c.topic, 0) + max(c.msgcount, 0)
+                if str(file) not in files.setdefault(c.topic, []):
+                    files[c.topic].append(str(file))
+        return [
+            TopicInfo(name, tuple(sorted(types[name])), counts[name], tuple(files[name]))
+            for name in sorted(types)
+        ]
+
+    def _topic_listing(self) -> str:
+        listing = ", ".join(f"{t.name} ({' | '.join(t.msgtypes)})" for t in self.topics())
+        return listing or "none"
+
+    def _pick_topic(self, topic: str | None, wanted: frozenset[str], what: str) -> str:
+        """The topic to read: ``topic`` if it has a ``wanted`` type, else the only such topic."""
+        infos = {t.name: t for t in self.topics()}
+        if topic is None:
+            found = [t.name for t in infos.values() if wanted & set(t.msgtypes)]
+            if len(found) == 1:
+                return found[0]
+            if not found:
+                raise bag_error(self.source, f"no {what} topic (topics: {self._topic_listing()})")
+            raise bag_error(
+                self.source, f"several {what} topics ({', '.join(found)}); choose one of them"
+            )
+        name = topic if topic.startswith("/") or topic in infos else "/" + topic
+        info = infos.get(name)
+        if info is None:
+            raise bag_error(self.source, f"no topic {topic!r} (topics: {self._topic_listing()})")
+        if not wanted & set(info.msgtypes):
+            raise bag_error(
+                self.source,
+                f"topic {name} is {' | '.join(info.msgtypes)}, not a {what} topic",
+            )
+        return name
+
+    # --- messages -----------------------------------------------------------------------
+
+    def _raw_stream(self, index: int, connections: list[Connection]) -> Iterator[_Raw]:
+        """One reader's raw messages; read errors mid-iteration become BagError."""
+        file, reader = self.files[index], self._readers[index]
+        stream = reader.messages(connections=connections)
+        while True:
+            try:
+                connection, t_ns, raw = next(stream)
+            except StopIteration:
+                return
+            except READ_ERRORS as exc:
+                raise bag_error(file, f"cannot read messages: {describe(exc)}") from exc
+            yield t_ns, index, connection, raw
+
+    def messages(
+        self,
+        topics: Iterable[str] | None = None,
+        msgtypes: Iterable[str] | None = None,
+    ) -> Iterator[BagMessage]:
+        """Deserialised messages of ``topics`` (all if None) with ``msgtypes`` (all if None).
+
+        Merged across bags by receive time; streamed one message at a time.
+
+        Raises:
+            BagError: a message that cannot be read or deserialised (names file and topic).
+        """
+        topic_set = set(topics) if topics is not None else None
+        type_set = set(msgtypes) if msgtypes is not None else None
+        streams: list[Iterator[_Raw]] = []
+        for index, reader in enumerate(self._readers):
+            conns = [
+                c
+                for c in reader.connections
+                if (topic_set is None or c.topic in topic_set)
+                and (type_set is None or c.msgtype in type_set)
+            ]
+            if conns:
+                streams.append(self._raw_stream(index, conns))
+        for t_ns, index, connection, raw in heapq.merge(*streams, key=lambda item: item[0]):
+            file = self.files[index]
+            try:
+                msg = self._readers[index].deserialize(raw, connection.msgtype)
+            except READ_ERRORS as exc:
+                raise bag_error(
+                    file,
+                    f"topic {connection.topic}: cannot decode {connection.msgtype} at bag time "
+                    f"{t_ns * 1e-9:.6f} s: {describe(exc)}",
+                ) from exc
+            yield BagMessage(str(file), connection.topic, connection.msgtype, t_ns, msg)
+
+    def _decoded(
+        self, m: BagMessage, decode: Callable[[Any], npt.NDArray[np.float32]]
+    ) -> npt.NDArray[np.float32]:
+        try:
+            return decode(m.msg)
+        except (CloudLayoutError, ValueError, AttributeError, TypeError) as exc:
+            raise bag_error(
+                m.file,
+                f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: "
+                f"{describe(exc) if not isinstance(exc, CloudLayoutError) else exc}",
+            ) from exc
+
+    def iter_clouds(self, topic: str | None = None) -> Iterator[CloudFrame]:
+        """The clouds of a PointCloud2 or LaserScan ``topic`` (the only such topic if None).
+
+        Raises:
+            BagError: no such topic (lists the topics), not a cloud topic, no cloud topic at
+                all, or a message that cannot be read or decoded.
+        """
+        name = self._pick_topic(topic, CLOUD_TYPES, "PointCloud2 or LaserScan")
+        for m in self.messages([name], CLOUD_TYPES):
+            decode = decode_xyz if m.msgtype == POINTCLOUD2 else scan_to_points
+            points = self._decoded(m, decode)
+            yield CloudFrame(
+                topic=m.topic,
+                stamp_s=stamp_seconds(m.msg.header.stamp),
+                bag_time_s=m.bag_time_s,
+                frame_id=normalise_frame(str(m.msg.header.frame_id)),
+                points=points,
+            )
+
+    def iter_joint_states(self, topic: str | None = None) -> Iterator[JointStateFrame]:
+        """The ``sensor_msgs/JointState`` messages of ``topic`` (the only such topic if None).
+
+        Raises:
+            BagError: no such topic, not a JointState topic, position and name lengths that
+                differ, or a message that cannot be read.
+        """
+        name = self._pick_topic(topic, frozenset({JOINTSTATE}), "JointState")
+        for m in self.messages([name], [JOINTSTATE]):
+            names = tuple(str(n) for n in m.msg.name)
+            position = np.asarray(m.msg.position, dtype=np.float64)
+            velocity = np.asarray(m.msg.velocity, dtype=np.float64)
+            if position.shape != (len(names),) or velocity.size not in (0, len(names)):
+                raise bag_error(
+                    m.file,
+                    f"topic {m.topic}: JointState at bag time {m.bag_time_s:.6f} s has "
+                    f"{len(names)} names, {position.size} positions, {velocity.size} velocities",
+                )
+            yield JointStateFrame(
+                stamp_s=stamp_seconds(m.msg.header.stamp),
+                bag_time_s=m.bag_time_s,
+                names=names,
+                position=position,
+                velocity=velocity,
+            )
+
+    def tf_tree(self) -> TfTree:
+        """The tf tree of ``/tf_static`` and ``/tf`` (``tf2_msgs/TFMessage`` or legacy
+        ``tf/tfMessage``); empty if the bags have neither.
+
+        Raises:
+            BagError: a transform that cannot be read, or with a zero quaternion.
+        """
+        tree = TfTree(self.source)
+        for m in self.messages(["/tf_static", "/tf"], TF_TYPES):
+            try:
+                tree.add_message(m.msg, static=m.topic == "/tf_static")
+            except ValueError as exc:
+                raise bag_error(
+                    m.file,
+                    f"topic {m.topic}: bad transform at bag time {m.bag_time_s:.6f} s: {exc}",
+                ) from exc
+        return tree
+
+
+def open_bags(paths: Sequence[Path]) -> BagSet:
+    """Open ``paths`` (ROS 1 / ROS 2, any mix) as one :class:`BagSet`; use it in ``with``.
+
+    Raises:
+        BagError: a path that does not exist, cannot be opened, or holds no messages.
+    """
+    return BagSet(paths)
+
+
+__all__ = [
+    "LASERSCAN",
+    "POINTCLOUD2",
+    "BagMessage",
+    "BagSet",
+    "CloudFrame",
+    "JointStateFrame",
+    "TopicInfo",
+    "open_bags",
+    "resolve_bag_path",
+]
