@@ -162,8 +162,10 @@ def test_wheel_installs_and_runs_from_elsewhere(tmp_path: Path) -> None:
     # repository folders never appear as top-level packages.
     for pkg in SETUPTOOLS["packages"]:
         assert "/".join(pkg.split(".")) + "/__init__.py" in names, pkg
-    for toml in sorted((REPO / "profiles").glob("*.toml")):
-        assert f"svcctl/profiles/{toml.name}" in names, toml.name
+    profiles = REPO / SETUPTOOLS["package-dir"]["svcctl.profiles"]
+    for toml in sorted(profiles.rglob("*.toml")):
+        rel = toml.relative_to(profiles).as_posix()
+        assert f"svcctl/profiles/{rel}" in names, f"profile {rel} is not in the wheel"
     assert "svcctl/py.typed" in names
     assert "svcctl/core/limit_check.py" in names
     assert "svcctl/cli/verify_limits.py" in names
