@@ -27,6 +27,7 @@ from svcctl.core.braking import (
 from svcctl.core.robot_profile import JointArrays, RobotProfile, load_robot_profile
 
 N_RANDOM = 3000  # seeded numpy states per oracle test, on top of hypothesis' examples
+# Hypothesis runs with database=None: no example database written into the repository.
 
 
 def ruckig_stop(qd: float, qdd: float, a_max: float, j_max: float) -> tuple[float, float]:
@@ -94,7 +95,7 @@ def test_eq3_is_symmetric_and_uses_the_largest_joint(panda: RobotProfile) -> Non
     )
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, database=None)
 @given(a=accelerations, j=jerks, extra=st.floats(0.0, 5.0), negative=st.booleans())
 def test_eq3_equals_ruckig_from_the_worst_case_state(
     a: float, j: float, extra: float, negative: bool
@@ -116,7 +117,7 @@ def test_eq3_equals_ruckig_from_the_worst_case_state_seeded() -> None:
     assert worst < 1e-9
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, database=None)
 @given(a=accelerations, j=jerks, frac=st.floats(0.0, 1.0), u=st.floats(-1.0, 1.0))
 def test_eq3_bounds_ruckig_below_the_threshold(a: float, j: float, frac: float, u: float) -> None:
     """|qd| < a^2/(2j) (no constant-deceleration phase): Eq. 3 over-estimates, any |qdd| <= a."""
@@ -140,7 +141,7 @@ def test_eq3_bounds_ruckig_for_any_state_seeded() -> None:
 # --- braking_rollout ----------------------------------------------------------------------
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=500, deadline=None, database=None)
 @given(a=accelerations, j=jerks, qd=st.floats(-5.0, 5.0), u=st.floats(-1.0, 1.0))
 def test_rollout_matches_ruckig(a: float, j: float, qd: float, u: float) -> None:
     qdd = u * a
@@ -214,7 +215,7 @@ def test_eq4_values(t_col: float, dt: float, t_acq: float, expected: float) -> N
 # --- Eq. 5 ----------------------------------------------------------------------------------
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, database=None)
 @given(t=st.floats(0.0, 2.0))
 def test_eq5_bound_stops_in_time(t: float) -> None:
     """Eq. 5 is the inverse of Eq. 3: a joint at its bound stops within t'_stop."""
@@ -240,7 +241,7 @@ def test_eq5_bound_stops_in_time_for_random_limits() -> None:
             assert t_ruckig <= t + 1e-9
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, database=None)
 @given(t1=st.floats(-1.0, 2.0), t2=st.floats(-1.0, 2.0))
 def test_eq5_is_monotone_and_within_0_qd_max(t1: float, t2: float) -> None:
     lim = load_robot_profile("franka-panda").arrays()
