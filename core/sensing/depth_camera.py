@@ -1,0 +1,430 @@
+"""A synthetic depth camera: organized point clouds of capsule bodies and the floor.
+
+Pinhole model from the profile's field of view: ``f_x = (W / 2) / tan(fov_h / 2)``,
+``f_y = (H / 2) / tan(fov_v / 2)``, principal point at the image center
+``c_x = (W - 1) / 2``, ``c_y = (H - 1) / 2``. Pixel ``(row i, column j)`` looks along
+``d_ij = (u_j, v_i, 1)`` in the optical frame (z forward, x right, y down) with
+``u_j = (j - c_x) / f_x``, ``v_i = (i - c_y) / f_y``. With the camera at the origin and ``d``
+of unit depth, the ray parameter of a hit *is* its depth ``z``, and the point is ``z * d``.
+
+Rendering, per frame (the camera is static, so the rays and the floor's depth image are
+computed once):
+
+1. the capsules (base frame) are moved into the optical frame;
+2. each capsule is cut into 1-8 pieces along its axis (as many as make the sum of the pieces'
+   screen rectangles smallest), and each piece's screen rectangle is bounded exactly by the
+   tangent planes of its two end spheres (a capsule is their convex hull);
+3. every pixel of every rectangle is intersected with its whole capsule (exact ray-capsule
+   intersection, :mod:`svcctl.core.sensing.capsules`), all rectangles at once in one flat
+   float32 batch;
+4. the nearest hit per pixel wins (z-buffer), over the floor plane ``z = 0`` of the base frame;
+5. depths outside ``[range_min_m, range_max_m]`` become "no return" (NaN); the others get
+   Gaussian noise along their ray, ``sigma(z) = noise_std_m + noise_growth_per_m * (z - 1 m)``
+   (clipped at 0), and are turned into points ``z * d``.
+
+Range limits and the noise model apply to the depth ``z`` (the distance along the optical
+axis), which is what a depth camera reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from svcctl.core.errors import InputError
+from svcctl.core.sensing.capsules import CapsuleLike, as_capsule_arrays
+from svcctl.core.sensing.noise import NormalSource
+from svcctl.core.sensor_profile import CameraSpec, SensorProfile
+
+FloatArray = NDArray[np.float64]
+F32Array = NDArray[np.float32]
+IntArray = NDArray[np.intp]
+
+_MAX_PIECES = 8
+_PIECE_OVERHEAD_PX = 400.0  # cost of one more rectangle, in pixels' worth of work
+_RECT_MARGIN_PX = 1
+
+
+@dataclass(frozen=True)
+class ScreenRects:
+    """Screen rectangles of capsule pieces: rows ``[r0, r1)``, columns ``[c0, c1)``.
+
+    ``capsule[p]`` is the capsule piece p belongs to. Shapes (P,).
+    """
+
+    capsule: IntArray
+    r0: IntArray
+    r1: IntArray
+    c0: IntArray
+    c1: IntArray
+
+    @property
+    def pixels(self) -> int:
+        return int(np.sum((self.r1 - self.r0) * (self.c1 - self.c0)))
+
+
+class DepthCamera:
+    """Renders capsule bodies and the floor into an organized cloud in the sensor frame.
+
+    ``sensor`` must be a depth camera with an extrinsic (its pose in the base frame). ``seed``
+    seeds the depth noise; two cameras with the same profile and seed render the same frames.
+    """
+
+    def __init__(self, sensor: SensorProfile, seed: int = 0) -> None:
+        if sensor.camera is None:
+            raise InputError(
+                f"sensor profile {sensor.name!r} is a {sensor.kind}, not a depth camera: "
+                "it has no [camera] table",
+                field="camera",
+            )
+        if sensor.extrinsic is None:
+            raise InputError(
+                f"sensor profile {sensor.name!r} has no [extrinsic]: a synthetic camera needs "
+                "its pose in the robot base frame",
+                field="extrinsic",
+            )
+        self.sensor = sensor
+        self.spec: CameraSpec = sensor.camera
+        cam = self.spec
+        self.width = cam.width_px
+        self.height = cam.height_px
+        self.fx = (cam.width_px / 2.0) / np.tan(np.radians(cam.fov_horizontal_deg) / 2.0)
+        self.fy = (cam.height_px / 2.0) / np.tan(np.radians(cam.fov_vertical_deg) / 2.0)
+        self.cx = (cam.width_px - 1) / 2.0
+        self.cy = (cam.height_px - 1) / 2.0
+        self.base_T_sensor: FloatArray = sensor.extrinsic.matrix()
+        self._R = self.base_T_sensor[:3, :3].copy()
+        self._t = self.base_T_sensor[:3, 3].copy()
+        H, W = self.height, self.width
+        u = ((np.arange(W) - self.cx) / self.fx).astype(np.float32)
+        v = ((np.arange(H) - self.cy) / self.fy).astype(np.float32)
+        self._u_img: F32Array = np.ascontiguousarray(np.broadcast_to(u[None, :], (H, W)))
+        self._v_img: F32Array = np.ascontiguousarray(np.broadcast_to(v[:, None], (H, W)))
+        self._dd_img: F32Array = (self._u_img**2 + self._v_img**2 + 1.0).astype(np.float32)
+        self._u_flat = self._u_img.reshape(-1)
+        self._v_flat = self._v_img.reshape(-1)
+        self._dd_flat = self._dd_img.reshape(-1)
+        self._pix_img: NDArray[np.int32] = np.arange(H * W, dtype=np.int32).reshape(H, W)
+        self._floor_depth: F32Array = self._floor_depth_image()
+        self._no_depth: F32Array = np.full((H, W), np.inf, dtype=np.float32)
+        self._noise = NormalSource(seed, H * W)
+        self.last_rects: ScreenRects | None = None
+
+    # -- geometry ---------------------------------------------------------------------------
+
+    def rays(self) -> F32Array:
+        """Ray directions ``(u, v, 1)`` per pixel, (H, W, 3), in the optical frame."""
+        return np.stack([self._u_img, self._v_img, np.ones_like(self._u_img)], axis=-1)
+
+    def to_sensor(self, points_base: ArrayLike) -> FloatArray:
+        """Points (N, 3) from the base frame into the sensor frame [m]."""
+        p = np.asarray(points_base, dtype=np.float64).reshape(-1, 3)
+        out: FloatArray = (p - self._t) @ self._R
+        return out
+
+    def to_base(self, points_sensor: ArrayLike) -> FloatArray:
+        """Points (..., 3) from the sensor frame into the base frame [m] (NaN stays NaN)."""
+        p = np.asarray(points_sensor, dtype=np.float64)
+        out: FloatArray = p @ self._R.T + self._t
+        return out
+
+    def project(self, points_sensor: ArrayLike) -> FloatArray:
+        """Pixel coordinates (N, 2) = (column, row) of points (N, 3) in the sensor frame."""
+        p = np.asarray(points_sensor, dtype=np.float64).reshape(-1, 3)
+        out: FloatArray = np.stack(
+            [self.cx + self.fx * p[:, 0] / p[:, 2], self.cy + self.fy * p[:, 1] / p[:, 2]],
+            axis=1,
+        )
+        return out
+
+    def _floor_depth_image(self) -> F32Array:
+        """Depth (H, W) of the base plane z = 0 along each pixel's ray, inf where missed.
+
+        In the sensor frame the plane is ``n . p + t_z = 0`` with ``n = R^T e_z`` (the base z
+        axis seen from the sensor), so ``z = -t_z / (n . d)`` for ``n . d < 0``.
+        """
+        n = self._R[2, :]  # R^T e_z
+        nd = n[0] * self._u_img.astype(np.float64) + n[1] * self._v_img + n[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = -self._t[2] / nd
+        z = np.where((nd < 0.0) & (z > 0.0) & np.isfinite(z), z, np.inf)
+        out: F32Array = z.astype(np.float32)
+        return out
+
+    def screen_rects(self, a_s: FloatArray, b_s: FloatArray, r: FloatArray) -> ScreenRects:
+        """Screen rectangles bounding capsules given in the sensor frame (see module doc)."""
+        K = r.shape[0]
+        W, H = self.width, self.height
+        if K == 0:
+            e = np.zeros(0, dtype=np.intp)
+            return ScreenRects(e, e, e, e, e)
+        # Bounds of each end sphere, pixel units: column range and row range.
+        ends = np.concatenate([a_s, b_s])  # (2K, 3)
+        rr = np.concatenate([r, r])
+        clo, chi = _sphere_span(ends[:, 0], ends[:, 2], rr, self.fx, self.cx, W)
+        rlo, rhi = _sphere_span(ends[:, 1], ends[:, 2], rr, self.fy, self.cy, H)
+        # Choose the number of pieces per capsule from the projected end-sphere boxes.
+        ca, cb = (clo[:K] + chi[:K]) / 2, (clo[K:] + chi[K:]) / 2
+        ra_, rb_ = (rlo[:K] + rhi[:K]) / 2, (rlo[K:] + rhi[K:]) / 2
+        du, dv = np.abs(cb - ca), np.abs(rb_ - ra_)
+        wu = np.maximum(chi[:K] - clo[:K], chi[K:] - clo[K:])
+        wv = np.maximum(rhi[:K] - rlo[:K], rhi[K:] - rlo[K:])
+        n = np.arange(1, _MAX_PIECES + 1)[None, :]
+        cost = n * ((du[:, None] / n + wu[:, None]) * (dv[:, None] / n + wv[:, None]))
+        cost = cost + _PIECE_OVERHEAD_PX * n
+        pieces = np.argmin(cost, axis=1) + 1
+        pieces = np.where(np.isfinite(du + dv + wu + wv), pieces, 1)
+        cap = np.repeat(np.arange(K), pieces)
+        offs = np.cumsum(pieces) - pieces
+        k_in = np.arange(cap.shape[0]) - offs[cap]
+        s0 = (k_in / pieces[cap])[:, None]
+        s1 = ((k_in + 1) / pieces[cap])[:, None]
+        w = b_s - a_s
+        p0 = a_s[cap] + s0 * w[cap]
+        p1 = a_s[cap] + s1 * w[cap]
+        pe = np.concatenate([p0, p1])
+        pr = np.concatenate([r[cap], r[cap]])
+        P = cap.shape[0]
+        clo, chi = _sphere_span(pe[:, 0], pe[:, 2], pr, self.fx, self.cx, W)
+        rlo, rhi = _sphere_span(pe[:, 1], pe[:, 2], pr, self.fy, self.cy, H)
+        c0 = np.minimum(clo[:P], clo[P:])
+        c1 = np.maximum(chi[:P], chi[P:])
+        r0 = np.minimum(rlo[:P], rlo[P:])
+        r1 = np.maximum(rhi[:P], rhi[P:])
+        m = _RECT_MARGIN_PX
+        c0 = np.clip(np.floor(c0) - m, 0, W).astype(np.intp)
+        c1 = np.clip(np.ceil(c1) + m + 1, 0, W).astype(np.intp)
+        r0 = np.clip(np.floor(r0) - m, 0, H).astype(np.intp)
+        r1 = np.clip(np.ceil(r1) + m + 1, 0, H).astype(np.intp)
+        keep = (c1 > c0) & (r1 > r0)
+        return ScreenRects(cap[keep], r0[keep], r1[keep], c0[keep], c1[keep])
+
+    # -- rendering --------------------------------------------------------------------------
+
+    def render_depth(
+        self, a: ArrayLike, b: ArrayLike, radius: ArrayLike, *, floor: bool = True
+    ) -> F32Array:
+        """Noise-free depth image (H, W) [m] of the nearest surface, inf where nothing is hit.
+
+        Capsules ``a``, ``b`` (K, 3), ``radius`` (K,) are in the base frame [m]. No range
+        limits are applied here.
+        """
+        A, B, R = as_capsule_arrays(a, b, radius)
+        depth = (self._floor_depth if floor else self._no_depth).copy()
+        a_s, b_s = self.to_sensor(A), self.to_sensor(B)
+        # Cull capsules entirely behind the camera, or entirely beyond the far range (what
+        # they would hide is even farther, so the pixel reads "no return" either way).
+        zmin = np.minimum(a_s[:, 2], b_s[:, 2]) - R
+        zmax = np.maximum(a_s[:, 2], b_s[:, 2]) + R
+        live = (zmax > 0.0) & (zmin <= self.spec.range_max_m) & (R > 0.0)
+        idx = np.flatnonzero(live)
+        if idx.size == 0:
+            self.last_rects = ScreenRects(*(np.zeros(0, dtype=np.intp),) * 5)
+            return depth
+        a_s, b_s, R = a_s[idx], b_s[idx], R[idx]
+        rects = self.screen_rects(a_s, b_s, R)
+        self.last_rects = rects
+        if rects.capsule.size == 0:
+            return depth
+        front = (np.minimum(a_s[:, 2], b_s[:, 2]) - R > 0.0)[rects.capsule]
+        for robust, sel in ((False, front), (True, ~front)):
+            if sel.any():
+                sub = ScreenRects(
+                    rects.capsule[sel], rects.r0[sel], rects.r1[sel], rects.c0[sel], rects.c1[sel]
+                )
+                _cast_into(depth, sub, a_s, b_s, R, self, robust)
+        return depth
+
+    def render(
+        self,
+        a: ArrayLike,
+        b: ArrayLike,
+        radius: ArrayLike,
+        *,
+        floor: bool = True,
+        noise: bool = True,
+    ) -> F32Array:
+        """Organized cloud (H, W, 3) float32 in the sensor frame [m], NaN for no return.
+
+        Capsules ``a``, ``b`` (K, 3), ``radius`` (K,) in the base frame [m] (concatenate the
+        person's and the robot's). Only the nearest surface along each pixel's ray is seen.
+        """
+        depth = self.render_depth(a, b, radius, floor=floor)
+        return self.cloud_from_depth(depth, noise=noise)
+
+    def render_bodies(
+        self, *bodies: CapsuleLike, floor: bool = True, noise: bool = True
+    ) -> F32Array:
+        """:meth:`render` of several capsule sets (the person, the robot...) together."""
+        if not bodies:
+            return self.render(
+                np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), floor=floor, noise=noise
+            )
+        a = np.concatenate([np.asarray(s.a, dtype=np.float64).reshape(-1, 3) for s in bodies])
+        b = np.concatenate([np.asarray(s.b, dtype=np.float64).reshape(-1, 3) for s in bodies])
+        r = np.concatenate([np.asarray(s.radius, dtype=np.float64).reshape(-1) for s in bodies])
+        return self.render(a, b, r, floor=floor, noise=noise)
+
+    def cloud_from_depth(self, depth: F32Array, *, noise: bool = True) -> F32Array:
+        """Range limits, depth noise and back-projection of a depth image (H, W) [m].
+
+        Returns (H, W, 3) float32 in the sensor frame, NaN where ``depth`` is outside
+        ``[range_min_m, range_max_m]`` (validity is decided on the noise-free depth).
+        """
+        cam = self.spec
+        valid = depth >= np.float32(cam.range_min_m)
+        valid &= depth <= np.float32(cam.range_max_m)
+        z = np.where(valid, depth, np.float32(np.nan)).astype(np.float32, copy=False)
+        if noise and (cam.noise_std_m > 0.0 or cam.noise_growth_per_m > 0.0):
+            g, s0 = cam.noise_growth_per_m, cam.noise_std_m
+            # sigma(z) = s0 + g (z - 1) = g z + (s0 - g) >= 0 for z >= 1 - s0 / g.
+            sigma = np.float32(g) * z
+            sigma += np.float32(s0 - g)
+            if s0 < g * (1.0 - cam.range_min_m):
+                np.maximum(sigma, np.float32(0.0), out=sigma)
+            sigma *= self._noise.draw().reshape(z.shape)
+            z += sigma
+        out = np.empty((self.height, self.width, 3), dtype=np.float32)
+        np.multiply(self._u_img, z, out=out[..., 0])
+        np.multiply(self._v_img, z, out=out[..., 1])
+        out[..., 2] = z
+        return out
+
+    def sigma(self, depth: ArrayLike) -> FloatArray:
+        """Depth noise standard deviation [m] at depth [m]."""
+        z = np.asarray(depth, dtype=np.float64)
+        cam = self.spec
+        out: FloatArray = np.maximum(cam.noise_std_m + cam.noise_growth_per_m * (z - 1.0), 0.0)
+        return out
+
+
+def _sphere_span(
+    x: FloatArray, z: FloatArray, r: FloatArray, f: float, c: float, size: int
+) -> tuple[FloatArray, FloatArray]:
+    """Pixel-coordinate interval ``[lo, hi]`` covering spheres seen in one image axis.
+
+    The sphere's extent in ``u = x / z`` is bounded by the two planes through the camera's
+    other axis tangent to it: angles ``atan2(x, z) -+ asin(r / sqrt(x^2 + z^2))``, clipped to
+    the half-space in front of the camera. A sphere containing that axis spans everything.
+    """
+    rho = np.hypot(x, z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        delta = np.arcsin(np.clip(r / np.maximum(rho, 1e-300), 0.0, 1.0))
+    theta = np.arctan2(x, z)
+    lim = np.pi / 2 - 1e-6
+    lo_ang = np.clip(theta - delta, -lim, lim)
+    hi_ang = np.clip(theta + delta, -lim, lim)
+    lo = c + f * np.tan(lo_ang)
+    hi = c + f * np.tan(hi_ang)
+    span_all = (rho <= r) | (z + r <= 0.0)
+    lo = np.where(span_all & (z + r > 0.0), -1.0, lo)
+    hi = np.where(span_all & (z + r > 0.0), float(size), hi)
+    # Entirely behind the camera plane: an empty interval.
+    behind = z + r <= 0.0
+    lo = np.where(behind, float(size) + 10.0, lo)
+    hi = np.where(behind, -10.0, hi)
+    return np.clip(lo, -1.0, size + 1.0), np.clip(hi, -1.0, size + 1.0)
+
+
+def _cast_into(
+    depth: F32Array,
+    rects: ScreenRects,
+    a_s: FloatArray,
+    b_s: FloatArray,
+    r: FloatArray,
+    cam: DepthCamera,
+    robust: bool,
+) -> None:
+    """Intersect every pixel of every rectangle with its capsule; z-min into ``depth``.
+
+    Sensor frame, ray ``t d`` with ``d = (u, v, 1)`` so ``t`` is the depth. With ``w = b - a``:
+    ``pd = d . a``, ``wd = d . w``, ``A = |w|^2 |d|^2 - wd^2``, ``B = |w|^2 pd - (w . a) wd``,
+    ``C = |w|^2 (|a|^2 - r^2) - (w . a)^2``; body ``t = C / (B + sqrt(B^2 - A C))`` if
+    ``0 < t wd - w . a < |w|^2``; caps ``t = c_s / (b_s + sqrt(b_s^2 - |d|^2 c_s))`` with
+    ``b_s = pd`` or ``pd + wd`` and ``c_s = |a|^2 - r^2`` or ``|b|^2 - r^2``; the cap tested
+    is the one on the side of the cylinder root (a convex capsule's first hit is its entry).
+    With every capsule in front of the camera plane every real root is positive (its point has
+    ``z > 0``); ``robust`` adds the ``t > 0`` checks for capsules that cross that plane.
+    """
+    k = rects.capsule
+    hh = rects.r1 - rects.r0
+    ww_ = rects.c1 - rects.c0
+    sizes = hh * ww_
+    # Per-capsule constants (float64), then one row per parameter, repeated per pixel.
+    w = b_s - a_s
+    ww = np.sum(w * w, axis=1)
+    wa = np.sum(w * a_s, axis=1)
+    aa = np.sum(a_s * a_s, axis=1)
+    bb = np.sum(b_s * b_s, axis=1)
+    r2 = r * r
+    C = ww * (aa - r2) - wa * wa
+    params = np.stack(
+        [a_s[:, 0], a_s[:, 1], a_s[:, 2], w[:, 0], w[:, 1], w[:, 2], ww, wa, C, aa - r2, bb - r2]
+    )[:, k].astype(np.float32)
+    pr = np.repeat(params, sizes, axis=1)
+    ax, ay, az, wx, wy, wz, pww, pwa, pC, csa, csb = pr
+    pix = np.concatenate(
+        [
+            cam._pix_img[r0:r1, c0:c1].ravel()
+            for r0, r1, c0, c1 in zip(
+                rects.r0.tolist(),
+                rects.r1.tolist(),
+                rects.c0.tolist(),
+                rects.c1.tolist(),
+                strict=True,
+            )
+        ]
+    )
+    u = cam._u_flat[pix]
+    v = cam._v_flat[pix]
+    dd = cam._dd_flat[pix]
+    nan = np.float32(np.nan)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        pd = ax * u
+        pd += ay * v
+        pd += az
+        wd = wx * u
+        wd += wy * v
+        wd += wz
+        A = pww * dd
+        A -= wd * wd
+        B = pww * pd
+        B -= pwa * wd
+        h = B * B
+        h -= A * pC
+        np.sqrt(h, out=h)
+        h += B
+        t = np.divide(pC, h, out=h)  # nearer root on the infinite cylinder
+        y = t * wd
+        y -= pwa  # (foot of the hit on the axis - a) . w
+        # The end sphere on the side of that root (IQ's capsule test): a if y <= 0, else b.
+        far = y >= pww
+        bs = np.where(far, pd + wd, pd)
+        cs = np.where(far, csb, csa)
+        on_body = pww - y
+        on_body *= y  # > 0 iff 0 < y < |w|^2
+        if robust:
+            on_body[~(t > 0.0)] = -1.0
+        t = np.where(on_body > 0.0, t, nan)
+        hs = bs * bs
+        hs -= dd * cs
+        np.sqrt(hs, out=hs)
+        hs += bs
+        ts = np.divide(cs, hs, out=hs)
+        if robust:
+            ts[~(ts > 0.0)] = nan
+        np.fmin(t, ts, out=t)
+    o = 0
+    for r0, r1, c0, c1, n in zip(
+        rects.r0.tolist(),
+        rects.r1.tolist(),
+        rects.c0.tolist(),
+        rects.c1.tolist(),
+        sizes.tolist(),
+        strict=True,
+    ):
+        view = depth[r0:r1, c0:c1]
+        np.fmin(view, t[o : o + n].reshape(r1 - r0, c1 - c0), out=view)
+        o += n
