@@ -1,0 +1,101 @@
+"""``svcctl inspect`` through ``main``: the table, the JSON document, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from svcctl.cli.main import main
+
+REALBAGS = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "realbags").resolve()
+KEYS = ["name", "msgtype", "count", "frame_ids", "start_s", "end_s"]
+
+
+def test_json_on_a_real_bag_has_the_contract_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", str(REALBAGS / "embag_luminar_test.bag"), "--json"]) == 0
+    out, err = capsys.readouterr()
+    doc = json.loads(out)  # exactly one document
+    assert list(doc) == ["topics"]
+    for t in doc["topics"]:
+        is_cloud = t["msgtype"] in ("sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/LaserScan")
+        assert list(t) == KEYS + (["points"] if is_cloud else [])
+    cloud = next(t for t in doc["topics"] if t["name"] == "/luminar_pointcloud")
+    assert cloud["count"] == 5
+    assert cloud["frame_ids"] == ["luminar_lidar"]
+    assert cloud["points"] == {"min": 35707, "max": 36457, "valid_min": 35707, "valid_max": 36457}
+    assert isinstance(cloud["start_s"], float)
+    assert cloud["start_s"] <= cloud["end_s"]
+    assert err == ""
+
+
+def test_table_goes_to_stderr(capsys: pytest.CaptureFixture[str]) -> None:
+    bags = [
+        REALBAGS / "pointcloudset_ouster_os1_points.bag",
+        REALBAGS / "converted/jsk_watercan_ros2_humble_mcap",
+    ]
+    assert main(["inspect", *map(str, bags)]) == 0
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert "/os1_cloud_node/points" in err
+    assert "131072" in err
+    assert "45716-45809" in err
+    assert "/euclidean_cluster_indices_decomposer/output00" in err  # whole, not cut off
+    assert "13966" in err
+
+
+@pytest.mark.parametrize(
+    ("bag", "what"),
+    [
+        (
+            "edge/bwi_moveit_utils_grab_damaged_index.bag",
+            "cannot open bag: Bag index looks damaged",
+        ),
+        ("edge/rosbagjs_empty-file.bag", "cannot open bag: File"),
+        ("edge/rosbagjs_no-messages.bag", "bag contains no messages"),
+        ("pointcloudset_test_ros1profile.mcap", "cannot open bag: Profile is not ros2."),
+        ("does_not_exist.bag", "no such file or directory"),
+    ],
+)
+@pytest.mark.parametrize("as_json", [False, True])
+def test_broken_bags_exit_2_with_one_line(
+    capsys: pytest.CaptureFixture[str], bag: str, what: str, as_json: bool
+) -> None:
+    path = REALBAGS / bag
+    assert main(["inspect", str(path), *(["--json"] if as_json else [])]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"error: {path}: {what}")
+    assert "Traceback" not in err
+
+
+def test_truncated_copy_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = (REALBAGS / "cdcpd_rope_example_10_points.bag").read_bytes()
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(data[: len(data) // 2])
+    assert main(["inspect", str(cut)]) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines() == [
+        f"error: {cut}: cannot open bag: Bag index looks damaged: ('Header could not be read from file.',)"
+    ]
+
+
+def test_damage_found_mid_read_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = bytearray((REALBAGS / "embag_luminar_test.bag").read_bytes())
+    i = len(data) // 2
+    data[i : i + 2000] = b"\xff" * 2000
+    bad = tmp_path / "lz4.bag"
+    bad.write_bytes(bytes(data))
+    assert main(["inspect", str(bad), "--json"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.splitlines() == [
+        f"error: {bad}: cannot read messages: RuntimeError: LZ4F_decompress failed with code: ERROR_decompressionFailed"
+    ]
+
+
+def test_no_bag_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect"]) == 2

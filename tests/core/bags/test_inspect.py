@@ -1,0 +1,84 @@
+"""inspect_bags: per topic and type, counts, frames, time span and points per message."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from svcctl.core.bags.inspect import PointStats, inspect_bags
+from svcctl.core.errors import BagError
+
+
+def test_luminar_report(realbags: Path) -> None:
+    report = inspect_bags([realbags / "embag_luminar_test.bag"])
+    by_name = {t.name: t for t in report.topics}
+    assert list(by_name) == ["/base_pose_ground_truth", "/base_scan", "/luminar_pointcloud"]
+    cloud = by_name["/luminar_pointcloud"]
+    assert cloud.msgtype == "sensor_msgs/msg/PointCloud2"
+    assert cloud.count == 5
+    assert cloud.frame_ids == ["luminar_lidar"]
+    assert cloud.points == PointStats(min=35707, max=36457, valid_min=35707, valid_max=36457)
+    assert cloud.start_s is not None
+    assert cloud.end_s is not None
+    assert 0.3 < cloud.end_s - cloud.start_s < 0.4
+    assert by_name["/base_scan"].points == PointStats(min=90, max=90, valid_min=90, valid_max=90)
+    assert by_name["/base_pose_ground_truth"].points is None
+    doc = report.json_doc()
+    assert list(doc) == ["topics"]
+    assert "points" not in doc["topics"][0]
+    assert doc["topics"][2]["points"] == {
+        "min": 35707,
+        "max": 36457,
+        "valid_min": 35707,
+        "valid_max": 36457,
+    }
+
+
+def test_ouster_counts_its_no_return_points(realbags: Path) -> None:
+    report = inspect_bags([realbags / "pointcloudset_ouster_os1_points.bag"])
+    (cloud,) = [t for t in report.topics if t.points is not None]
+    assert cloud.points == PointStats(min=131072, max=131072, valid_min=45716, valid_max=45809)
+    (tf,) = [t for t in report.topics if t.name == "/tf_static"]
+    assert tf.frame_ids == ["os1_imu", "os1_lidar", "os1_sensor"]
+
+
+def test_jsk_reports_each_tf_type_with_frames_as_recorded(realbags: Path) -> None:
+    report = inspect_bags([realbags / "jsk_pcl_ros_watercan.bag"])
+    tf = {t.msgtype: t for t in report.topics if t.name == "/tf"}
+    assert sorted(tf) == ["tf/msg/tfMessage", "tf2_msgs/msg/TFMessage"]
+    assert tf["tf/msg/tfMessage"].count == 333
+    assert tf["tf2_msgs/msg/TFMessage"].count == 3199
+    (cloud,) = [t for t in report.topics if t.points is not None]
+    assert cloud.frame_ids == ["/ground"]
+    assert cloud.points == PointStats(min=13966, max=13966, valid_min=13966, valid_max=13966)
+
+
+def test_ros_numpy_empty_frame_and_several_bags(realbags: Path) -> None:
+    report = inspect_bags(
+        [realbags / "ros_numpy_test.bag", realbags / "converted/cdcpd_merged_ros2_sqlite3"]
+    )
+    assert report.files == [
+        str(realbags / "ros_numpy_test.bag"),
+        str(realbags / "converted/cdcpd_merged_ros2_sqlite3"),
+    ]
+    by_name = {t.name: t for t in report.topics}
+    assert by_name["/pointcloud"].frame_ids == [""]
+    assert by_name["/pointcloud"].points == PointStats(
+        min=100, max=100, valid_min=100, valid_max=100
+    )
+    assert by_name["/cdcpd/tracker_points"].points == PointStats(
+        min=10, max=11, valid_min=10, valid_max=11
+    )
+    assert by_name["/cdcpd/tracker_points"].count == 10
+    assert by_name["/vector3"].frame_ids == []
+
+
+def test_damaged_bag_fails_like_a_replay(realbags: Path, tmp_path: Path) -> None:
+    data = bytearray((realbags / "embag_luminar_test.bag").read_bytes())
+    i = len(data) // 2
+    data[i : i + 2000] = b"\xff" * 2000
+    bad = tmp_path / "lz4.bag"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=rf"^{bad}: cannot read messages: RuntimeError"):
+        inspect_bags([bad])
