@@ -14,7 +14,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from svcctl.core.bags.failures import bag_error
+from svcctl.core.bags.failures import bag_error, describe
 from svcctl.core.bags.laserscan import scan_valid_mask
 from svcctl.core.bags.messages import CLOUD_TYPES, POINTCLOUD2, TF_TYPES
 from svcctl.core.bags.pointcloud2 import CloudLayoutError, count_valid, decode_xyz
@@ -84,10 +84,11 @@ def _points_in(m: BagMessage) -> tuple[int, int]:
             return int(m.msg.height) * int(m.msg.width), count_valid(xyz)
         mask = scan_valid_mask(m.msg)
         return int(mask.size), int(mask.sum())
-    except (CloudLayoutError, ValueError, AttributeError, TypeError) as exc:
+    except (ValueError, TypeError) as exc:
+        why = str(exc) if isinstance(exc, CloudLayoutError) else describe(exc)
         raise bag_error(
             m.file,
-            f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {exc}",
+            f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {why}",
         ) from exc
 
 

@@ -139,7 +139,7 @@ def _open_reader(path: Path) -> AnyReader:
         reader = AnyReader([path], default_typestore=get_typestore(store))
         reader.open()
     except READ_ERRORS as exc:
-        what = describe(exc)
+        what = describe(exc).replace(f" {str(path)!r}", "").replace(f" {path}", "")
         if "Profile is not ros2" in what:
             what += " (a ROS 1-profile MCAP; rosbags reads only ROS 2 MCAP)"
         raise bag_error(path, f"cannot open bag: {what}") from exc
@@ -292,13 +292,14 @@ class BagSet:
     def _decoded(
         self, m: BagMessage, decode: Callable[[Any], npt.NDArray[np.float32]]
     ) -> npt.NDArray[np.float32]:
+        """``decode(m.msg)``; a malformed message becomes a BagError naming file and topic."""
         try:
             return decode(m.msg)
-        except (CloudLayoutError, ValueError, AttributeError, TypeError) as exc:
+        except (ValueError, TypeError) as exc:
+            why = str(exc) if isinstance(exc, CloudLayoutError) else describe(exc)
             raise bag_error(
                 m.file,
-                f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: "
-                f"{describe(exc) if not isinstance(exc, CloudLayoutError) else exc}",
+                f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {why}",
             ) from exc
 
     def iter_clouds(self, topic: str | None = None) -> Iterator[CloudFrame]:

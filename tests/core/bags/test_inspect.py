@@ -82,3 +82,19 @@ def test_damaged_bag_fails_like_a_replay(realbags: Path, tmp_path: Path) -> None
     bad.write_bytes(bytes(data))
     with pytest.raises(BagError, match=rf"^{bad}: cannot read messages: RuntimeError"):
         inspect_bags([bad])
+
+
+def test_malformed_cloud_is_named(tmp_path: Path) -> None:
+    import numpy as np
+
+    from svcctl.core.bags.writer import pointcloud2_message, write_bag
+
+    msg = pointcloud2_message("ros1", np.ones((3, 3)), stamp_ns=2_000_000_000, frame_id="cam")
+    msg.fields = msg.fields[:2]  # no z
+    out = tmp_path / "no_z.bag"
+    write_bag(out, "ros1", [("/cloud", "sensor_msgs/msg/PointCloud2", 2_000_000_000, msg)])
+    with pytest.raises(
+        BagError,
+        match=rf"^{out}: topic /cloud: malformed sensor_msgs/msg/PointCloud2 at bag time 2.000000 s: PointCloud2 has no field z \(fields: x, y\)$",
+    ):
+        inspect_bags([out])

@@ -367,3 +367,26 @@ def test_malformed_cloud_message_names_file_and_topic(tmp_path: Path) -> None:
         ),
     ):
         list(bags.iter_clouds())
+
+
+def test_joint_state_with_mismatched_lengths_is_named(tmp_path: Path) -> None:
+    from svcctl.core.bags.messages import make_header, typestore_for
+
+    ts = typestore_for("ros2-sqlite3")
+    msg = ts.types["sensor_msgs/msg/JointState"](
+        header=make_header(ts, 1, ""),
+        name=["a", "b"],
+        position=np.zeros(3),
+        velocity=np.zeros(0),
+        effort=np.zeros(0),
+    )
+    out = tmp_path / "js"
+    write_bag(out, "ros2-sqlite3", [("/joint_states", "sensor_msgs/msg/JointState", 1, msg)])
+    with (
+        open_bags([out]) as bags,
+        pytest.raises(
+            BagError,
+            match=rf"^{out}: topic /joint_states: JointState at bag time 0.000000 s has 2 names, 3 positions, 0 velocities$",
+        ),
+    ):
+        list(bags.iter_joint_states("/joint_states"))
