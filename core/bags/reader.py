@@ -9,8 +9,9 @@ whole. Accepted paths:
 - a ROS 2 bag folder (with ``metadata.yaml``; sqlite3 or mcap storage, file- or
   message-level zstd compression), or its ``metadata.yaml``, or a compressed storage file
   (``*.db3.zstd``) inside it;
-- a bare ROS 2 ``.db3`` or ``.mcap`` storage file, or a folder holding exactly one of them
-  without ``metadata.yaml``.
+- a ROS 2 ``.db3`` or ``.mcap`` storage file: its folder is read if the ``metadata.yaml``
+  beside it lists it, else the bare file; or a folder holding exactly one such file and no
+  ``metadata.yaml``.
 
 Every failure, on open or mid-iteration, is a :class:`BagError` naming the file.
 """
@@ -104,6 +105,15 @@ class JointStateFrame:
     velocity: npt.NDArray[np.float64]
 
 
+def _listed_in_metadata(storage: Path) -> bool:
+    """Whether ``storage`` is one of the files the ``metadata.yaml`` beside it lists."""
+    try:
+        text = (storage.parent / "metadata.yaml").read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return storage.name in text
+
+
 def resolve_bag_path(path: Path) -> Path:
     """The path rosbags' ``AnyReader`` can open for ``path`` (see the module docstring).
 
@@ -123,8 +133,12 @@ def resolve_bag_path(path: Path) -> Path:
             "not a ROS 2 bag folder: no metadata.yaml"
             + (f" and {len(storage)} storage files" if storage else " and no .db3/.mcap file"),
         )
-    if path.suffix == ".bag" or path.suffix in ROS2_STORAGE_SUFFIXES:
+    if path.suffix == ".bag":
         return path
+    if path.suffix in ROS2_STORAGE_SUFFIXES:
+        # Inside its bag folder the folder is read: metadata.yaml may say the messages are
+        # zstd-compressed, which the bare file cannot tell.
+        return path.parent if _listed_in_metadata(path) else path
     if (path.parent / "metadata.yaml").is_file():
         return path.parent  # metadata.yaml itself, or compressed storage (*.db3.zstd)
     raise bag_error(

@@ -194,6 +194,12 @@ def test_path_resolution(realbags: Path, tmp_path: Path) -> None:
     assert resolve_bag_path(conv / "embag_luminar_ros2_mcap") == conv / "embag_luminar_ros2_mcap"
     zstd = conv / "embag_luminar_ros2_sqlite3_zstd"
     assert resolve_bag_path(zstd / "embag_luminar_ros2_sqlite3_zstd.db3.zstd") == zstd
+    mcap = conv / "embag_luminar_ros2_mcap/embag_luminar_ros2_mcap.mcap"
+    assert resolve_bag_path(mcap) == mcap.parent  # listed in its metadata.yaml
+    bare = tmp_path / "bare.db3"
+    shutil.copy(conv / "cdcpd_merged_ros2_sqlite3/cdcpd_merged_ros2_sqlite3.db3", bare)
+    assert resolve_bag_path(bare) == bare
+    assert [f.points.shape[0] for f in clouds([bare])] == [10] * 7 + [11] * 3
     # A folder with one storage file and no metadata.yaml: the file is read bare.
     loose = tmp_path / "loose"
     loose.mkdir()
@@ -390,3 +396,27 @@ def test_joint_state_with_mismatched_lengths_is_named(tmp_path: Path) -> None:
         ),
     ):
         list(bags.iter_joint_states("/joint_states"))
+
+
+@pytest.mark.parametrize("storage", ["SQLITE3", "MCAP"])
+def test_message_compressed_ros2_bag_reads_from_folder_or_file(
+    tmp_path: Path, storage: str
+) -> None:
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    from svcctl.core.bags.messages import typestore_for
+    from svcctl.core.bags.writer import pointcloud2_message
+
+    ts = typestore_for("ros2-mcap")
+    pts = np.arange(12, dtype=np.float32).reshape(4, 3) + 1
+    out = tmp_path / "zstd_messages"
+    writer = Writer(out, version=9, storage_plugin=StoragePlugin[storage])
+    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    with writer:
+        conn = writer.add_connection("/cloud", "sensor_msgs/msg/PointCloud2", typestore=ts)
+        msg = pointcloud2_message("ros2-mcap", pts, stamp_ns=5, frame_id="cam")
+        writer.write(conn, 5, ts.serialize_cdr(msg, "sensor_msgs/msg/PointCloud2"))
+    (file,) = [p for p in out.iterdir() if p.name != "metadata.yaml"]
+    for path in (out, file, out / "metadata.yaml"):
+        (frame,) = clouds([path])
+        np.testing.assert_array_equal(frame.points, pts)
