@@ -99,7 +99,7 @@ def test_regular_polygon_on_an_ellipse_gives_that_ellipse() -> None:
 @pytest.mark.parametrize(("w", "h"), [(1.0, 1.0), (2.0, 0.5), (0.3, 1.7)])
 def test_rectangle_corners(w: float, h: float) -> None:
     # the square's MEE is its circumcircle, area pi s^2 / 2; affinely, pi w h / 2
-    p = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float) + [3.0, 4.0]
+    p = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float) + np.array([3.0, 4.0])
     ell = min_area_enclosing_ellipse(p)
     assert ell.area_m2 == pytest.approx(math.pi * w * h / 2, rel=1e-8)
     np.testing.assert_allclose(ell.center, [3 + w / 2, 4 + h / 2], atol=1e-9)

@@ -1,0 +1,93 @@
+"""Splitting the remaining points into separate people: grid connected components in XY.
+
+Points are binned into square XY cells of side ``tolerance_m``; two occupied cells are linked
+when they touch (8-neighbourhood), and each connected component of cells is one cluster. Two
+points closer than ``tolerance_m`` always fall in the same or touching cells, so they are never
+split; two points up to ``2 sqrt(2) tolerance_m`` apart may be joined. Joining two people only
+enlarges their ellipse (a conservative separation), so the grid's coarseness errs on the safe
+side. Clusters with fewer than ``min_points`` points are dropped as noise.
+
+Vectorised: cell keys are packed into int64, ``np.unique`` lists the occupied cells, neighbour
+lookups are ``np.searchsorted`` on the sorted keys, and
+``scipy.sparse.csgraph.connected_components`` labels the cell graph. Cost O(N log N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_OFFSETS = ((1, 0), (0, 1), (1, 1), (1, -1))  # half of the 8-neighbourhood: each edge once
+_SPAN = np.int64(1 << 31)
+
+
+@dataclass(frozen=True)
+class Clusters:
+    """Cluster labels for N points: ``labels`` (N,) in 0..n_clusters-1, or -1 for dropped
+    points; clusters are numbered by decreasing size. ``sizes`` (n_clusters,) point counts."""
+
+    labels: IntArray
+    sizes: IntArray
+
+    @property
+    def n_clusters(self) -> int:
+        return int(self.sizes.shape[0])
+
+    def members(self, k: int) -> IntArray:
+        """Indices of the points of cluster k."""
+        out: IntArray = np.flatnonzero(self.labels == k).astype(np.int64)
+        return out
+
+
+def cluster_xy(points: FloatArray, tolerance_m: float, min_points: int = 1) -> Clusters:
+    """Connected components of points (N, 2+) [m] on an XY grid of cell ``tolerance_m`` [m].
+
+    Only the first two columns are used. ``min_points`` >= 1: smaller clusters get label -1.
+    """
+    p = np.asarray(points)
+    if p.ndim != 2 or p.shape[1] < 2:
+        raise ValueError(f"points must have shape (N, 2) or (N, 3), got {p.shape}")
+    if not tolerance_m > 0.0:
+        raise ValueError(f"tolerance_m must be > 0, got {tolerance_m}")
+    if min_points < 1:
+        raise ValueError(f"min_points must be >= 1, got {min_points}")
+    n = p.shape[0]
+    if n == 0:
+        return Clusters(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    ij = np.floor(p[:, :2] / tolerance_m).astype(np.int64)
+    if np.any(np.abs(ij) >= _SPAN // 2 - 2):
+        raise ValueError("points too far from the origin for the clustering grid")
+    keys = ij[:, 0] * _SPAN + ij[:, 1]
+    cells, inverse = np.unique(keys, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    m = cells.shape[0]
+    ci = cells // _SPAN
+    cj = cells - ci * _SPAN
+    rows: list[IntArray] = []
+    cols: list[IntArray] = []
+    for di, dj in _OFFSETS:
+        nk = (ci + di) * _SPAN + (cj + dj)
+        pos = np.searchsorted(cells, nk)
+        pos_c = np.minimum(pos, m - 1)
+        hit = cells[pos_c] == nk
+        rows.append(np.flatnonzero(hit))
+        cols.append(pos_c[hit])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    graph = coo_matrix((np.ones(r.shape[0], dtype=np.int8), (r, c)), shape=(m, m)).tocsr()
+    n_comp, comp = connected_components(graph, directed=False)
+    point_comp = comp[inverse]
+    counts = np.bincount(point_comp, minlength=n_comp)
+    order = np.argsort(-counts, kind="stable")
+    keep = order[counts[order] >= min_points]
+    relabel = np.full(n_comp, -1, dtype=np.int64)
+    relabel[keep] = np.arange(keep.shape[0], dtype=np.int64)
+    labels = relabel[point_comp]
+    return Clusters(labels=labels, sizes=counts[keep].astype(np.int64))
