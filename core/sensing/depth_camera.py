@@ -13,7 +13,10 @@ computed once):
 1. the capsules (base frame) are moved into the optical frame;
 2. each capsule is cut into 1-8 pieces along its axis (as many as make the sum of the pieces'
    screen rectangles smallest), and each piece's screen rectangle is bounded exactly by the
-   tangent planes of its two end spheres (a capsule is their convex hull);
+   tangent planes of its two end spheres (a capsule is their convex hull); a piece that
+   reaches the camera plane ``z = 0`` has no bounded projection and is cast over the whole
+   image (correct, but a full-frame pass: ~10x the usual cost while a body part is beside
+   the camera);
 3. every pixel of every rectangle is intersected with its whole capsule (exact ray-capsule
    intersection, :mod:`svcctl.core.sensing.capsules`), all rectangles at once in one flat
    float32 batch;
@@ -198,6 +201,9 @@ class DepthCamera:
         c1 = np.clip(np.ceil(c1) + m + 1, 0, W).astype(np.intp)
         r0 = np.clip(np.floor(r0) - m, 0, H).astype(np.intp)
         r1 = np.clip(np.ceil(r1) + m + 1, 0, H).astype(np.intp)
+        # A piece reaching the camera plane projects without bound: it gets the whole image.
+        crossing = np.minimum(p0[:, 2], p1[:, 2]) - r[cap] <= 0.0
+        c0[crossing], r0[crossing], c1[crossing], r1[crossing] = 0, 0, W, H
         keep = (c1 > c0) & (r1 > r0)
         return ScreenRects(cap[keep], r0[keep], r1[keep], c0[keep], c1[keep])
 

@@ -1,0 +1,216 @@
+"""The synthetic depth camera: geometry, z-buffer, floor, range limits, noise, real bodies."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from svcctl.core.errors import InputError
+from svcctl.core.scenario import HumanSpec, Waypoint
+from svcctl.core.sensing.capsules import ray_capsule_distance
+from svcctl.core.sensing.depth_camera import DepthCamera
+from svcctl.core.sensing.human import UrdfHuman
+from svcctl.core.sensor_profile import SensorProfile
+
+MakeCamera = Callable[..., SensorProfile]
+
+NONE = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+
+
+def sphere_ahead(cam: DepthCamera, depth: float, r: float, up: float = 0.0) -> tuple:
+    """A sphere on the optical axis at ``depth`` [m] (given in the base frame)."""
+    c = cam.to_base(np.array([0.0, -up, depth]))
+    return c[None], c[None], np.array([r])
+
+
+def test_sphere_renders_at_its_depth_with_its_angular_footprint(
+    small_camera: SensorProfile,
+) -> None:
+    cam = DepthCamera(small_camera, seed=0)
+    D, r = 3.0, 0.25
+    depth = cam.render_depth(*sphere_ahead(cam, D, r), floor=False)
+    # The rays through the image center hit the front of the sphere.
+    i, j = cam.height // 2, cam.width // 2
+    u, v = (j - cam.cx) / cam.fx, (i - cam.cy) / cam.fy
+    expected = ray_capsule_distance(
+        np.zeros(3), np.array([[u, v, 1.0]]), [[0, 0, D]], [[0, 0, D]], [r]
+    )[0, 0]
+    assert depth[i, j] == pytest.approx(expected, abs=1e-5)
+    assert expected == pytest.approx(D - r, abs=2e-3)
+    # Exactly the pixels whose ray is within asin(r / D) of the center direction see it.
+    rays = cam.rays().astype(np.float64)
+    cos_angle = rays[..., 2] / np.linalg.norm(rays, axis=-1)
+    alpha = np.arcsin(r / D)
+    inside = cos_angle > np.cos(alpha) + 1e-6
+    outside = cos_angle < np.cos(alpha) - 1e-6
+    assert np.isfinite(depth[inside]).all()
+    assert np.isinf(depth[outside]).all()
+    # ... which is a disk of radius f tan(alpha) pixels.
+    area = np.pi * cam.fx * cam.fy * np.tan(alpha) ** 2
+    assert np.isfinite(depth).sum() == pytest.approx(area, rel=0.03)
+
+
+def test_whole_image_matches_the_reference_intersection(kinect: SensorProfile) -> None:
+    cam = DepthCamera(kinect, seed=0)
+    rng = np.random.default_rng(3)
+    K = 30
+    center = np.array([1.0, 0.2, 0.0])
+    a = center + rng.uniform([-0.5, -0.5, 0.1], [0.5, 0.5, 1.6], (K, 3))
+    b = a + rng.normal(0.0, 0.2, (K, 3))
+    r = rng.uniform(0.03, 0.15, K)
+    depth = cam.render_depth(a, b, r, floor=False)
+    ref = (
+        ray_capsule_distance(
+            np.zeros(3), cam.rays().reshape(-1, 3), cam.to_sensor(a), cam.to_sensor(b), r
+        )
+        .min(axis=1)
+        .reshape(depth.shape)
+    )
+    hit, hit_ref = np.isfinite(depth), np.isfinite(ref)
+    assert hit_ref.sum() > 10_000
+    # float32 arithmetic: a few grazing silhouette pixels may flip, depths agree to ~1 mm.
+    assert (hit != hit_ref).sum() <= 5
+    both = hit & hit_ref
+    err = np.abs(depth[both] - ref[both])
+    assert np.percentile(err, 99) < 1e-4
+    assert err.max() < 2e-3
+
+
+def test_zbuffer_keeps_the_nearer_of_two_overlapping_capsules(
+    small_camera: SensorProfile,
+) -> None:
+    cam = DepthCamera(small_camera, seed=0)
+    near = cam.to_base(np.array([[-0.2, 0.0, 2.0], [0.2, 0.0, 2.0]]))  # horizontal, 2 m
+    far = cam.to_base(np.array([[0.0, -0.5, 3.0], [0.0, 0.5, 3.0]]))  # vertical, 3 m
+    a = np.stack([far[0], near[0]])
+    b = np.stack([far[1], near[1]])
+    r = np.array([0.1, 0.1])
+    for order in ([0, 1], [1, 0]):
+        depth = cam.render_depth(a[order], b[order], r[order], floor=False)
+        i, j = cam.height // 2, cam.width // 2
+        assert depth[i, j] == pytest.approx(1.9, abs=1e-3)  # the near one, in front
+        top = int(cam.cy - cam.fy * 0.4 / 3.0)  # on the far one, above the near one
+        assert depth[top, j] == pytest.approx(2.9, abs=0.01)
+
+
+def test_camera_inside_the_axis_line_of_a_capsule_still_sees_its_cap(
+    small_camera: SensorProfile,
+) -> None:
+    cam = DepthCamera(small_camera, seed=0)
+    # A capsule pointing straight at the camera: the camera is inside its infinite cylinder.
+    a, b = cam.to_base(np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 3.0]]))
+    depth = cam.render_depth(a[None], b[None], np.array([0.2]), floor=False)
+    assert depth[cam.height // 2, cam.width // 2] == pytest.approx(1.8, abs=1e-3)
+
+
+def test_capsule_crossing_the_camera_plane_is_clipped_correctly(
+    small_camera: SensorProfile,
+) -> None:
+    cam = DepthCamera(small_camera, seed=0)
+    # From 1 m behind the camera to 2 m in front, 0.5 m to the right.
+    a, b = cam.to_base(np.array([[0.5, 0.0, -1.0], [0.5, 0.0, 2.0]]))
+    r = np.array([0.1])
+    depth = cam.render_depth(a[None], b[None], r, floor=False)
+    ref = (
+        ray_capsule_distance(
+            np.zeros(3),
+            cam.rays().reshape(-1, 3),
+            cam.to_sensor(a[None]),
+            cam.to_sensor(b[None]),
+            r,
+        )
+        .min(axis=1)
+        .reshape(depth.shape)
+    )
+    assert np.isfinite(ref).sum() > 100
+    assert (np.isfinite(depth) != np.isfinite(ref)).sum() <= 2
+    both = np.isfinite(depth) & np.isfinite(ref)
+    assert np.abs(depth[both] - ref[both]).max() < 2e-3
+
+
+def test_points_beyond_range_or_too_close_are_nan(make_camera: MakeCamera) -> None:
+    cam = DepthCamera(make_camera(range_max_m=6.0, range_min_m=0.5), seed=0)
+    far = cam.render(*sphere_ahead(cam, 6.5, 0.3), floor=False, noise=False)
+    assert np.isnan(far).all()
+    close = cam.render(*sphere_ahead(cam, 0.6, 0.3), floor=False, noise=False)
+    i, j = cam.height // 2, cam.width // 2
+    assert np.isnan(close[i, j]).all()  # 0.3 m away: closer than range_min, and it occludes
+    # Nothing hit: NaN. Floor: NaN beyond 6 m (it starts at 4.7 m).
+    sky = cam.render(*NONE, floor=False, noise=False)
+    assert np.isnan(sky).all()
+    floor = cam.render(*NONE, floor=True, noise=False)
+    z = floor[..., 2]
+    assert np.nanmax(z) <= 6.0
+    assert np.isfinite(z).any()
+
+
+def test_floor_lies_on_the_base_plane(kinect: SensorProfile) -> None:
+    cam = DepthCamera(kinect, seed=0)
+    cloud = cam.render(*NONE, floor=True, noise=False)
+    pts = cloud.reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    assert pts.shape[0] > 0.3 * cam.width * cam.height
+    base = cam.to_base(pts)
+    assert np.abs(base[:, 2]).max() < 1e-4
+    # The camera looks down: every floor point lies below its optical center.
+    assert (base[:, 2] < kinect.extrinsic.xyz_m[2]).all()  # type: ignore[union-attr]
+
+
+def test_depth_noise_has_the_stated_sigma_along_the_ray(make_camera: MakeCamera) -> None:
+    prof = make_camera(noise_std_m=0.01, noise_growth_per_m=0.004, range_max_m=20.0)
+    cam = DepthCamera(prof, seed=7)
+    clean = cam.render(*NONE, floor=True, noise=False)
+    noisy = cam.render(*NONE, floor=True, noise=True)
+    z0, z1 = clean[..., 2], noisy[..., 2]
+    ok = np.isfinite(z0)
+    assert ok.sum() > 5000
+    sigma = 0.01 + 0.004 * (z0[ok] - 1.0)
+    e = (z1[ok] - z0[ok]) / sigma
+    assert abs(float(e.mean())) < 0.05
+    assert float(e.std()) == pytest.approx(1.0, abs=0.03)
+    # Along the ray: x / z and y / z are those of the pixel.
+    np.testing.assert_allclose(noisy[ok][:, 0] / z1[ok], clean[ok][:, 0] / z0[ok], atol=1e-5)
+    assert cam.sigma(3.0) == pytest.approx(0.018)
+    # Seeded: the same seed gives the same frames, consecutive frames differ.
+    again = DepthCamera(prof, seed=7)
+    again.render(*NONE, noise=False)
+    np.testing.assert_array_equal(again.render(*NONE), noisy)
+    assert not np.array_equal(cam.render(*NONE)[ok], noisy[ok])
+
+
+def test_a_profile_without_camera_or_pose_is_refused(
+    scanner_profile: SensorProfile, small_camera: SensorProfile
+) -> None:
+    with pytest.raises(InputError, match="is a laser_scanner, not a depth camera"):
+        DepthCamera(scanner_profile)
+    posed = small_camera.model_copy(update={"extrinsic": None})
+    with pytest.raises(InputError, match="has no \\[extrinsic\\]"):
+        DepthCamera(posed)
+
+
+def test_cloud_shape_dtype_and_organization(kinect: SensorProfile) -> None:
+    cam = DepthCamera(kinect, seed=0)
+    cloud = cam.render(*NONE)
+    assert cloud.shape == (424, 512, 3)
+    assert cloud.dtype == np.float32
+    ok = np.isfinite(cloud[..., 2])
+    px = cam.project(cloud[ok].astype(np.float64))
+    rows, cols = np.nonzero(ok)
+    np.testing.assert_allclose(px[:, 0], cols, atol=1e-2)
+    np.testing.assert_allclose(px[:, 1], rows, atol=1e-2)
+
+
+def test_person_occludes_the_floor_and_shows_at_their_place(kinect: SensorProfile) -> None:
+    cam = DepthCamera(kinect, seed=0)
+    spec = HumanSpec(waypoints=[Waypoint(t=0.0, xy=(1.2, 0.6))])
+    body = UrdfHuman(spec).capsules(0.0)
+    cloud = cam.render_bodies(body, noise=False)
+    base = cam.to_base(cloud.reshape(-1, 3))
+    base = base[np.isfinite(base).all(axis=1)]
+    on_body = base[base[:, 2] > 0.05]
+    assert on_body.shape[0] > 2000
+    center = np.median(on_body[:, :2], axis=0)
+    assert np.linalg.norm(center - [1.2, 0.6]) < 0.25
+    assert on_body[:, 2].max() == pytest.approx(spec.height_m, abs=0.1)

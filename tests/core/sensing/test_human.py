@@ -1,0 +1,174 @@
+"""The posed human: fit, gait, standing still, reach gestures, and the true footprint."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from svcctl.core.errors import InputError
+from svcctl.core.scenario import Gesture, HumanSpec, Waypoint
+from svcctl.core.sensing.capsules import CapsuleSet
+from svcctl.core.sensing.human import (
+    CylinderHuman,
+    Footprint,
+    UrdfHuman,
+    body_footprint,
+    fit_capsule,
+    gesture_weight,
+)
+
+WALK = HumanSpec(
+    waypoints=[Waypoint(t=0.0, xy=(3.0, 0.5)), Waypoint(t=3.0, xy=(1.0, 0.5))],
+    gestures=[Gesture(start_s=5.0, end_s=8.0, toward_xyz=(0.3, 0.5, 1.0), arm="right")],
+)
+
+
+@pytest.fixture(scope="module")
+def walker() -> UrdfHuman:
+    return UrdfHuman(WALK)
+
+
+def exact_outline(c: CapsuleSet, n: int = 720) -> np.ndarray:
+    """Dense points on the boundary of every capsule's XY projection (hull of two disks)."""
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    pts = [
+        c.a[:, None, :2] + c.radius[:, None, None] * ring,
+        c.b[:, None, :2] + c.radius[:, None, None] * ring,
+    ]
+    return np.concatenate(pts, axis=1).reshape(-1, 2)
+
+
+def foot_forward(h: UrdfHuman, t: float) -> float:
+    """Left foot minus right foot along the heading (+x is toward -x for WALK) [m]."""
+    c = h.capsules(t)
+    left = c.b[c.names.index("left_foot")]
+    right = c.b[c.names.index("right_foot")]
+    return float(-(left[0] - right[0]))  # heading is -x
+
+
+def test_one_capsule_per_link_scaled_to_height_feet_on_floor(walker: UrdfHuman) -> None:
+    c = walker.capsules(10.0)  # standing at the end
+    assert len(c) == 16
+    assert {"left_foot", "right_hand", "middle_head", "middle_thorax"} <= set(c.names)
+    lo = np.minimum(c.a[:, 2], c.b[:, 2]) - c.radius
+    hi = np.maximum(c.a[:, 2], c.b[:, 2]) + c.radius
+    assert lo.min() == pytest.approx(0.0, abs=1e-9)
+    assert hi.max() == pytest.approx(WALK.height_m, abs=1e-6)
+    head = c.a[c.names.index("middle_head")]
+    assert np.hypot(head[0] - 1.0, head[1] - 0.5) < 0.1  # over the scripted position
+    assert (c.radius > 0.02).all()
+    assert (c.radius < 0.15).all()
+
+
+def test_gait_alternates_the_feet_while_walking(walker: UrdfHuman) -> None:
+    ts = np.linspace(0.3, 2.7, 97)
+    d = np.array([foot_forward(walker, t) for t in ts])
+    assert d.max() > 0.2
+    assert d.min() < -0.2
+    # 1.6 m walked with a 1.4 m gait cycle (two steps): the lead changes twice.
+    assert np.count_nonzero(np.diff(np.sign(d)) != 0) == 2
+
+
+def test_standing_still_when_the_script_stops(walker: UrdfHuman) -> None:
+    c1, c2 = walker.capsules(3.5), walker.capsules(4.5)
+    np.testing.assert_allclose(c1.a, c2.a, atol=1e-12)
+    np.testing.assert_allclose(c1.b, c2.b, atol=1e-12)
+    assert abs(foot_forward(walker, 4.0)) < 1e-6  # both feet side by side
+
+
+def test_reach_gesture_moves_the_hand_toward_the_target(walker: UrdfHuman) -> None:
+    target = np.array(WALK.gestures[0].toward_xyz)
+
+    def hand_gap(t: float) -> float:
+        c = walker.capsules(t)
+        return float(np.linalg.norm(c.b[c.names.index("right_hand")] - target))
+
+    rest, mid, after = hand_gap(4.5), hand_gap(6.5), hand_gap(9.0)
+    assert mid < rest - 0.25
+    assert after == pytest.approx(rest, abs=1e-9)
+    # The straight arm points at the target: shoulder, hand and target are aligned.
+    c = walker.capsules(6.5)
+    shoulder = c.a[c.names.index("right_upperarm")]
+    hand = c.b[c.names.index("right_hand")]
+    u, v = hand - shoulder, target - shoulder
+    assert np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v) > 0.98
+    # Smooth blend: 0 before, rising, 1 in the middle, falling, 0 after.
+    g = WALK.gestures[0]
+    w = [gesture_weight(g, t) for t in (4.9, 5.2, 6.5, 7.8, 8.1)]
+    assert w[0] == 0.0
+    assert w[4] == 0.0
+    assert w[2] == 1.0
+    assert 0.0 < w[1] < 1.0
+    assert 0.0 < w[3] < 1.0
+
+
+@settings(max_examples=40, deadline=None, database=None)
+@given(t=st.floats(0.0, 10.0))
+def test_footprint_contains_every_capsule_projection(walker: UrdfHuman, t: float) -> None:
+    fp = walker.footprint(t)
+    assert fp.contains(exact_outline(walker.capsules(t)))
+    # Never smaller than the nominal ellipse.
+    assert fp.semi_axes[0] >= WALK.shoulder_width_m / 2 - 1e-12
+    assert fp.semi_axes[1] >= WALK.body_depth_m / 2 - 1e-12
+
+
+def test_footprint_grows_to_include_the_reaching_arm(walker: UrdfHuman) -> None:
+    rest, reach = walker.footprint(4.5), walker.footprint(6.5)
+    assert reach.semi_axes[1] > rest.semi_axes[1] + 0.15  # along the heading: the arm
+    c = walker.capsules(6.5)
+    hand = c.b[c.names.index("right_hand")][None, :2]
+    assert reach.contains(hand)
+    assert not rest.contains(hand)
+    # Heading -x: the first semi-axis lies along the heading + pi/2.
+    assert math.cos(reach.angle_rad - (math.pi + math.pi / 2)) == pytest.approx(1.0)
+
+
+def test_nominal_footprint_when_the_body_fits() -> None:
+    inside = CapsuleSet(
+        np.array([[1.0, 2.0, 0.1]]), np.array([[1.0, 2.0, 1.5]]), np.array([0.1]), ("x",)
+    )
+    fp = body_footprint(np.array([1.0, 2.0]), 0.3, 0.45, 0.28, inside)
+    assert fp == Footprint((1.0, 2.0), (0.225, 0.14), 0.3 + math.pi / 2)
+    assert body_footprint(np.array([1.0, 2.0]), 0.3, 0.45, 0.28, None) == fp
+    # A point 0.14 m ahead (along the heading) is on the boundary, 0.15 m is out.
+    ahead = np.array([1.0, 2.0]) + np.array([math.cos(0.3), math.sin(0.3)])[None] * [[0.14], [0.15]]
+    assert fp.contains(ahead[:1])
+    assert not fp.contains(ahead[1:])
+
+
+def test_cylinder_human_is_one_vertical_capsule_inside_its_footprint() -> None:
+    h = CylinderHuman(WALK)
+    c = h.capsules(1.5)
+    assert len(c) == 1
+    np.testing.assert_allclose(c.a[0, :2], [2.0, 0.5])
+    r = math.sqrt(0.225 * 0.14)
+    assert c.radius[0] == pytest.approx(r)
+    assert c.a[0, 2] == pytest.approx(r)
+    assert c.b[0, 2] == pytest.approx(WALK.height_m - r)
+    fp = h.footprint(1.5)
+    assert fp.contains(exact_outline(c))
+    assert fp.semi_axes[0] >= 0.225
+    assert fp.semi_axes[1] >= r - 1e-9
+
+
+def test_fit_capsule_recovers_a_sampled_capsule() -> None:
+    rng = np.random.default_rng(0)
+    # Points on the surface of a cylinder of radius 0.05 along x, length 0.4, plus caps.
+    s = rng.uniform(0.0, 0.4, 4000)
+    ang = rng.uniform(0, 2 * np.pi, 4000)
+    pts = np.stack([s, 0.05 * np.cos(ang), 0.05 * np.sin(ang)], axis=1)
+    a, b, r = fit_capsule(pts)
+    assert r == pytest.approx(0.05, abs=1e-3)
+    assert abs(a[0] - b[0]) == pytest.approx(0.3, abs=0.01)  # 0.4 minus a radius per end
+    assert np.abs(a[1:]).max() < 5e-3
+
+
+def test_missing_urdf_is_an_input_error(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="human URDF not found"):
+        UrdfHuman(WALK, urdf=tmp_path / "nope.urdf")
