@@ -13,6 +13,7 @@ import traceback
 import typer
 
 from svcctl.cli import inspect as _inspect  # noqa: F401
+from svcctl.cli import simulate as _simulate  # noqa: F401
 from svcctl.cli import verify_limits  # noqa: F401
 from svcctl.cli.app import app
 from svcctl.core.errors import SvcctlError

@@ -1,0 +1,133 @@
+"""`svcctl simulate [PIPELINE]`: the paper's experiment (or any pipeline) end to end."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+from types import FrameType
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from svcctl.cli.app import app
+from svcctl.cli.output import console, print_json
+
+
+class _Interrupt:
+    """Ctrl-C sets a flag the simulation loop polls, so the partial report is still written."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def __enter__(self) -> _Interrupt:
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGINT, self._previous)
+
+
+def summary_table(report: dict[str, Any], title: str) -> Table:
+    s = report["summary"]
+    t = Table(title=title)
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+
+    def fmt(v: Any, unit: str = "") -> str:
+        if v is None:
+            return "n/a"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return f"{v:.4g}{unit}"
+        return f"{v}{unit}"
+
+    rows = [
+        ("compliant", fmt(s["compliant"])),
+        ("violations (periods)", fmt(s["violations"])),
+        ("complete run", fmt(s["complete"])),
+        ("duration", fmt(s["duration_s"], " s")),
+        ("min separation (true)", fmt(s["min_separation_m"], " m")),
+        ("min time to collision", fmt(s["min_time_to_collision_s"], " s")),
+        ("max stop time (Eq. 3)", fmt(s["max_stop_time_s"], " s")),
+        ("task completion", fmt(s["task_completion"])),
+        ("task time", fmt(s["task_time_s"], " s")),
+        ("nominal task time", fmt(s["nominal_task_time_s"], " s")),
+        ("max tracking error", fmt(s["max_tracking_error_m"], " m")),
+        ("rate-limiter clipped cycles", fmt(s["rate_limiter_clipped_cycles"])),
+        ("braking fallbacks", fmt(s["braking_fallbacks"])),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    for a in s["assumption_violations"]:
+        t.add_row("assumption broken", a)
+    return t
+
+
+@app.command()
+def simulate(
+    pipeline: Annotated[
+        str | None, typer.Argument(help="pipeline TOML, or a bundled name (default: the paper's)")
+    ] = None,
+    robot: Annotated[str | None, typer.Option(help="robot profile (name or path)")] = None,
+    sensor: Annotated[str | None, typer.Option(help="sensor profile (name or path)")] = None,
+    scenario: Annotated[str | None, typer.Option(help="approach script (name or path)")] = None,
+    solver: Annotated[str | None, typer.Option(help="QP solver (qpsolvers backend name)")] = None,
+    mode: Annotated[
+        str | None, typer.Option(help="controller mode: adaptive, zones, iso-ssm")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="output folder for the report")] = Path("svcctl-report"),
+    json_out: Annotated[bool, typer.Option("--json", help="print report.json on stdout")] = False,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")] = False,
+) -> None:
+    """Simulate a kinematic robot tracking its task while a scripted person approaches."""
+    from svcctl.core.pipeline import resolve_pipeline
+    from svcctl.core.report import build_report, write_report
+    from svcctl.core.simulation import run_pipeline
+
+    overrides: dict[str, Any] = {}
+    for key, value in (("robot", robot), ("sensor", sensor), ("scenario", scenario)):
+        if value is not None:
+            overrides[key] = value
+    if solver is not None:
+        overrides.setdefault("controller", {})["solver"] = solver
+    if mode is not None:
+        overrides.setdefault("controller", {})["mode"] = mode
+    if no_plots:
+        overrides["report"] = {"plots": False}
+    resolved = resolve_pipeline(pipeline, overrides)
+
+    with (
+        _Interrupt() as interrupt,
+        Progress(
+            TextColumn("[bold]simulate[/] {task.description}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>3.0f}%"),
+            TimeRemainingColumn(),
+            console=console,
+            transient=True,
+        ) as bar,
+    ):
+        task = bar.add_task(resolved.config.name, total=1.0)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done / max(total, 1))
+
+        outcome = run_pipeline(resolved, progress=progress, should_stop=lambda: interrupt.requested)
+    report = build_report(resolved, outcome.run, outcome.nominal.task_time_s)
+    write_report(out, resolved, outcome.run, report)
+    console.print(summary_table(report, f"{resolved.config.name} ({resolved.sensor.name})"))
+    console.print(f"report: {out / 'report.json'}")
+    if json_out:
+        print_json(report)
+    if not outcome.run.complete:
+        console.print("interrupted: the report covers the run so far (complete: false)")
+        raise typer.Exit(130)
+    if not report["summary"]["compliant"]:
+        raise typer.Exit(1)

@@ -1,0 +1,132 @@
+r"""Forward kinematics, the end-effector Jacobian and the pose error of Eq. 7, with pinocchio.
+
+The robot model is the profile's URDF with every joint that is not in the profile locked at zero
+(the Panda's two finger joints): ``q`` has the profile's joints, in the profile's order.
+
+Twists are :math:`[v; \omega]` [m/s, rad/s] of the end-effector frame origin, both expressed in
+the base frame (pinocchio's ``LOCAL_WORLD_ALIGNED``), so :math:`v = J(q) \dot q` (Eq. 8).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from svcctl.core.errors import InputError
+from svcctl.core.robot_profile import RobotProfile
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid pose in the base frame: rotation ``R`` (3, 3) and position ``p`` (3,) [m]."""
+
+    R: FloatArray
+    p: FloatArray
+
+
+def pose_error(target: Pose, current: Pose) -> FloatArray:
+    r"""Eq. 7's :math:`x_{traj} \ominus x`, shape (6,): ``[p_t - p; log3(R_t R^T)]`` [m, rad].
+
+    The rotation part is the rotation vector that takes ``current`` to ``target``, expressed in
+    the base frame, so that a proportional twist ``k_p * error`` drives the pose to the target.
+    """
+    e = np.empty(6)
+    e[:3] = target.p - current.p
+    e[3:] = pin.log3(target.R @ current.R.T)
+    return e
+
+
+class Kinematics:
+    """Pinocchio model of a robot profile, reduced to the profile's joints."""
+
+    def __init__(self, profile: RobotProfile) -> None:
+        urdf = profile.urdf_path()
+        full = pin.buildModelFromUrdf(str(urdf))
+        names = profile.joint_names
+        missing = [n for n in names if not full.existJointName(n)]
+        if missing:
+            raise InputError(
+                f"joints not in the URDF {urdf.name}: {', '.join(missing)}", field="joints"
+            )
+        keep = set(names)
+        lock = [
+            full.getJointId(full.names[i])
+            for i in range(1, full.njoints)
+            if full.names[i] not in keep
+        ]
+        self.model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+        order = [self.model.names[i] for i in range(1, self.model.njoints)]
+        if order != names:
+            raise InputError(
+                f"the profile's joint order {names} differs from the URDF's {order}",
+                field="joints",
+            )
+        if self.model.nq != len(names):
+            raise InputError(
+                f"only 1-dof joints are supported; the URDF gives nq={self.model.nq} "
+                f"for {len(names)} joints",
+                field="joints",
+            )
+        ee = profile.model.end_effector
+        if not self.model.existFrame(ee):
+            raise InputError(
+                f"end-effector frame {ee!r} is not in the URDF {urdf.name}",
+                field="model.end_effector",
+            )
+        self.frame_id = self.model.getFrameId(ee)
+        self.data = self.model.createData()
+        self.n = len(names)
+
+    def update(self, q: FloatArray) -> None:
+        """Forward kinematics and joint Jacobians at ``q``; read them with pose()/jacobian()."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacement(self.model, self.data, self.frame_id)
+
+    def pose(self) -> Pose:
+        """End-effector pose at the last :meth:`update`."""
+        M = self.data.oMf[self.frame_id]
+        return Pose(R=np.array(M.rotation), p=np.array(M.translation))
+
+    def jacobian(self) -> FloatArray:
+        """End-effector Jacobian J(q), shape (6, n), base-frame-aligned, at the last update."""
+        J: FloatArray = pin.getFrameJacobian(
+            self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        return J
+
+    def forward(self, q: FloatArray) -> Pose:
+        """End-effector pose at ``q`` (convenience: update + pose)."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        M = self.data.oMf[self.frame_id]
+        return Pose(R=np.array(M.rotation), p=np.array(M.translation))
+
+    def inverse(
+        self, target: Pose, q0: FloatArray, q_min: FloatArray, q_max: FloatArray
+    ) -> FloatArray:
+        """Damped least-squares IK to ``target`` from ``q0``, kept inside [q_min, q_max].
+
+        Used once, to put the robot at the start of its task. Raises InputError when the pose
+        cannot be reached to 1e-6 m / rad.
+        """
+        q = np.array(q0, dtype=np.float64)
+        err = np.full(6, np.inf)
+        for _ in range(500):
+            self.update(q)
+            err = pose_error(target, self.pose())
+            if np.linalg.norm(err) < 1e-9:
+                return q
+            J = self.jacobian()
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), err)
+            q = np.clip(q + dq, q_min, q_max)
+        if np.linalg.norm(err) > 1e-6:
+            raise InputError(
+                f"the task's start pose {np.round(target.p, 4).tolist()} is out of reach "
+                f"(residual {np.linalg.norm(err):.2e})",
+                field="trajectory",
+            )
+        return q

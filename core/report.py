@@ -1,0 +1,143 @@
+"""Reports: ``report.json`` (DESIGN.md's fields), ``timeseries.csv``, ``summary.md`` and plots.
+
+Every file is written atomically (temp file + rename), so an interrupted run never leaves a
+half-written report; an interrupted run's report says ``complete: false``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from svcctl.core.atomic import atomic_write_text
+from svcctl.core.braking import stopping_times
+from svcctl.core.pipeline import ResolvedPipeline
+from svcctl.core.serialize import to_jsonable
+from svcctl.core.simulation import RunResult
+
+TIMESERIES_FILE = "timeseries.csv"
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    if x is None or not math.isfinite(x):
+        return None
+    return float(x)
+
+
+def build_report(
+    resolved: ResolvedPipeline, run: RunResult, nominal_task_time_s: float | None
+) -> dict[str, Any]:
+    """The report document (DESIGN.md: Report)."""
+    c = run.columns
+    lim = resolved.robot.arrays()
+    per_joint = stopping_times(lim.qd_max, lim)
+    worst = int(np.argmax(per_joint))
+    sep_true = c["separation_true_m"]
+    err = c["tracking_error_m"]
+    finite_true = sep_true[np.isfinite(sep_true)]
+    mon = run.monitor
+    summary = {
+        "compliant": bool(mon.violations == 0 and run.complete),
+        "complete": run.complete,
+        "violations": mon.violations,
+        "cycles": run.cycles,
+        "duration_s": run.cycles * resolved.config.controller.dt_s,
+        "min_separation_m": _finite_or_none(float(finite_true.min()) if finite_true.size else None),
+        "min_time_to_collision_s": _finite_or_none(
+            float(np.nanmin(mon.time_to_collision_s)) if run.cycles else None
+        ),
+        "max_stop_time_s": _finite_or_none(float(np.nanmax(c["t_stop_s"])) if run.cycles else None),
+        "max_braking_rollout_s": _finite_or_none(
+            float(mon.stop_duration_s.max()) if run.cycles else None
+        ),
+        "task_completion": round(run.task_completion, 6),
+        "task_time_s": run.task_time_s,
+        "nominal_task_time_s": nominal_task_time_s,
+        "max_tracking_error_m": _finite_or_none(float(np.nanmax(err)) if run.cycles else None),
+        "rms_tracking_error_m": _finite_or_none(
+            float(np.sqrt(np.nanmean(err**2))) if run.cycles else None
+        ),
+        "assumption_violations": list(run.assumption_violations),
+        "rate_limiter_clipped_cycles": run.clipped_cycles,
+        "braking_fallbacks": run.fallbacks,
+        "first_violation_s": mon.first_violation_s,
+    }
+    doc: dict[str, Any] = to_jsonable(
+        {
+            "summary": summary,
+            "stop_time": {
+                "per_joint_worst_case_s": [float(x) for x in per_joint],
+                "limiting_joint": lim.names[worst],
+                "worst_case_s": float(per_joint[worst]),
+            },
+            "events": [e.as_dict() for e in run.events],
+            "workspace": {
+                "center_xy": [float(run.circle.center_xy[0]), float(run.circle.center_xy[1])],
+                "radius_m": float(run.circle.radius_m),
+            },
+            "timeseries": TIMESERIES_FILE if resolved.config.report.timeseries else None,
+            "pipeline": {
+                "name": resolved.config.name,
+                "source": resolved.source,
+                "robot": resolved.robot.name,
+                "sensor": resolved.sensor.name,
+                "scenario": resolved.scenario.name,
+                "mode": resolved.config.controller.mode,
+                "dt_s": resolved.config.controller.dt_s,
+                "v_h_m_s": resolved.config.controller.v_h_m_s,
+                "t_acq_s": resolved.sensor.t_acq_s,
+                "config": resolved.config.model_dump(mode="json"),
+            },
+        }
+    )
+    return doc
+
+
+def timeseries_csv(run: RunResult) -> str:
+    """One row per control period; empty cells for unknown values (NaN, inf)."""
+    names = list(run.columns)
+    data = np.column_stack([run.columns[k] for k in names]) if names else np.zeros((0, 0))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    for row in data:
+        w.writerow(["" if not math.isfinite(v) else f"{v:.9g}" for v in row])
+    return buf.getvalue()
+
+
+def write_report(
+    out_dir: Path, resolved: ResolvedPipeline, run: RunResult, report: dict[str, Any]
+) -> list[Path]:
+    """Write the report files into ``out_dir`` (created); each one atomically."""
+    from svcctl.core.plots import plot_fig5, plot_fig6, write_summary_markdown
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    if resolved.config.report.timeseries:
+        p = out_dir / TIMESERIES_FILE
+        atomic_write_text(p, timeseries_csv(run))
+        written.append(p)
+    plots: list[str] = []
+    if resolved.config.report.plots and run.cycles > 1:
+        plot_fig5(
+            run.columns,
+            out_dir / "fig5.png",
+            t_acq_s=resolved.sensor.t_acq_s,
+            dt_s=resolved.config.controller.dt_s,
+            title=f"{resolved.config.name}: time to collision and stop time",
+        )
+        plot_fig6(run.columns, out_dir / "fig6.png", title=f"{resolved.config.name}")
+        plots = ["fig5.png", "fig6.png"]
+        written += [out_dir / p for p in plots]
+    write_summary_markdown(report, out_dir / "summary.md", plots)
+    written.append(out_dir / "summary.md")
+    p = out_dir / "report.json"
+    atomic_write_text(p, json.dumps(report, indent=2, allow_nan=False) + "\n")
+    written.append(p)
+    return written

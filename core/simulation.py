@@ -1,0 +1,401 @@
+"""`svcctl simulate`: a kinematic Panda runs its task at 1 kHz while a scripted person moves.
+
+A run is a pure function of its :class:`~svcctl.core.pipeline.ResolvedPipeline`: no global
+state, every random draw seeded from the pipeline. Per period ``t_k = k dt``:
+
+1. sensor: captures at the sensor's rate (the first one ``t_acq`` before the run starts, so data
+   is there at t = 0), each delivered ``t_acq`` (plus any ``latency`` fault) after capture;
+   ``dropout`` faults drop captures; the controller's separation is the last delivered one,
+   aged at v_h since capture (:mod:`svcctl.core.separation`);
+2. controller (Eq. 7-10, :mod:`svcctl.core.controller`) -> joint velocity command;
+3. the kinematic robot integrates it through its rate limiter;
+4. one timeseries row; afterwards the independent monitor checks every row.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from svcctl.core.braking import stopping_times
+from svcctl.core.controller import Controller
+from svcctl.core.kinematics import Kinematics, Pose
+from svcctl.core.monitor import MonitorResult, check_run
+from svcctl.core.perception.ellipse import Ellipse, ellipse_circle_distance
+from svcctl.core.perception.workspace import Circle, workspace_circle_auto
+from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
+from svcctl.core.robot_body import RobotBody
+from svcctl.core.robot_sim import KinematicRobot
+from svcctl.core.scenario import HumanSpec, human_heading, human_xy, max_human_speed
+from svcctl.core.separation import SeparationEstimate
+from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
+
+FloatArray = NDArray[np.float64]
+
+#: Joint speed below which a joint counts as at rest [rad/s].
+REST_SPEED = 1e-3
+#: A braking episode ends after this long without a binding safe bound [s].
+RELEASE_HOLD_S = 0.25
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
+    """Rotation R = Rz(yaw) Ry(pitch) Rx(roll), shape (3, 3)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
+    """The task of the pipeline: segments through the waypoints, back and forth ``repeat`` times."""
+    pts = [np.array(cfg.start_xyz_m)] + [np.array(s.to_xyz_m) for s in cfg.segments]
+    segs: list[TrapezoidSegment] = []
+    if cfg.back_and_forth and len(pts) == 2:
+        segs = back_and_forth(pts[0], pts[1], cfg.acceleration_m_s2, cfg.velocity_m_s, cfg.repeat)
+    else:
+        path = pts + (pts[-2::-1] if cfg.back_and_forth else [])
+        for _ in range(cfg.repeat):
+            for a, b in itertools.pairwise(path):
+                segs.append(TrapezoidSegment(a, b, cfg.acceleration_m_s2, cfg.velocity_m_s))
+    return Trajectory(segs, rpy_matrix(cfg.orientation_rpy_rad))
+
+
+def footprint(spec: HumanSpec, t_s: float) -> Ellipse:
+    """The person's true XY footprint: shoulder width x body depth, across the heading."""
+    xy = human_xy(spec, t_s)
+    heading = human_heading(spec, t_s)
+    return Ellipse.from_axes(
+        xy, np.array([0.5 * spec.shoulder_width_m, 0.5 * spec.body_depth_m]), heading + math.pi / 2
+    )
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One sensor reading: separation to the workspace circle [m] (inf: nobody seen)."""
+
+    separation_m: float
+    captured_s: float
+    delivered_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class MeasurementSource(Protocol):
+    def measure(self, t_capture_s: float, q: FloatArray) -> Measurement: ...
+
+
+class FootprintSensor:
+    """The ``ideal`` path: the scripted footprint's exact distance, less Z_d."""
+
+    def __init__(self, spec: HumanSpec | None, circle: Circle, z_d_m: float) -> None:
+        self.spec, self.circle, self.z_d = spec, circle, z_d_m
+
+    def measure(self, t_capture_s: float, q: FloatArray) -> Measurement:
+        if self.spec is None:
+            return Measurement(math.inf, t_capture_s, t_capture_s)
+        d = ellipse_circle_distance(footprint(self.spec, t_capture_s), self.circle)
+        return Measurement(max(0.0, d.distance_m - self.z_d), t_capture_s, t_capture_s)
+
+
+@dataclass
+class Event:
+    t_s: float
+    kind: str
+    detail: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"t_s": round(self.t_s, 6), "kind": self.kind, **self.detail}
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced; :mod:`svcctl.core.report` turns it into files."""
+
+    columns: dict[str, FloatArray]
+    events: list[Event]
+    monitor: MonitorResult
+    circle: Circle
+    trajectory: Trajectory
+    complete: bool
+    cycles: int
+    clipped_cycles: int
+    fallbacks: int
+    task_time_s: float | None
+    task_completion: float
+    assumption_violations: list[str]
+    q_samples: FloatArray
+
+
+def _start_configuration(
+    kin: Kinematics, resolved: ResolvedPipeline, traj: Trajectory
+) -> FloatArray:
+    lim = resolved.robot.arrays()
+    seed = resolved.config.trajectory.q_init_rad
+    q0 = np.array(seed) if seed else 0.5 * (lim.q_min + lim.q_max)
+    p0, _, _ = traj.sample(0.0)
+    return kin.inverse(Pose(traj.R, p0), q0, lim.q_min, lim.q_max)
+
+
+def simulate(
+    resolved: ResolvedPipeline,
+    *,
+    with_person: bool = True,
+    circle: Circle | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    source: MeasurementSource | None = None,
+) -> RunResult:
+    """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False)."""
+    cfg = resolved.config
+    ccfg = cfg.controller
+    robot_profile = resolved.robot
+    lim = robot_profile.arrays()
+    dt = ccfg.dt_s
+    kin = Kinematics(robot_profile)
+    traj = build_trajectory(cfg.trajectory)
+    q0 = _start_configuration(kin, resolved, traj)
+    if circle is None:
+        circle = Circle((0.0, 0.0), 0.0)
+    spec = resolved.scenario.human if with_person else None
+    sensor = resolved.sensor
+    if source is None:
+        source = FootprintSensor(spec, circle, sensor.position_uncertainty_m)
+
+    controller = Controller(robot_profile, kin, traj, ccfg)
+    robot = KinematicRobot(lim, q0, dt)
+    estimate = SeparationEstimate(
+        ccfg.v_h_m_s, ccfg.clear_distance_m, age_measurements=ccfg.sabotage != "no-t-acq"
+    )
+    script = resolved.scenario
+    n_cycles = round(script.duration_s / dt)
+    n = lim.n
+    names = [
+        "t_s",
+        "separation_m",
+        "separation_true_m",
+        "t_col_s",
+        "t_stop_available_s",
+        "t_stop_s",
+    ]
+    names += [f"qd_{i + 1}" for i in range(n)] + [f"qdd_{i + 1}" for i in range(n)]
+    names += [f"qd_brake_{i + 1}" for i in range(n)]
+    names += [f"qd_cmd_{i + 1}" for i in range(n)]
+    names += [f"q_{i + 1}" for i in range(n)]
+    names += ["tracking_error_m", "time_scale", "v_des_m_s", "task_progress", "measurement_age_s"]
+    col = {k: i for i, k in enumerate(names)}
+    data = np.full((n_cycles, len(names)), np.nan)
+    i_qd, i_qdd, i_brake, i_cmd, i_q = (
+        col["qd_1"],
+        col["qdd_1"],
+        col["qd_brake_1"],
+        col["qd_cmd_1"],
+        col["q_1"],
+    )
+
+    period = sensor.period_s
+    t_acq = sensor.t_acq_s
+    next_capture_j = 0
+    pending: deque[Measurement] = deque()
+    events: list[Event] = []
+    fallbacks = 0
+    stale = False
+    braking = False
+    last_bind_t = -math.inf
+    stopped = False
+    task_time: float | None = None
+    stale_after = 2.0 * period + t_acq + 1e-9
+    q_samples: list[FloatArray] = []
+    k = 0
+    for k in range(n_cycles):
+        t = k * dt
+        if should_stop is not None and should_stop():
+            break
+        # 1. sensor: captures due by now, delivered t_acq (+ latency) later.
+        while next_capture_j * period - t_acq <= t + 1e-12:
+            t_cap = next_capture_j * period - t_acq
+            next_capture_j += 1
+            if script.faults_at(max(t_cap, 0.0), "dropout"):
+                continue
+            m = source.measure(t_cap, robot.q)
+            extra_latency = sum(f.latency_s for f in script.faults_at(max(t_cap, 0.0), "latency"))
+            pending.append(
+                Measurement(m.separation_m, t_cap, t_cap + t_acq + extra_latency, m.extra)
+            )
+        while pending and pending[0].delivered_s <= t + 1e-12:
+            m = pending.popleft()
+            estimate.update(m.separation_m, m.captured_s)
+        age = estimate.age_s(t)
+        if age > stale_after and not stale:
+            stale = True
+            events.append(Event(t, "sensor_stale", {"age_s": round(age, 4)}))
+        elif stale and age <= stale_after:
+            stale = False
+            events.append(Event(t, "sensor_fresh"))
+        sep = estimate.at(t)
+
+        # 2. controller
+        q, qd, qdd = robot.q, robot.qd, robot.qdd
+        out = controller.step(q, qd, qdd, sep)
+        if out.fallback is not None:
+            fallbacks += 1
+            if fallbacks == 1 or not events or events[-1].kind != "braking_fallback":
+                events.append(Event(t, "braking_fallback", {"reason": out.fallback}))
+        # Braking events, debounced: released only after RELEASE_HOLD_S without a binding bound.
+        if out.safe_bound_binds or out.time_scale < 1.0:
+            last_bind_t = t
+        if out.safe_bound_binds and not braking:
+            braking = True
+            events.append(Event(t, "braking_began", {"t_col_s": round(out.t_col_s, 4)}))
+        elif braking and t - last_bind_t >= RELEASE_HOLD_S:
+            braking = False
+            events.append(Event(t, "braking_released", {"t_col_s": round(out.t_col_s, 4)}))
+        at_rest = bool(np.all(np.abs(qd) < REST_SPEED))
+        if braking and at_rest and not stopped and out.time_scale == 0.0:
+            stopped = True
+            events.append(Event(t, "stopped"))
+        elif stopped and not at_rest:
+            stopped = False
+            events.append(Event(t, "resumed"))
+
+        row = data[k]
+        row[0] = t
+        row[1] = sep
+        row[3] = out.t_col_s
+        row[4] = out.t_stop_available_s
+        row[i_qd : i_qd + n] = qd
+        row[i_qdd : i_qdd + n] = qdd
+        row[i_brake : i_brake + n] = out.qd_brake
+        row[i_cmd : i_cmd + n] = out.command
+        row[i_q : i_q + n] = q
+        row[col["tracking_error_m"]] = out.tracking_error_m
+        row[col["time_scale"]] = out.time_scale
+        row[col["v_des_m_s"]] = out.v_des_m_s
+        row[col["task_progress"]] = controller.tau / traj.duration_s
+        row[col["measurement_age_s"]] = age
+        if task_time is None and controller.tau >= traj.duration_s:
+            task_time = t + dt
+            events.append(Event(t + dt, "task_done"))
+        if k % 50 == 0:
+            q_samples.append(q.copy())
+        # 3. robot
+        robot.step(out.command)
+        if progress is not None and k % 1000 == 0:
+            progress(k, n_cycles)
+    done = k + 1 if n_cycles and not (should_stop is not None and should_stop()) else k
+    data = data[:done]
+    if progress is not None:
+        progress(done, n_cycles)
+
+    # True separation and Eq. 3 at the actual velocity, then the independent monitor.
+    t_col_idx = col["separation_true_m"]
+    for r in range(done):
+        if spec is None:
+            data[r, t_col_idx] = math.inf
+        else:
+            data[r, t_col_idx] = ellipse_circle_distance(
+                footprint(spec, data[r, 0]), circle
+            ).distance_m
+    qd_all = data[:, i_qd : i_qd + n]
+    data[:, col["t_stop_s"]] = (
+        (np.abs(qd_all) / lim.qdd_max + 2.5 * lim.qdd_max / lim.qddd_max).max(axis=1)
+        if done
+        else []
+    )
+    mon = check_run(
+        data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], data[:, t_col_idx], lim, ccfg.v_h_m_s
+    )
+    assumptions: list[str] = []
+    if spec is not None:
+        vmax = max_human_speed(spec)
+        if vmax > ccfg.v_h_m_s + 1e-9:
+            assumptions.append(
+                f"person walks at {vmax:.2f} m/s, faster than v_h = {ccfg.v_h_m_s:.2f} m/s"
+            )
+    for f in script.faults:
+        if f.kind == "latency" and f.latency_s > 0:
+            assumptions.append(
+                f"measurements {f.latency_s:.3f} s later than t_acq = {t_acq:.3f} s "
+                f"between {f.start_s:g} and {f.end_s:g} s"
+            )
+    if mon.first_violation_s is not None:
+        events.append(Event(mon.first_violation_s, "violation", {"periods": mon.violations}))
+    events.sort(key=lambda e: e.t_s)
+    columns = {name: data[:, i] for name, i in col.items()}
+    _ = stopping_times  # Eq. 3 per joint is what verify-limits tabulates; here the max is logged
+    return RunResult(
+        columns=columns,
+        events=events,
+        monitor=MonitorResult(
+            mon.stop_duration_s,
+            mon.time_to_collision_s,
+            mon.violation,
+            mon.first_violation_s,
+            assumptions,
+        ),
+        circle=circle,
+        trajectory=traj,
+        complete=done == n_cycles,
+        cycles=done,
+        clipped_cycles=robot.clipped_cycles,
+        fallbacks=fallbacks,
+        task_time_s=task_time,
+        task_completion=min(1.0, traj.completion(controller.tau)),
+        assumption_violations=assumptions,
+        q_samples=np.array(q_samples) if q_samples else q0[None, :],
+    )
+
+
+def workspace_circle(resolved: ResolvedPipeline, q_samples: FloatArray) -> Circle:
+    """The circle the separation is measured to (DESIGN.md: workspace).
+
+    ``auto``: the smallest circle around the robot's collision capsules over the task, with the
+    configurations ``q_samples`` (M, n) sampled from a run of the task with nobody around.
+    """
+    ws = resolved.config.workspace
+    if ws.mode == "fixed":
+        assert ws.center_xy_m is not None
+        assert ws.radius_m is not None
+        return Circle(ws.center_xy_m, ws.radius_m)
+    body = RobotBody(resolved.robot)
+    step = max(1, len(q_samples) // ws.samples)
+    return workspace_circle_auto(body, q_samples[::step])
+
+
+@dataclass
+class SimulationOutcome:
+    """The run with the person, the nominal run without, and the circle both used."""
+
+    run: RunResult
+    nominal: RunResult
+    circle: Circle
+
+
+def run_pipeline(
+    resolved: ResolvedPipeline,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> SimulationOutcome:
+    """The nominal task (nobody around: nominal task time, workspace samples), then the run."""
+    nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
+    circle = workspace_circle(resolved, nominal.q_samples)
+    run = simulate(resolved, circle=circle, progress=progress, should_stop=should_stop)
+    return SimulationOutcome(run, nominal, circle)

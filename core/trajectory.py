@@ -1,0 +1,99 @@
+r"""The task: linear Cartesian segments, each a trapezoidal velocity profile from rest to rest.
+
+The paper's task is two segments parallel to the Y axis at 0.8 m/s^2 and 0.6 m/s, with a fixed
+orientation. ``repeat`` runs the segments back and forth that many times.
+
+Time scaling. The trajectory has its own clock :math:`\tau`. Each control period it advances by
+:math:`s\,\Delta t`, :math:`s \in [0, 1]`; the desired pose is :math:`x_{traj}(\tau)` and the
+feed-forward twist :math:`s\,v_{traj}(\tau)`. The controller chooses :math:`s` from the safe
+bounds (see :mod:`svcctl.core.controller`), so that a constrained robot slows down *along* its
+path instead of falling behind it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TrapezoidSegment:
+    """A straight line from ``start`` to ``end`` [m] with a rest-to-rest trapezoidal profile."""
+
+    start: FloatArray
+    end: FloatArray
+    accel_m_s2: float
+    vel_m_s: float
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def peak_vel_m_s(self) -> float:
+        """Cruise speed, or the triangle's peak when the segment is too short to cruise."""
+        return min(self.vel_m_s, math.sqrt(self.length_m * self.accel_m_s2))
+
+    @property
+    def duration_s(self) -> float:
+        L, a, v = self.length_m, self.accel_m_s2, self.peak_vel_m_s
+        if L == 0.0:
+            return 0.0
+        return 2.0 * v / a + (L - v * v / a) / v
+
+    def arc(self, t: float) -> tuple[float, float]:
+        """Distance along the segment [m] and speed [m/s] at local time ``t`` [s]."""
+        a, v, T = self.accel_m_s2, self.peak_vel_m_s, self.duration_s
+        t = min(max(t, 0.0), T)
+        t_acc = v / a
+        if t < t_acc:
+            return 0.5 * a * t * t, a * t
+        if t > T - t_acc:
+            r = T - t
+            return self.length_m - 0.5 * a * r * r, a * r
+        return 0.5 * a * t_acc * t_acc + v * (t - t_acc), v
+
+
+class Trajectory:
+    """Segments played one after another; fixed orientation ``R`` (3, 3)."""
+
+    def __init__(self, segments: list[TrapezoidSegment], R: FloatArray) -> None:
+        if not segments:
+            raise ValueError("a trajectory needs at least one segment")
+        self.segments = segments
+        self.R = np.array(R, dtype=np.float64)
+        self._starts = np.cumsum([0.0] + [s.duration_s for s in segments])
+        self.duration_s = float(self._starts[-1])
+        self.path_length_m = float(sum(s.length_m for s in segments))
+        self._len_starts = np.cumsum([0.0] + [s.length_m for s in segments])
+
+    def sample(self, tau: float) -> tuple[FloatArray, FloatArray, float]:
+        """Position (3,) [m], linear velocity (3,) [m/s] and path covered [m] at clock ``tau``."""
+        tau = min(max(tau, 0.0), self.duration_s)
+        k = int(np.searchsorted(self._starts, tau, side="right")) - 1
+        k = min(max(k, 0), len(self.segments) - 1)
+        seg = self.segments[k]
+        s, v = seg.arc(tau - float(self._starts[k]))
+        L = seg.length_m
+        u = (seg.end - seg.start) / L if L > 0 else np.zeros(3)
+        return seg.start + s * u, v * u, float(self._len_starts[k]) + s
+
+    def completion(self, tau: float) -> float:
+        """Fraction of the path covered at clock ``tau``, in [0, 1]."""
+        return self.sample(tau)[2] / self.path_length_m if self.path_length_m > 0 else 1.0
+
+
+def back_and_forth(
+    a: FloatArray, b: FloatArray, accel_m_s2: float, vel_m_s: float, repeat: int
+) -> list[TrapezoidSegment]:
+    """``repeat`` round trips a -> b -> a as segments (the paper's two Y-parallel segments)."""
+    segs = []
+    for _ in range(repeat):
+        segs.append(TrapezoidSegment(a, b, accel_m_s2, vel_m_s))
+        segs.append(TrapezoidSegment(b, a, accel_m_s2, vel_m_s))
+    return segs

@@ -1,0 +1,1 @@
+"""Bundled pipelines; `paper-experiment` is the default of `svcctl simulate`."""
