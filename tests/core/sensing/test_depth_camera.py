@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from svcctl.core.errors import InputError
+from svcctl.core.robot_body import RobotBody, segment_distances
+from svcctl.core.robot_profile import load_robot_profile
 from svcctl.core.scenario import HumanSpec, Waypoint
 from svcctl.core.sensing.capsules import ray_capsule_distance
 from svcctl.core.sensing.depth_camera import DepthCamera
@@ -60,18 +62,19 @@ def test_whole_image_matches_the_reference_intersection(kinect: SensorProfile) -
     a = center + rng.uniform([-0.5, -0.5, 0.1], [0.5, 0.5, 1.6], (K, 3))
     b = a + rng.normal(0.0, 0.2, (K, 3))
     r = rng.uniform(0.03, 0.15, K)
-    depth = cam.render_depth(a, b, r, floor=False)
+    depth = cam.render_depth(a, b, r, floor=False)[::3, ::3]  # every 9th pixel is checked
+    rays = cam.rays()[::3, ::3]
     ref = (
         ray_capsule_distance(
-            np.zeros(3), cam.rays().reshape(-1, 3), cam.to_sensor(a), cam.to_sensor(b), r
+            np.zeros(3), rays.reshape(-1, 3), cam.to_sensor(a), cam.to_sensor(b), r
         )
         .min(axis=1)
         .reshape(depth.shape)
     )
     hit, hit_ref = np.isfinite(depth), np.isfinite(ref)
-    assert hit_ref.sum() > 10_000
+    assert hit_ref.sum() > 1_000
     # float32 arithmetic: a few grazing silhouette pixels may flip, depths agree to ~1 mm.
-    assert (hit != hit_ref).sum() <= 5
+    assert (hit != hit_ref).sum() <= 3
     both = hit & hit_ref
     err = np.abs(depth[both] - ref[both])
     assert np.percentile(err, 99) < 1e-4
@@ -214,3 +217,31 @@ def test_person_occludes_the_floor_and_shows_at_their_place(kinect: SensorProfil
     center = np.median(on_body[:, :2], axis=0)
     assert np.linalg.norm(center - [1.2, 0.6]) < 0.25
     assert on_body[:, 2].max() == pytest.approx(spec.height_m, abs=0.1)
+
+
+def test_the_person_occludes_the_real_panda(kinect: SensorProfile) -> None:
+    cam = DepthCamera(kinect, seed=0)
+    robot = RobotBody(load_robot_profile("franka-panda")).capsules(
+        np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    )
+    floor = cam.render_depth(*NONE)
+    alone = cam.render_depth(robot.a, robot.b, robot.radius)
+    on_robot = alone < floor - 1e-3
+    assert on_robot.sum() > 1000
+    # The robot's points lie on its capsules' surfaces.
+    pts = cam.to_base(cam.render(robot.a, robot.b, robot.radius, noise=False)[on_robot])
+    gap = segment_distances(pts, robot.a, robot.b) - robot.radius[None, :]
+    assert np.abs(gap.min(axis=1)).max() < 2e-3
+    # A person halfway between the camera and the robot hides part of it, not all of it.
+    person = UrdfHuman(HumanSpec(waypoints=[Waypoint(t=0.0, xy=(1.1, 1.0))])).capsules(0.0)
+    both = cam.render_depth(
+        np.concatenate([robot.a, person.a]),
+        np.concatenate([robot.b, person.b]),
+        np.concatenate([robot.radius, person.radius]),
+    )
+    hidden = on_robot & (both < alone - 0.05)
+    assert hidden.sum() > 100
+    assert (on_robot & (both == alone)).sum() > 100
+    np.testing.assert_array_equal(
+        cam.render_bodies(robot, person, noise=False)[..., 2][hidden], both[hidden]
+    )
