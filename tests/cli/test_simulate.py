@@ -1,0 +1,101 @@
+"""`svcctl simulate` on the command line: one JSON document, report files, exit codes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from svcctl.cli.main import main
+
+SHORT_SCRIPT = """
+name = "short-walk-in"
+duration_s = 7.0
+[human]
+model = "cylinder"
+[[human.waypoints]]
+t = 0.0
+xy = [3.0, 0.3]
+[[human.waypoints]]
+t = 2.0
+xy = [3.0, 0.3]
+[[human.waypoints]]
+t = 4.5
+xy = [0.8, 0.2]
+"""
+
+
+def _pipeline(tmp_path: Path, extra: str = "") -> Path:
+    (tmp_path / "short.toml").write_text(SHORT_SCRIPT)
+    p = tmp_path / "pipe.toml"
+    p.write_text(
+        'name = "short"\nsensor = "ideal"\nscenario = "short.toml"\n'
+        '[trajectory]\nrepeat = 1\n[workspace]\nmode = "fixed"\n'
+        "center_xy_m = [0.28, 0.0]\nradius_m = 0.46\n" + extra
+    )
+    return p
+
+
+def test_simulate_json_is_one_document_and_writes_the_report(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    rc = main(["simulate", str(_pipeline(tmp_path)), "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert rc == 0
+    assert doc["summary"]["compliant"] is True
+    for key in ("summary", "stop_time", "events", "workspace", "timeseries"):
+        assert key in doc
+    assert doc["stop_time"]["limiting_joint"] == "panda_joint2"
+    assert doc["workspace"] == {"center_xy": [0.28, 0.0], "radius_m": 0.46}
+    for name in ("report.json", "timeseries.csv", "summary.md", "fig5.png", "fig6.png"):
+        assert (out / name).is_file()
+    assert json.loads((out / "report.json").read_text()) == doc
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    for col in (
+        "t_s",
+        "separation_m",
+        "separation_true_m",
+        "t_col_s",
+        "t_stop_available_s",
+        "t_stop_s",
+        "qd_1",
+        "qd_7",
+        "qd_brake_1",
+        "qd_brake_7",
+        "tracking_error_m",
+        "time_scale",
+    ):
+        assert col in header
+
+
+def test_a_sabotaged_controller_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = _pipeline(tmp_path, '[controller]\nsabotage = "ignore-bounds"\n[report]\nplots = false\n')
+    rc = main(["simulate", str(p), "--out", str(tmp_path / "o"), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 1
+    assert doc["summary"]["compliant"] is False
+    assert doc["summary"]["violations"] > 0
+
+
+def test_bad_pipeline_is_exit_2_naming_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    p = _pipeline(tmp_path, "[controller]\nv_h_m_s = -1.0\nbogus = 3\n")
+    rc = main(["simulate", str(p), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "controller.v_h_m_s" in err
+    assert "controller.bogus: unknown key" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_pipeline_file_is_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(["simulate", str(tmp_path / "nope.toml")])
+    assert rc == 2
+    assert "nope.toml" in capsys.readouterr().err

@@ -1,0 +1,95 @@
+"""`simulate` end to end on the paper's experiment (issue #3's acceptance points)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from svcctl.core.pipeline import resolve_pipeline
+from svcctl.core.simulation import SimulationOutcome, run_pipeline, simulate
+
+N = 7
+
+
+def _qd(cols: dict[str, np.ndarray]) -> np.ndarray:
+    return np.column_stack([cols[f"qd_{i}"] for i in range(1, N + 1)])
+
+
+@pytest.fixture(scope="module")
+def default() -> SimulationOutcome:
+    return run_pipeline(resolve_pipeline(None))
+
+
+def test_default_run_is_compliant_and_completes_slower_than_nominal(
+    default: SimulationOutcome,
+) -> None:
+    run = default.run
+    assert run.complete
+    assert run.monitor.violations == 0
+    assert run.task_completion == pytest.approx(1.0)
+    assert run.task_time_s is not None
+    assert default.nominal.task_time_s is not None
+    assert run.task_time_s > default.nominal.task_time_s + 1.0  # the person slowed it
+    assert run.clipped_cycles == 0
+    assert run.assumption_violations == []
+
+
+def test_robot_is_at_rest_while_the_person_is_at_the_workspace_circle(
+    default: SimulationOutcome,
+) -> None:
+    r = resolve_pipeline(None)
+    c = default.run.columns
+    threshold = (
+        r.config.controller.dt_s
+        + r.sensor.t_acq_s
+        + 2.5 * max(j.acceleration_max / j.jerk_max for j in r.robot.joints)
+    )
+    at_circle = c["separation_true_m"] / r.config.controller.v_h_m_s <= threshold
+    assert at_circle.sum() > 1000  # the scenario does bring the person there
+    assert np.abs(_qd(c)[at_circle]).max() < 1e-3
+
+
+def test_full_task_speed_after_the_person_leaves(default: SimulationOutcome) -> None:
+    c = default.run.columns
+    t_done = default.run.task_time_s
+    assert t_done is not None
+    after = (c["t_s"] > 17.5) & (c["t_s"] < t_done - 0.01)
+    assert after.sum() > 100
+    assert np.all(c["time_scale"][after] == 1.0)
+
+
+def test_braking_is_never_early(default: SimulationOutcome) -> None:
+    """Until the first cycle a safe bound binds, the motion equals the run with nobody."""
+    first = next(e.t_s for e in default.run.events if e.kind == "braking_began")
+    a, b = default.run.columns, default.nominal.columns
+    before = a["t_s"] < first - 1e-9
+    assert before.sum() > 1000
+    np.testing.assert_allclose(_qd(a)[before], _qd(b)[before], atol=1e-9, rtol=0)
+    after = (a["t_s"] > first + 0.05) & (a["t_s"] < first + 0.5)
+    assert np.abs(_qd(a)[after] - _qd(b)[after]).max() > 1e-3  # and then it does brake
+
+
+def test_nobody_equals_the_unconstrained_controller(default: SimulationOutcome) -> None:
+    unconstrained = simulate(
+        resolve_pipeline(None, {"controller": {"safe_bounds": False}}),
+        with_person=False,
+        circle=default.circle,
+    )
+    nominal = default.nominal
+    np.testing.assert_allclose(
+        nominal.columns["tracking_error_m"], unconstrained.columns["tracking_error_m"], atol=1e-12
+    )
+    assert nominal.task_time_s is not None
+    assert unconstrained.task_time_s is not None
+    assert abs(nominal.task_time_s - unconstrained.task_time_s) <= 1e-3
+
+
+def test_the_monitor_catches_a_controller_that_ignores_the_bounds(
+    default: SimulationOutcome,
+) -> None:
+    sabotaged = simulate(
+        resolve_pipeline(None, {"controller": {"sabotage": "ignore-bounds"}}),
+        circle=default.circle,
+    )
+    assert sabotaged.monitor.violations > 0
+    assert sabotaged.monitor.first_violation_s is not None
