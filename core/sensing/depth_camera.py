@@ -13,10 +13,13 @@ computed once):
 1. the capsules (base frame) are moved into the optical frame;
 2. each capsule is cut into 1-8 pieces along its axis (as many as make the sum of the pieces'
    screen rectangles smallest), and each piece's screen rectangle is bounded exactly by the
-   tangent planes of its two end spheres (a capsule is their convex hull); a piece that
-   reaches the camera plane ``z = 0`` has no bounded projection and is cast over the whole
-   image (correct, but a full-frame pass: ~10x the usual cost while a body part is beside
-   the camera);
+   tangent planes of its two end spheres (a capsule is their convex hull). A piece that
+   comes closer than ``eps = range_min_m`` to the camera plane has no such bound; every hit
+   nearer than ``eps`` reads "no return" anyway, and a capsule farther than ``eps * |d_corner|``
+   from the optical center cannot be hit at a depth below ``eps`` by any pixel's ray (such a
+   point would lie in the frustum's tip), so only its part with ``z >= eps`` matters, bounded
+   by projecting the corners of its box clipped to ``z >= eps``. A capsule reaching into the
+   frustum's tip is cast over the whole image (right in front of the lens);
 3. every pixel of every rectangle is intersected with its whole capsule (exact ray-capsule
    intersection, :mod:`svcctl.core.sensing.capsules`), all rectangles at once in one flat
    float32 batch;
@@ -113,6 +116,11 @@ class DepthCamera:
         self._floor_depth: F32Array = self._floor_depth_image()
         self._no_depth: F32Array = np.full((H, W), np.inf, dtype=np.float32)
         self._noise = NormalSource(seed, H * W)
+        # Depth below which every hit is "no return" anyway (range_min), floored at 1 mm.
+        self._eps = max(cam.range_min_m, 1e-3)
+        self._corner_norm = float(
+            np.sqrt(1.0 + ((W - 1 - self.cx) / self.fx) ** 2 + ((H - 1 - self.cy) / self.fy) ** 2)
+        ) * (1.0 + 1e-6)
         self.last_rects: ScreenRects | None = None
 
     # -- geometry ---------------------------------------------------------------------------
@@ -201,11 +209,40 @@ class DepthCamera:
         c1 = np.clip(np.ceil(c1) + m + 1, 0, W).astype(np.intp)
         r0 = np.clip(np.floor(r0) - m, 0, H).astype(np.intp)
         r1 = np.clip(np.ceil(r1) + m + 1, 0, H).astype(np.intp)
-        # A piece reaching the camera plane projects without bound: it gets the whole image.
-        crossing = np.minimum(p0[:, 2], p1[:, 2]) - r[cap] <= 0.0
-        c0[crossing], r0[crossing], c1[crossing], r1[crossing] = 0, 0, W, H
+        # Pieces reaching closer than eps to the camera plane (where the sphere bound fails):
+        # only their part with z >= eps can be seen (module doc), bounded through its box.
+        pr_ = r[cap]
+        near = np.minimum(p0[:, 2], p1[:, 2]) - pr_ < self._eps
+        if near.any():
+            lo3 = np.minimum(p0[near], p1[near]) - pr_[near, None]
+            hi3 = np.maximum(p0[near], p1[near]) + pr_[near, None]
+            zlo = np.maximum(lo3[:, 2], self._eps)
+            zhi = np.maximum(hi3[:, 2], self._eps)
+            us = np.stack([lo3[:, 0] / zlo, lo3[:, 0] / zhi, hi3[:, 0] / zlo, hi3[:, 0] / zhi])
+            vs = np.stack([lo3[:, 1] / zlo, lo3[:, 1] / zhi, hi3[:, 1] / zlo, hi3[:, 1] / zhi])
+            cn0 = np.clip(np.floor(self.cx + self.fx * us.min(axis=0)) - m, 0, W)
+            cn1 = np.clip(np.ceil(self.cx + self.fx * us.max(axis=0)) + m + 1, 0, W)
+            rn0 = np.clip(np.floor(self.cy + self.fy * vs.min(axis=0)) - m, 0, H)
+            rn1 = np.clip(np.ceil(self.cy + self.fy * vs.max(axis=0)) + m + 1, 0, H)
+            seen = hi3[:, 2] >= self._eps
+            c0[near] = np.where(seen, cn0, 0).astype(np.intp)
+            c1[near] = np.where(seen, cn1, 0).astype(np.intp)
+            r0[near] = np.where(seen, rn0, 0).astype(np.intp)
+            r1[near] = np.where(seen, rn1, 0).astype(np.intp)
+            # A capsule within reach of the frustum's tip may be hit anywhere at depth < eps.
+            at_lens = self._lens_clearance(a_s, b_s, r)[cap] <= 0.0
+            c0[at_lens], r0[at_lens], c1[at_lens], r1[at_lens] = 0, 0, W, H
         keep = (c1 > c0) & (r1 > r0)
         return ScreenRects(cap[keep], r0[keep], r1[keep], c0[keep], c1[keep])
+
+    def _lens_clearance(self, a_s: FloatArray, b_s: FloatArray, r: FloatArray) -> FloatArray:
+        """Distance [m] from each capsule to the frustum's tip of depth eps (<= 0: reaches)."""
+        w = b_s - a_s
+        ww = np.maximum(np.sum(w * w, axis=1), 1e-300)
+        s = np.clip(-np.sum(a_s * w, axis=1) / ww, 0.0, 1.0)
+        dist = np.linalg.norm(a_s + s[:, None] * w, axis=1) - r
+        out: FloatArray = dist - self._eps * self._corner_norm
+        return out
 
     # -- rendering --------------------------------------------------------------------------
 

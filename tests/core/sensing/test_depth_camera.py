@@ -245,3 +245,24 @@ def test_the_person_occludes_the_real_panda(kinect: SensorProfile) -> None:
     np.testing.assert_array_equal(
         cam.render_bodies(robot, person, noise=False)[..., 2][hidden], both[hidden]
     )
+
+
+def test_a_body_part_right_in_front_of_the_lens_blanks_what_it_hides(
+    small_camera: SensorProfile,
+) -> None:
+    cam = DepthCamera(small_camera, seed=0)
+    # A wall-like capsule at 3 m, and a bar 0.2 m from the lens (closer than range_min 0.3 m),
+    # from behind the camera plane to the front, crossing the view horizontally.
+    wall = cam.to_base(np.array([[-3.0, 0.0, 3.0], [3.0, 0.0, 3.0]]))
+    bar = cam.to_base(np.array([[-0.3, 0.0, -0.1], [0.3, 0.0, 0.2]]))
+    a, b = np.stack([wall[0], bar[0]]), np.stack([wall[1], bar[1]])
+    r = np.array([1.0, 0.03])
+    depth = cam.render_depth(a, b, r, floor=False)
+    ref = ray_capsule_distance(
+        np.zeros(3), cam.rays().reshape(-1, 3), cam.to_sensor(a), cam.to_sensor(b), r
+    ).min(axis=1)
+    np.testing.assert_allclose(depth.reshape(-1), ref, atol=2e-3)
+    cloud = cam.render(a, b, r, floor=False, noise=False)
+    blank = np.isnan(cloud[..., 2])
+    assert blank.sum() > 200  # the bar hides the wall and returns nothing
+    assert (depth[blank] < 0.3).all()
