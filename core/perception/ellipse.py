@@ -40,9 +40,10 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 DEFAULT_MIN_SEMI_AXIS_M = 1e-3
-DEFAULT_TOLERANCE = 1e-9
+DEFAULT_TOLERANCE = 1e-8
 _MAX_ITERATIONS = 2_000
 _INNER_TOL = 1e-11
+_NEWTON_DECREMENT_TOL = 1e-14  # [-] log det gap at which a face counts as solved
 
 
 @dataclass(frozen=True)
@@ -188,7 +189,9 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
     6 points). Active-set method: Newton steps on the simplex face of a small working set W
     (blocking weights leave W), then the most violated point j (largest g_j) enters W with
     Khachiyan's exact line-search step ``lambda = (g_j - 3) / (3 (g_j - 1))``
-    (Todd-Yildirim's add step). Stops when ``max_i g_i <= 3 (1 + tol)``, which bounds the area
+    (Todd-Yildirim's add step). Stops when ``max_i g_i <= 3 (1 + tol)`` off the working set
+    (on it, once its face is solved to a Newton decrement of 1e-14, what remains is rounding),
+    which bounds the area
     ratio to the optimum by ``(1 + tol)^(3/2)`` (after the caller's exact scaling). Returns (c, A) with
     ``c = sum u_i x_i`` and ``A = (sum u_i (x_i - c)(x_i - c)^T)^-1 / 2``.
     """
@@ -227,7 +230,7 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
             except np.linalg.LinAlgError:
                 D = np.linalg.lstsq(K, rhs, rcond=None)[0][:m]
             slope = float(g @ D)  # directional derivative of h, > 0 for an ascent step
-            if slope > 1e-15:
+            if slope > _NEWTON_DECREMENT_TOL:  # else the face is solved to rounding
                 alpha, block = 1.0, -1
                 if D.min() < 0.0:
                     neg = np.flatnonzero(D < 0.0)
@@ -242,7 +245,7 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
                 while un is None and alpha > 1e-12:
                     trial = u + alpha * D
                     h_t = _log_det((QW * trial[:, None]).T @ QW)
-                    if h_t >= h0 + 0.25 * alpha * slope:
+                    if h_t > h0 + 0.25 * alpha * slope:  # strict: no accepting pure rounding
                         un, h_u = trial, h_t
                     else:
                         alpha *= 0.5
@@ -265,21 +268,19 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
         # Enter the violated local maxima of g along the hull (its vertices are in order):
         # typically every missing support point at once. Khachiyan's step size for each.
         viol = g_all > 3.0 * (1.0 + tol)
-        viol &= (g_all >= np.roll(g_all, 1)) & (g_all >= np.roll(g_all, -1))
-        enter = np.flatnonzero(viol)
+        viol[W] = False  # the face is solved: what is left on W is rounding
+        if not viol.any():
+            break
+        local_max = viol & (g_all >= np.roll(g_all, 1)) & (g_all >= np.roll(g_all, -1))
+        enter = np.flatnonzero(local_max if local_max.any() else viol)
         if enter.size > 6:
             enter = enter[np.argsort(-g_all[enter])[:6]]
-        if enter.size == 0:
-            enter = np.array([int(np.argmax(g_all))])
         for j in enter.tolist():
             k_j = float(g_all[j])
             lam = (k_j - 3.0) / (3.0 * (k_j - 1.0)) / enter.size
             u *= 1.0 - lam
-            if j in W:
-                u[W.index(j)] += lam
-            else:
-                W.append(j)
-                u = np.append(u, lam)
+            W.append(j)
+            u = np.append(u, lam)
         h_u = -math.inf
     xw = x[W]
     c = u @ xw
@@ -354,25 +355,30 @@ def _robust_length(a: float, b: float) -> float:
 
 
 def _get_root(r0: float, z0: float, z1: float, g: float) -> float:
-    """Eberly's bisection for s with (r0 z0 / (s + r0))^2 + (z1 / (s + 1))^2 = 1 (s > -1)."""
+    """Eberly's bisection for s with (r0 z0 / (s + r0))^2 + (z1 / (s + 1))^2 = 1 (s > -1);
+    returns sigma = s + 1.
+
+    Bisects on sigma > 0 rather than on s, so a root close to s = -1 (a query near
+    the major axis, inside the evolute) keeps full *relative* precision in ``x1 = y1 / sigma``.
+    """
     n0 = r0 * z0
-    s0 = z1 - 1.0
-    s1 = 0.0 if g < 0.0 else _robust_length(n0, z1) - 1.0
-    s = 0.0
+    lo = z1  # s0 = z1 - 1
+    hi = 1.0 if g < 0.0 else _robust_length(n0, z1)  # s1 = 0, or |(n0, z1)| - 1
+    sigma = 0.5 * (lo + hi)
     for _ in range(2200):
-        s = 0.5 * (s0 + s1)
-        if s in (s0, s1):
+        sigma = 0.5 * (lo + hi)
+        if sigma in (lo, hi):
             break
-        ratio0 = n0 / (s + r0)
-        ratio1 = z1 / (s + 1.0)
+        ratio0 = n0 / (sigma - 1.0 + r0)
+        ratio1 = z1 / sigma
         gs = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
         if gs > 0.0:
-            s0 = s
+            lo = sigma
         elif gs < 0.0:
-            s1 = s
+            hi = sigma
         else:
             break
-    return s
+    return sigma
 
 
 def _closest_canonical(e0: float, e1: float, y0: float, y1: float) -> tuple[float, float]:
@@ -393,8 +399,8 @@ def _closest_canonical(e0: float, e1: float, y0: float, y1: float) -> tuple[floa
             g = z0 * z0 + z1 * z1 - 1.0
             if g != 0.0:
                 r0 = (e0 / e1) ** 2
-                sbar = _get_root(r0, z0, z1, g)
-                return r0 * y0 / (sbar + r0), y1 / (sbar + 1.0)
+                sigma = _get_root(r0, z0, z1, g)  # s + 1, to full relative precision
+                return r0 * y0 / (sigma - 1.0 + r0), y1 / sigma
             return y0, y1
         return 0.0, e1
     numer0 = e0 * y0
@@ -425,7 +431,7 @@ def closest_point_on_ellipse(ellipse: Ellipse, point: FloatArray) -> ClosestPoin
     x0 = math.copysign(x0, y0)
     x1 = math.copysign(x1, y1)
     q = np.array([ellipse.center[0] + c * x0 - s * x1, ellipse.center[1] + s * x0 + c * x1])
-    inside = (y0 / a) ** 2 + (y1 / b) ** 2 <= 1.0
+    inside = float(ellipse.level(p[None, :])[0]) <= 1.0  # the same test as contains(tol=0)
     return ClosestPoint(point=q, distance_m=math.hypot(x0 - y0, x1 - y1), inside=bool(inside))
 
 
