@@ -1,0 +1,42 @@
+"""Perception: from a point cloud to the separation ``d_s`` between person and robot.
+
+Paper Sec. IV / Fig. 4: the human point cloud is projected onto the base XY plane and enclosed
+in a minimum-area ellipse; the robot workspace is projected and enclosed in a circle; ``d_s`` is
+the distance between the two, minus the sensor's position uncertainty ``Z_d``.
+"""
+
+from svcctl.core.perception.clustering import Clusters, cluster_xy
+from svcctl.core.perception.ellipse import (
+    ClosestPoint,
+    Ellipse,
+    EllipseCircleDistance,
+    closest_point_on_ellipse,
+    ellipse_circle_distance,
+    min_area_enclosing_ellipse,
+    point_ellipse_distance,
+)
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult, Person
+from svcctl.core.perception.workspace import (
+    Circle,
+    smallest_enclosing_circle,
+    workspace_circle_auto,
+)
+
+__all__ = [
+    "Circle",
+    "ClosestPoint",
+    "Clusters",
+    "Ellipse",
+    "EllipseCircleDistance",
+    "Perception",
+    "PerceptionConfig",
+    "PerceptionResult",
+    "Person",
+    "closest_point_on_ellipse",
+    "cluster_xy",
+    "ellipse_circle_distance",
+    "min_area_enclosing_ellipse",
+    "point_ellipse_distance",
+    "smallest_enclosing_circle",
+    "workspace_circle_auto",
+]
