@@ -120,7 +120,7 @@ def smallest_enclosing_circle(points_xy: FloatArray) -> Circle:
                         key=lambda c: c[2],
                     )
                 circle = c3
-    cx, cy = circle[0], circle[1]
+    cx, cy = float(circle[0]), float(circle[1])
     r = float(np.max(np.hypot(p[:, 0] - cx, p[:, 1] - cy)))
     return Circle((cx, cy), r)
 
