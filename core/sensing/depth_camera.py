@@ -115,6 +115,11 @@ class DepthCamera:
         self._pix_img: NDArray[np.int32] = np.arange(H * W, dtype=np.int32).reshape(H, W)
         self._floor_depth: F32Array = self._floor_depth_image()
         self._no_depth: F32Array = np.full((H, W), np.inf, dtype=np.float32)
+        self._nan_depth: F32Array = np.full((H, W), np.nan, dtype=np.float32)
+        in_range = (self._floor_depth >= cam.range_min_m) & (self._floor_depth <= cam.range_max_m)
+        self._floor_depth_ranged: F32Array = np.where(
+            in_range, self._floor_depth, np.float32(np.nan)
+        ).astype(np.float32)
         self._noise = NormalSource(seed, H * W)
         # Depth below which every hit is "no return" anyway (range_min), floored at 1 mm.
         self._eps = max(cam.range_min_m, 1e-3)
@@ -254,8 +259,17 @@ class DepthCamera:
         Capsules ``a``, ``b`` (K, 3), ``radius`` (K,) are in the base frame [m]. No range
         limits are applied here.
         """
+        return self._depth(a, b, radius, floor=floor, limits=False)
+
+    def _depth(
+        self, a: ArrayLike, b: ArrayLike, radius: ArrayLike, *, floor: bool, limits: bool
+    ) -> F32Array:
+        """Depth image; with ``limits``, NaN wherever the nearest surface is out of range."""
         A, B, R = as_capsule_arrays(a, b, radius)
-        depth = (self._floor_depth if floor else self._no_depth).copy()
+        if limits:
+            depth = (self._floor_depth_ranged if floor else self._nan_depth).copy()
+        else:
+            depth = (self._floor_depth if floor else self._no_depth).copy()
         a_s, b_s = self.to_sensor(A), self.to_sensor(B)
         # Cull capsules entirely behind the camera, or entirely beyond the far range (what
         # they would hide is even farther, so the pixel reads "no return" either way).
@@ -272,12 +286,16 @@ class DepthCamera:
         if rects.capsule.size == 0:
             return depth
         front = (np.minimum(a_s[:, 2], b_s[:, 2]) - R > 0.0)[rects.capsule]
+        too_close = False
         for robust, sel in ((False, front), (True, ~front)):
             if sel.any():
                 sub = ScreenRects(
                     rects.capsule[sel], rects.r0[sel], rects.r1[sel], rects.c0[sel], rects.c1[sel]
                 )
-                _cast_into(depth, sub, a_s, b_s, R, self, robust)
+                rng = (self.spec.range_min_m, self.spec.range_max_m) if limits else None
+                too_close |= _cast_into(depth, sub, a_s, b_s, R, self, robust, rng)
+        if too_close:  # hits nearer than range_min were written as -1: no return
+            depth[depth < 0.0] = np.nan
         return depth
 
     def render(
@@ -294,8 +312,8 @@ class DepthCamera:
         Capsules ``a``, ``b`` (K, 3), ``radius`` (K,) in the base frame [m] (concatenate the
         person's and the robot's). Only the nearest surface along each pixel's ray is seen.
         """
-        depth = self.render_depth(a, b, radius, floor=floor)
-        return self.cloud_from_depth(depth, noise=noise)
+        depth = self._depth(a, b, radius, floor=floor, limits=True)
+        return self._cloud(depth, noise)
 
     def render_bodies(
         self, *bodies: CapsuleLike, floor: bool = True, noise: bool = True
@@ -320,6 +338,12 @@ class DepthCamera:
         valid = depth >= np.float32(cam.range_min_m)
         valid &= depth <= np.float32(cam.range_max_m)
         z = np.where(valid, depth, np.float32(np.nan)).astype(np.float32, copy=False)
+        return self._cloud(z, noise)
+
+    def _cloud(self, z: F32Array, noise: bool) -> F32Array:
+        """Noise and back-projection of a range-limited depth image (NaN: no return); z is
+        modified in place."""
+        cam = self.spec
         if noise and (cam.noise_std_m > 0.0 or cam.noise_growth_per_m > 0.0):
             g, s0 = cam.noise_growth_per_m, cam.noise_std_m
             # sigma(z) = s0 + g (z - 1) = g z + (s0 - g) >= 0 for z >= 1 - s0 / g.
@@ -379,7 +403,8 @@ def _cast_into(
     r: FloatArray,
     cam: DepthCamera,
     robust: bool,
-) -> None:
+    limits: tuple[float, float] | None,
+) -> bool:
     """Intersect every pixel of every rectangle with its capsule; z-min into ``depth``.
 
     Sensor frame, ray ``t d`` with ``d = (u, v, 1)`` so ``t`` is the depth. With ``w = b - a``:
@@ -390,6 +415,10 @@ def _cast_into(
     is the one on the side of the cylinder root (a convex capsule's first hit is its entry).
     With every capsule in front of the camera plane every real root is positive (its point has
     ``z > 0``); ``robust`` adds the ``t > 0`` checks for capsules that cross that plane.
+
+    With ``limits = (z_min, z_max)`` (``depth`` then holds NaN for "no return"), hits beyond
+    ``z_max`` become NaN (whatever they hide is farther still) and hits nearer than ``z_min``
+    are written as -1 (they hide what is behind them); returns whether any was.
     """
     k = rects.capsule
     hh = rects.r1 - rects.r0
@@ -459,6 +488,13 @@ def _cast_into(
         if robust:
             ts[~(ts > 0.0)] = nan
         np.fmin(t, ts, out=t)
+        too_close = False
+        if limits is not None:
+            t = np.where(t <= np.float32(limits[1]), t, nan)
+            near = t < np.float32(limits[0])
+            if near.any():
+                t[near] = -1.0
+                too_close = True
     o = 0
     for r0, r1, c0, c1, n in zip(
         rects.r0.tolist(),
@@ -471,3 +507,4 @@ def _cast_into(
         view = depth[r0:r1, c0:c1]
         np.fmin(view, t[o : o + n].reshape(r1 - r0, c1 - c0), out=view)
         o += n
+    return too_close

@@ -266,3 +266,28 @@ def test_a_body_part_right_in_front_of_the_lens_blanks_what_it_hides(
     blank = np.isnan(cloud[..., 2])
     assert blank.sum() > 200  # the bar hides the wall and returns nothing
     assert (depth[blank] < 0.3).all()
+
+
+def test_render_agrees_with_range_limiting_the_plain_depth_image(
+    make_camera: MakeCamera,
+) -> None:
+    # render() applies the range limits while casting; cloud_from_depth() after the fact.
+    cam = DepthCamera(make_camera(range_min_m=0.5, range_max_m=5.5), seed=0)
+    pts = cam.to_base(
+        np.array(
+            [
+                [-0.4, 0.3, 0.45],  # a bar nearer than range_min
+                [0.4, 0.3, 0.45],
+                [-2.0, 0.5, 6.0],  # a bar beyond range_max, in front of the floor's far part
+                [2.0, 0.5, 6.0],
+                [0.0, -0.5, 3.0],  # a vertical post in range
+                [0.0, 1.5, 3.0],
+            ]
+        )
+    )
+    a, b, r = pts[0::2], pts[1::2], np.array([0.05, 0.3, 0.1])
+    fast = cam.render(a, b, r, noise=False)
+    slow = cam.cloud_from_depth(cam.render_depth(a, b, r), noise=False)
+    np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
+    np.testing.assert_array_equal(fast[~np.isnan(fast)], slow[~np.isnan(slow)])
+    assert np.isnan(fast[..., 2]).sum() > 100
