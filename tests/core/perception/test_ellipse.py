@@ -214,7 +214,9 @@ def test_point_distance_matches_dense_sampling(e: Ellipse, px: float, py: float)
     assert cp.distance_m == pytest.approx(oracle_closest(e, p), abs=1e-9)
     assert e.level(cp.point[None, :])[0] == pytest.approx(1.0, abs=1e-9)  # on the curve
     assert math.hypot(*(cp.point - p)) == pytest.approx(cp.distance_m, abs=1e-12)
-    assert cp.inside == bool(e.level(p[None, :])[0] <= 1.0)
+    level = e.level(p[None, :])[0]
+    if abs(level - 1.0) > 1e-12:  # on the boundary itself either answer is right
+        assert cp.inside == bool(level <= 1.0)
     region = point_ellipse_distance(e, p)
     assert region == (0.0 if cp.inside else cp.distance_m)
 
