@@ -10,6 +10,11 @@ Two models of the same :class:`~svcctl.core.scenario.HumanSpec`:
   distance walked, and the script's reach gestures. Only forward kinematics runs per frame.
 - :class:`CylinderHuman`: one vertical capsule, cheap.
 
+For per-control-cycle ground truth (1 kHz), :meth:`UrdfHuman.capsules_batch` poses the body
+at many times at once (forward kinematics vectorised over time, ~10 us per time against
+~70 us for :meth:`UrdfHuman.capsules`), and :meth:`UrdfHuman.body_clearance` gives the
+distance from the body's floor projection to a disc (the workspace circle) from it.
+
 The URDF's body frame is x forward, y up, z to the person's right; its joints ``*_hip_Z``,
 ``*_knee_Z``, ``*_shoulder_Z``, ``*_elbow_Z`` bend in the sagittal plane (positive = hip and
 shoulder flexion forward, knee flexion backward, elbow flexion) and ``*_shoulder_X`` abducts the
@@ -33,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from svcctl.core.errors import InputError
 from svcctl.core.scenario import Gesture, HumanSpec, human_heading, human_xy
@@ -54,6 +59,7 @@ ARM_SWING = 0.30  # shoulder flexion amplitude, counter-phase to the same-side l
 ELBOW_REST = 0.15  # elbow flexion standing [rad]
 ARM_ABDUCTION = 0.06  # arms held slightly away from the body [rad]
 GESTURE_RAMP_S = 0.4  # time to raise or lower the arm [s]
+_BATCH = 2048  # times per block in UrdfHuman.capsules_batch
 _POLY_SIDES = 16  # polygon circumscribing each projected sphere (footprint)
 _ANG = np.arange(_POLY_SIDES) * (2 * np.pi / _POLY_SIDES)
 _RING = np.stack([np.cos(_ANG), np.sin(_ANG)], axis=1) / math.cos(math.pi / _POLY_SIDES)
@@ -164,6 +170,22 @@ def gesture_weight(g: Gesture, t_s: float) -> float:
     return _smoothstep((t_s - g.start_s) / ramp) * _smoothstep((g.end_s - t_s) / ramp)
 
 
+def gesture_weights(g: Gesture, ts: ArrayLike) -> FloatArray:
+    """:func:`gesture_weight` at times ``ts`` (T,)."""
+    t = np.asarray(ts, dtype=np.float64)
+    ramp = min(GESTURE_RAMP_S, (g.end_s - g.start_s) / 2.0)
+    if ramp <= 0.0:
+        return np.zeros_like(t)
+
+    def smooth(x: FloatArray) -> FloatArray:
+        x = np.clip(x, 0.0, 1.0)
+        out: FloatArray = x * x * (3.0 - 2.0 * x)
+        return out
+
+    out: FloatArray = smooth((t - g.start_s) / ramp) * smooth((g.end_s - t) / ramp)
+    return out
+
+
 class _Path:
     """Distance walked along the waypoints [m] as a function of time."""
 
@@ -172,14 +194,35 @@ class _Path:
         xy = np.array([w.xy for w in spec.waypoints], dtype=np.float64).reshape(-1, 2)
         seg = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
         self.s = np.concatenate([[0.0], np.cumsum(seg)])
+        self.xy = xy
+        moving = seg > 1e-9
+        d = np.diff(xy, axis=0)[moving] if len(xy) > 1 else np.zeros((0, 2))
+        self.move_end = self.ts[1:][moving]
+        self.move_heading = np.arctan2(d[:, 1], d[:, 0])
 
-    def distance(self, t_s: float) -> float:
-        return float(np.interp(t_s, self.ts, self.s))
+    def distances(self, t: FloatArray) -> FloatArray:
+        out: FloatArray = np.interp(t, self.ts, self.s)
+        return out
 
-    def speed(self, t_s: float) -> float:
+    def speeds(self, t: FloatArray) -> FloatArray:
         """Centered average speed over ``t -+ SPEED_WINDOW_S`` [m/s] (continuous in t)."""
         w = SPEED_WINDOW_S
-        return (self.distance(t_s + w) - self.distance(t_s - w)) / (2.0 * w)
+        return (self.distances(t + w) - self.distances(t - w)) / (2.0 * w)
+
+    def positions(self, t: FloatArray) -> FloatArray:
+        """:func:`~svcctl.core.scenario.human_xy` at times t (T,) -> (T, 2)."""
+        return np.column_stack(
+            [np.interp(t, self.ts, self.xy[:, 0]), np.interp(t, self.ts, self.xy[:, 1])]
+        )
+
+    def headings(self, t: FloatArray) -> FloatArray:
+        """:func:`~svcctl.core.scenario.human_heading` at times t (T,): the first moving
+        segment ending after t, else the last moving one, else pi."""
+        if self.move_end.size == 0:
+            return np.full(t.shape, math.pi)
+        k = np.minimum(np.searchsorted(self.move_end, t, side="right"), self.move_end.size - 1)
+        out: FloatArray = self.move_heading[k]
+        return out
 
 
 def _root_transform(xy: FloatArray, heading: float, z: float) -> tuple[FloatArray, FloatArray]:
@@ -304,11 +347,13 @@ class UrdfHuman:
         z_hi = float(np.max(np.maximum(a[:, 1], b[:, 1]) + r))
         self.model_height = z_hi - z_lo
         self.scale = spec.height_m / self.model_height
+        self._root_height = -z_lo * self.scale  # the URDF root above the floor, standing [m]
         self._path = _Path(spec)
         self._shoulder = {
             side: self._joint_origin(self._q0, f"{side}_shoulder_Z") for side in ("left", "right")
         }
         self._cache: tuple[float, CapsuleSet] | None = None
+        self._joint_table = self._build_joint_table()
 
     # -- construction ----------------------------------------------------------------------
 
@@ -342,63 +387,85 @@ class UrdfHuman:
 
     def configuration(self, t_s: float) -> FloatArray:
         """Joint configuration (36,) [rad] at ``t_s``: gait blended with the gestures."""
-        q: FloatArray = np.array(self._q0, dtype=np.float64)
+        out: FloatArray = self.configurations(np.array([t_s]))[0]
+        return out
+
+    def configurations(self, ts: ArrayLike) -> FloatArray:
+        """Joint configurations (T, 36) [rad] at times ``ts`` (T,) [s].
+
+        Gait, per side (right in counter-phase, ``ph = phi + pi``), with
+        ``phi = 2 pi s(t) / (STRIDE_PER_HEIGHT * height)`` (s = distance walked) and
+        ``amp = clip(v(t) / SPEED_FULL_GAIT, 0, 1)``: hip ``amp HIP_SWING sin ph``, knee
+        ``amp KNEE_SWING max(0, cos(ph + pi/4))``, ankle ``knee - hip`` (sole level), shoulder
+        ``-amp ARM_SWING sin ph``; then each arm's strongest gesture blends shoulder and elbow
+        toward pointing the straight arm at its target.
+        """
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        T = t.shape[0]
+        Q: FloatArray = np.tile(np.asarray(self._q0, dtype=np.float64), (T, 1))
         i = self._idx
-        amp = min(max(self._path.speed(t_s) / SPEED_FULL_GAIT, 0.0), 1.0)
+        amp = np.clip(self._path.speeds(t) / SPEED_FULL_GAIT, 0.0, 1.0)
         stride = STRIDE_PER_HEIGHT * self.spec.height_m
-        phi = 2.0 * math.pi * self._path.distance(t_s) / stride
-        for side, ph in (("left", phi), ("right", phi + math.pi)):
-            hip = amp * HIP_SWING * math.sin(ph)
-            knee = amp * KNEE_SWING * max(0.0, math.cos(ph + math.pi / 4))
-            q[i[f"{side}_hip_Z"]] = hip
-            q[i[f"{side}_knee_Z"]] = knee
+        phi = 2.0 * np.pi * self._path.distances(t) / stride
+        for side, ph in (("left", phi), ("right", phi + np.pi)):
+            hip = amp * HIP_SWING * np.sin(ph)
+            knee = amp * KNEE_SWING * np.maximum(0.0, np.cos(ph + np.pi / 4))
+            Q[:, i[f"{side}_hip_Z"]] = hip
+            Q[:, i[f"{side}_knee_Z"]] = knee
             # Foot pitch = hip - knee + ankle: keep the sole level (within the ankle's range).
-            q[i[f"{side}_ankle_Z"]] = min(max(knee - hip, -1.5), 0.78)
-            q[i[f"{side}_shoulder_Z"]] = -amp * ARM_SWING * math.sin(ph)
-            q[i[f"{side}_shoulder_X"]] = ARM_ABDUCTION
-            q[i[f"{side}_elbow_Z"]] = ELBOW_REST + amp * 0.2
+            Q[:, i[f"{side}_ankle_Z"]] = np.clip(knee - hip, -1.5, 0.78)
+            Q[:, i[f"{side}_shoulder_Z"]] = -amp * ARM_SWING * np.sin(ph)
+            Q[:, i[f"{side}_shoulder_X"]] = ARM_ABDUCTION
+            Q[:, i[f"{side}_elbow_Z"]] = ELBOW_REST + amp * 0.2
+        if not self.spec.gestures:
+            return Q
+        xy = self._path.positions(t)
+        heading = self._path.headings(t)
         for side in ("left", "right"):
             gs = [g for g in self.spec.gestures if g.arm == side]
             if not gs:
                 continue
-            g = max(gs, key=lambda g: gesture_weight(g, t_s))
-            w = gesture_weight(g, t_s)
-            if w <= 0.0:
-                continue
-            flex, abd = self._reach_angles(side, g.toward_xyz, t_s)
+            W = np.stack([gesture_weights(g, t) for g in gs])  # (G, T)
+            k = np.argmax(W, axis=0)
+            w = W[k, np.arange(T)]
+            targets = np.array([g.toward_xyz for g in gs], dtype=np.float64)[k]  # (T, 3)
+            flex, abd = self._reach_angles(side, targets, xy, heading)
             for name, target in (("shoulder_Z", flex), ("shoulder_X", abd), ("elbow_Z", 0.0)):
                 j = i[f"{side}_{name}"]
-                q[j] = (1.0 - w) * q[j] + w * target
-        return q
+                Q[:, j] = (1.0 - w) * Q[:, j] + w * target
+        return Q
 
     def _reach_angles(
-        self, side: str, toward_xyz: tuple[float, float, float], t_s: float
-    ) -> tuple[float, float]:
-        """Shoulder flexion and abduction [rad] pointing the straight arm at the target.
+        self, side: str, targets: FloatArray, xy: FloatArray, heading: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Shoulder flexion and abduction (T,) [rad] pointing the straight arm at the targets.
 
         The straight arm's direction in the body frame is
         ``(sin f cos b, -cos f cos b, -+ sin b)`` (minus for the left arm, whose abduction
-        axis is +x); solve for ``(f, b)`` given the unit direction to the target.
+        axis is +x); solve for ``(f, b)`` given the unit direction to the target. Targets
+        (T, 3) in the base frame; the person at ``xy`` (T, 2) facing ``heading`` (T,).
         """
-        R, p = _root_transform(human_xy(self.spec, t_s), human_heading(self.spec, t_s), 0.0)
-        target_body = R.T @ (np.asarray(toward_xyz) - p) / self.scale
-        target_body[1] -= self._root_height / self.scale
-        d = target_body - self._shoulder[side]
-        n = float(np.linalg.norm(d))
-        if n < 1e-9:
-            return 0.0, ARM_ABDUCTION
-        dx, dy, dz = d / n
+        c, s = np.cos(heading), np.sin(heading)
+        rel = targets - np.column_stack([xy, np.zeros_like(c)])
+        # Body frame: x forward (c, s, 0), y up, z right (s, -c, 0); unscaled, from the root.
+        body = (
+            np.stack(
+                [
+                    rel[:, 0] * c + rel[:, 1] * s,
+                    rel[:, 2] - self._root_height,
+                    rel[:, 0] * s - rel[:, 1] * c,
+                ],
+                axis=1,
+            )
+            / self.scale
+        )
+        d = body - self._shoulder[side]
+        n = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        dx, dy, dz = (d / n[:, None]).T
         sin_b = -dz if side == "left" else dz
-        abd = math.asin(min(max(sin_b, -1.0), 1.0))
-        abd = min(max(abd, -1.0), 3.0)
-        flex = math.atan2(dx, -dy)
+        abd = np.clip(np.arcsin(np.clip(sin_b, -1.0, 1.0)), -1.0, 3.0)
+        flex = np.arctan2(dx, -dy)
         return flex, abd
-
-    @property
-    def _root_height(self) -> float:
-        """Height of the URDF root above the floor when standing [m] (scaled)."""
-        a, b, r = self._pose_local(self._q0)
-        return -float(np.min(np.minimum(a[:, 1], b[:, 1]) - r)) * self.scale
 
     def capsules(self, t_s: float) -> CapsuleSet:
         """The posed body (one capsule per link) in the base frame at ``t_s`` [s].
@@ -430,3 +497,119 @@ class UrdfHuman:
             self.spec.body_depth_m,
             self.capsules(t_s),
         )
+
+    # -- many times at once -----------------------------------------------------------------
+
+    def _build_joint_table(
+        self,
+    ) -> tuple[list[int], list[int], FloatArray, FloatArray, FloatArray]:
+        """Per joint: parent, q index, placement rotation (J, 3, 3) and translation (J, 3),
+        and its unit axis (J, 3) (read off pinocchio's joint motion at q = 1 rad)."""
+        m = self.model
+        parents, idx_q = [], []
+        Rp, pp, axes = [np.eye(3)], [np.zeros(3)], [np.zeros(3)]
+        data = m.createData()
+        for j in range(1, m.njoints):
+            jm = m.joints[j]
+            if jm.nq != 1:
+                raise InputError(f"human joint {m.names[j]} is not a 1-dof joint", joint=m.names[j])
+            parents.append(int(m.parents[j]))
+            idx_q.append(int(jm.idx_q))
+            P = m.jointPlacements[j]
+            q = np.array(self._q0, dtype=np.float64)
+            q[jm.idx_q] = 1.0
+            pin.forwardKinematics(m, data, q)
+            rel = np.asarray(P.rotation).T @ np.asarray(data.liMi[j].rotation)
+            Rp.append(np.asarray(P.rotation, dtype=np.float64))
+            pp.append(np.asarray(P.translation, dtype=np.float64))
+            axes.append(np.asarray(pin.log3(rel), dtype=np.float64))  # angle 1 rad: the axis
+        return [0, *parents], [0, *idx_q], np.array(Rp), np.array(pp), np.array(axes)
+
+    def capsules_batch(self, ts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The posed body at many times: ``a`` (T, K, 3), ``b`` (T, K, 3) [m], ``radius`` (K,).
+
+        Same result as :meth:`capsules` at each time (names as there), by forward kinematics
+        vectorised over time in numpy: ``oR_j = oR_parent R_place exp([u_j] q_j)``,
+        ``op_j = op_parent + oR_parent p_place``, with Rodrigues'
+        ``exp([u] q) = I + sin q [u] + (1 - cos q) [u]^2``.
+        """
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        if t.shape[0] > _BATCH:  # bounded memory: (joints, T, 3, 3) per block
+            parts = [self.capsules_batch(t[k : k + _BATCH]) for k in range(0, t.shape[0], _BATCH)]
+            return (
+                np.concatenate([p[0] for p in parts]),
+                np.concatenate([p[1] for p in parts]),
+                parts[0][2],
+            )
+        T = t.shape[0]
+        Q = self.configurations(t)
+        parents, idx_q, Rp, pp, axes = self._joint_table
+        nj = len(parents)
+        oR = np.empty((nj, T, 3, 3))
+        op = np.empty((nj, T, 3))
+        oR[0] = np.eye(3)
+        op[0] = 0.0
+        eye = np.eye(3)
+        for j in range(1, nj):
+            par = parents[j]
+            op[j] = op[par] + np.einsum("tij,j->ti", oR[par], pp[j])
+            Rpar = oR[par] if np.array_equal(Rp[j], eye) else _matmul(oR[par], Rp[j])
+            q = Q[:, idx_q[j]]
+            if not q.any():  # a joint the pose never moves
+                oR[j] = Rpar
+                continue
+            u = axes[j]
+            K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+            Rq = eye + np.sin(q)[:, None, None] * K + (1.0 - np.cos(q))[:, None, None] * (K @ K)
+            oR[j] = _matmul(Rpar, Rq)
+        jk = np.array(self._link_joints)
+        ends = (
+            np.einsum("ktij,kej->tkei", oR[jk], self._link_ends)
+            + op[jk].transpose(1, 0, 2)[:, :, None, :]
+        )  # (T, K, 2, 3), URDF root frame, unscaled
+        heading = self._path.headings(t)
+        xy = self._path.positions(t)
+        c, s_ = np.cos(heading), np.sin(heading)
+        # Body (x forward, y up, z right) -> base: columns fwd (c, s, 0), up, right (s, -c, 0).
+        e = ends * self.scale
+        base = np.empty_like(e)
+        base[..., 0] = c[:, None, None] * e[..., 0] + s_[:, None, None] * e[..., 2]
+        base[..., 1] = s_[:, None, None] * e[..., 0] - c[:, None, None] * e[..., 2]
+        base[..., 2] = e[..., 1]
+        base[..., :2] += xy[:, None, None, :]
+        rs = self._link_radius * self.scale
+        z0 = np.min(base[..., 2].min(axis=2) - rs[None, :], axis=1)  # lowest point, (T,)
+        base[..., 2] -= z0[:, None, None]
+        return base[:, :, 0], base[:, :, 1], rs
+
+    def body_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
+        """Distance (T,) [m] on the floor from the body's XY projection to a disc, 0 if they
+        overlap: ``max(0, min_k (|c - seg_k| - r_k) - radius)`` over the capsules' projected
+        segments (a capsule projects to the stadium of its projected segment)."""
+        A, B, r = self.capsules_batch(ts)
+        return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
+
+
+def _matmul(A: FloatArray, B: FloatArray) -> FloatArray:
+    """Stacked 3x3 products ``A @ B`` (T, 3, 3), as three broadcast multiply-adds (numpy's
+    matmul is slow on stacks of tiny matrices)."""
+    Bb = np.broadcast_to(B, A.shape)
+    out: FloatArray = (
+        A[..., :, 0, None] * Bb[..., None, 0, :]
+        + A[..., :, 1, None] * Bb[..., None, 1, :]
+        + A[..., :, 2, None] * Bb[..., None, 2, :]
+    )
+    return out
+
+
+def _stadium_disc_distance(
+    a: FloatArray, b: FloatArray, r: FloatArray, center_xy: ArrayLike, radius: float
+) -> FloatArray:
+    """min over k of the distance from a disc to stadiums (a, b: (T, K, 2), r: (K,)), >= 0."""
+    c = np.asarray(center_xy, dtype=np.float64).reshape(2)
+    w = b - a
+    ww = np.maximum(np.sum(w * w, axis=-1), 1e-300)
+    s = np.clip(np.sum((c - a) * w, axis=-1) / ww, 0.0, 1.0)
+    d = np.linalg.norm(a + s[..., None] * w - c, axis=-1) - r  # (T, K)
+    out: FloatArray = np.maximum(d.min(axis=-1) - radius, 0.0)
+    return out

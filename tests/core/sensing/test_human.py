@@ -172,3 +172,41 @@ def test_fit_capsule_recovers_a_sampled_capsule() -> None:
 def test_missing_urdf_is_an_input_error(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="human URDF not found"):
         UrdfHuman(WALK, urdf=tmp_path / "nope.urdf")
+
+
+TWO_ARMS = HumanSpec(
+    waypoints=[Waypoint(t=0.0, xy=(3.0, 0.0)), Waypoint(t=2.0, xy=(1.0, 0.5))],
+    gestures=[
+        Gesture(start_s=3.0, end_s=5.0, toward_xyz=(0.3, 0.0, 0.8)),
+        Gesture(start_s=3.5, end_s=6.0, toward_xyz=(0.3, 1.0, 1.8), arm="left"),
+        Gesture(start_s=4.5, end_s=5.5, toward_xyz=(2.0, -1.0, 0.5)),
+    ],
+)
+
+
+def test_batched_kinematics_match_pinocchio_at_every_time() -> None:
+    h = UrdfHuman(TWO_ARMS)
+    ts = np.linspace(0.0, 7.0, 141)
+    A, B, r = h.capsules_batch(ts)
+    assert A.shape == (141, 16, 3)
+    for k, t in enumerate(ts):
+        c = h.capsules(float(t))
+        np.testing.assert_allclose(A[k], c.a, atol=1e-12)
+        np.testing.assert_allclose(B[k], c.b, atol=1e-12)
+        np.testing.assert_allclose(r, c.radius)
+        np.testing.assert_allclose(h.configuration(float(t)), h.configurations(ts)[k])
+
+
+def test_body_clearance_is_the_distance_from_the_projected_body_to_a_disc() -> None:
+    h = UrdfHuman(TWO_ARMS)
+    ts = np.linspace(0.0, 7.0, 29)
+    center, radius = np.array([0.2, 0.1]), 0.5
+    got = h.body_clearance(ts, center, radius)
+    for k, t in enumerate(ts):
+        pts = exact_outline(h.capsules(float(t)), n=2000)
+        # The outline of each stadium's end disks; the nearest body point to the disc's
+        # center is on one of them or on a straight side (within the outline's hull).
+        brute = max(0.0, float(np.min(np.linalg.norm(pts - center, axis=1))) - radius)
+        assert got[k] <= brute + 1e-6
+        assert got[k] >= brute - 0.02  # a straight side can be nearer than the end disks
+    assert got.min() == 0.0  # the reaching arm gets over the disc
