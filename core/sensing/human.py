@@ -60,6 +60,7 @@ ELBOW_REST = 0.15  # elbow flexion standing [rad]
 ARM_ABDUCTION = 0.06  # arms held slightly away from the body [rad]
 GESTURE_RAMP_S = 0.4  # time to raise or lower the arm [s]
 _BATCH = 2048  # times per block in UrdfHuman.capsules_batch
+_FOOTPRINT_BATCH = 1024  # times per block in body_footprints
 _POLY_SIDES = 16  # polygon circumscribing each projected sphere (footprint)
 _ANG = np.arange(_POLY_SIDES) * (2 * np.pi / _POLY_SIDES)
 _RING = np.stack([np.cos(_ANG), np.sin(_ANG)], axis=1) / math.cos(math.pi / _POLY_SIDES)
@@ -154,6 +155,114 @@ def body_footprint(
         if grid[k] * s_fwd[k] < best[0]:
             best = (float(grid[k] * s_fwd[k]), float(grid[k]), float(s_fwd[k]))
     return Footprint(nominal.center_xy, (best[1], best[2]), angle)
+
+
+@dataclass(frozen=True)
+class FootprintTrack:
+    """Footprints at T times: ``center_xy`` (T, 2), ``semi_axes`` (T, 2) [m], ``angle_rad``
+    (T,) [rad], with the meaning of :class:`Footprint`'s fields."""
+
+    t_s: FloatArray
+    center_xy: FloatArray
+    semi_axes: FloatArray
+    angle_rad: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def __getitem__(self, k: int) -> Footprint:
+        c, s = self.center_xy[k], self.semi_axes[k]
+        return Footprint(
+            (float(c[0]), float(c[1])), (float(s[0]), float(s[1])), float(self.angle_rad[k])
+        )
+
+
+def body_footprints(
+    center_xy: FloatArray,
+    heading: FloatArray,
+    shoulder_width: float,
+    body_depth: float,
+    a: FloatArray,
+    b: FloatArray,
+    radius: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`body_footprint` at T times at once: semi-axes (T, 2) and angles (T,).
+
+    ``center_xy`` (T, 2), ``heading`` (T,), capsules ``a``, ``b`` (T, K, 3), ``radius`` (K,).
+    Same rule and grids; per time only the polygon points outside the nominal ellipse enter
+    the search (as many columns as the worst time of the batch needs).
+    """
+    T = heading.shape[0]
+    if T > _FOOTPRINT_BATCH:
+        parts = [
+            body_footprints(
+                center_xy[k : k + _FOOTPRINT_BATCH],
+                heading[k : k + _FOOTPRINT_BATCH],
+                shoulder_width,
+                body_depth,
+                a[k : k + _FOOTPRINT_BATCH],
+                b[k : k + _FOOTPRINT_BATCH],
+                radius,
+            )
+            for k in range(0, T, _FOOTPRINT_BATCH)
+        ]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+    s_l0, s_f0 = shoulder_width / 2.0, body_depth / 2.0
+    angle = heading + math.pi / 2.0
+    semi = np.tile([s_l0, s_f0], (T, 1)).astype(np.float64)
+    if a.shape[1] == 0:
+        return semi, angle
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    rel = np.concatenate([a[..., :2], b[..., :2]], axis=1) - center_xy[:, None, :]  # (T, 2K, 2)
+    fc = rel[..., 0] * c + rel[..., 1] * s
+    lc = -rel[..., 0] * s + rel[..., 1] * c
+    rr = np.concatenate([radius, radius])
+    lam = (fc / s_f0) ** 2 + (lc / s_l0) ** 2
+    maybe_out = (1.0 - np.sqrt(lam)) * min(s_l0, s_f0) < rr[None, :]
+    if not maybe_out.any():
+        return semi, angle
+    f = (fc[:, :, None] + rr[None, :, None] * _RING[None, None, :, 0]).reshape(T, -1)
+    lat = (lc[:, :, None] + rr[None, :, None] * _RING[None, None, :, 1]).reshape(T, -1)
+    lev = (f / s_f0) ** 2 + (lat / s_l0) ** 2
+    out = (lev > 1.0) & np.repeat(maybe_out, _POLY_SIDES, axis=1)
+    n_out = out.sum(axis=1)
+    rows = np.flatnonzero(n_out > 0)
+    if rows.size == 0:
+        return semi, angle
+    P = int(n_out.max())
+    pick = np.argpartition(np.where(out[rows], -lev[rows], np.inf), P - 1, axis=1)[:, :P]
+    keep = np.take_along_axis(out[rows], pick, axis=1)
+    f2 = np.where(keep, np.take_along_axis(f[rows], pick, axis=1) ** 2, 0.0)  # (R, P)
+    l2 = np.where(keep, np.take_along_axis(lat[rows], pick, axis=1) ** 2, 0.0)
+    # Only the Pareto front of (f^2, l^2) binds: a point with both coordinates below another's
+    # is inside every centered axis-aligned ellipse that contains the other.
+    order = np.argsort(-f2, axis=1)
+    f2, l2 = np.take_along_axis(f2, order, axis=1), np.take_along_axis(l2, order, axis=1)
+    prev = np.concatenate(
+        [np.full((l2.shape[0], 1), -1.0), np.maximum.accumulate(l2, axis=1)[:, :-1]], axis=1
+    )
+    front = (l2 > prev) & ((f2 > 0.0) | (l2 > 0.0))
+    P2 = int(front.sum(axis=1).max())
+    pick = np.argsort(~front, axis=1, kind="stable")[:, :P2]
+    keep = np.take_along_axis(front, pick, axis=1)
+    f2 = np.where(keep, np.take_along_axis(f2, pick, axis=1), 0.0)
+    l2 = np.where(keep, np.take_along_axis(l2, pick, axis=1), 0.0)
+    lo = np.maximum(s_l0, np.sqrt(l2.max(axis=1)) * (1.0 + 1e-9))  # (R,)
+
+    def search(grid: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        denom = np.maximum(1.0 - l2[:, None, :] / grid[:, :, None] ** 2, 1e-300)
+        s_fwd = np.maximum(s_f0, np.sqrt(np.max(f2[:, None, :] / denom, axis=2)))
+        area = grid * s_fwd
+        k = np.argmin(area, axis=1)
+        i = np.arange(grid.shape[0])
+        return area[i, k], grid[i, k], s_fwd[i, k]
+
+    area1, sl1, sf1 = search(lo[:, None] * _COARSE[None, :])
+    area2, sl2, sf2 = search(np.maximum(lo[:, None], sl1[:, None] * _FINE[None, :]))
+    better = area2 < area1
+    semi[rows, 0] = np.where(better, sl2, sl1)
+    semi[rows, 1] = np.where(better, sf2, sf1)
+    return semi, angle
 
 
 def _smoothstep(x: float) -> float:
@@ -581,6 +690,15 @@ class UrdfHuman:
         z0 = np.min(base[..., 2].min(axis=2) - rs[None, :], axis=1)  # lowest point, (T,)
         base[..., 2] -= z0[:, None, None]
         return base[:, :, 0], base[:, :, 1], rs
+
+    def footprints(self, ts: ArrayLike) -> FootprintTrack:
+        """:meth:`footprint` at many times (T,) at once (vectorised)."""
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        A, B, r = self.capsules_batch(t)
+        xy, heading = self._path.positions(t), self._path.headings(t)
+        sw, bd = self.spec.shoulder_width_m, self.spec.body_depth_m
+        semi, angle = body_footprints(xy, heading, sw, bd, A, B, r)
+        return FootprintTrack(t, xy, semi, angle)
 
     def body_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
         """Distance (T,) [m] on the floor from the body's XY projection to a disc, 0 if they

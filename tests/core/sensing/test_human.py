@@ -210,3 +210,16 @@ def test_body_clearance_is_the_distance_from_the_projected_body_to_a_disc() -> N
         assert got[k] <= brute + 1e-6
         assert got[k] >= brute - 0.02  # a straight side can be nearer than the end disks
     assert got.min() == 0.0  # the reaching arm gets over the disc
+
+
+def test_vectorised_footprints_match_the_scalar_rule_and_contain_the_body() -> None:
+    h = UrdfHuman(TWO_ARMS)
+    ts = np.linspace(0.0, 7.0, 57)
+    track = h.footprints(ts)
+    assert len(track) == 57
+    for k, t in enumerate(ts):
+        one = h.footprint(float(t))
+        np.testing.assert_allclose(track[k].semi_axes, one.semi_axes, rtol=1e-12)
+        assert track[k].angle_rad == pytest.approx(one.angle_rad)
+        assert track[k].center_xy == pytest.approx(one.center_xy)
+        assert track[k].contains(exact_outline(h.capsules(float(t))))
