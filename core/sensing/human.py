@@ -358,6 +358,7 @@ class CylinderHuman:
     def __init__(self, spec: HumanSpec) -> None:
         self.spec = spec
         self.radius = math.sqrt(spec.shoulder_width_m / 2.0 * spec.body_depth_m / 2.0)
+        self._path = _Path(spec)
 
     def capsules(self, t_s: float) -> CapsuleSet:
         """One capsule (base frame) at the scripted position at ``t_s`` [s]."""
@@ -379,6 +380,24 @@ class CylinderHuman:
             self.spec.body_depth_m,
             self.capsules(t_s),
         )
+
+    def capsules_batch(self, ts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The capsule at many times: ``a`` (T, 1, 3), ``b`` (T, 1, 3) [m], ``radius`` (1,)."""
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        xy = self._path.positions(t)
+        r = min(self.radius, self.spec.height_m / 2.0)
+        a = np.column_stack([xy, np.full(t.shape, r)])[:, None, :]
+        b = np.column_stack([xy, np.full(t.shape, self.spec.height_m - r)])[:, None, :]
+        return a, b, np.array([r])
+
+    def footprints(self, ts: ArrayLike) -> FootprintTrack:
+        """:meth:`footprint` at many times (T,) at once."""
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        A, B, r = self.capsules_batch(t)
+        xy, heading = self._path.positions(t), self._path.headings(t)
+        sw, bd = self.spec.shoulder_width_m, self.spec.body_depth_m
+        semi, angle = body_footprints(xy, heading, sw, bd, A, B, r)
+        return FootprintTrack(t, xy, semi, angle)
 
 
 def human_urdf_path() -> Path:

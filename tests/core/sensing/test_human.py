@@ -153,6 +153,11 @@ def test_cylinder_human_is_one_vertical_capsule_inside_its_footprint() -> None:
     assert c.b[0, 2] == pytest.approx(WALK.height_m - r)
     fp = h.footprint(1.5)
     assert fp.contains(exact_outline(c))
+    track = h.footprints(np.array([0.0, 1.5, 4.0]))
+    assert track[1] == fp
+    A, B, _ = h.capsules_batch([1.5])
+    np.testing.assert_allclose(A[0], c.a)
+    np.testing.assert_allclose(B[0], c.b)
     assert fp.semi_axes[0] >= 0.225
     assert fp.semi_axes[1] >= r - 1e-9
 
