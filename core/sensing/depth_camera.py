@@ -10,7 +10,8 @@ of unit depth, the ray parameter of a hit *is* its depth ``z``, and the point is
 Rendering, per frame (the camera is static, so the rays and the floor's depth image are
 computed once):
 
-1. the capsules (base frame) are moved into the optical frame;
+1. the capsules (base frame) are moved into the optical frame; those entirely behind the
+   camera, beyond the far range, or outside a side plane of the view frustum are dropped;
 2. each capsule is cut into 1-8 pieces along its axis (as many as make the sum of the pieces'
    screen rectangles smallest), and each piece's screen rectangle is bounded exactly by the
    tangent planes of its two end spheres (a capsule is their convex hull). A piece that
@@ -18,8 +19,9 @@ computed once):
    nearer than ``eps`` reads "no return" anyway, and a capsule farther than ``eps * |d_corner|``
    from the optical center cannot be hit at a depth below ``eps`` by any pixel's ray (such a
    point would lie in the frustum's tip), so only its part with ``z >= eps`` matters, bounded
-   by projecting the corners of its box clipped to ``z >= eps``. A capsule reaching into the
-   frustum's tip is cast over the whole image (right in front of the lens);
+   by projecting the corners of its box clipped to ``z >= eps``. A piece reaching into the
+   frustum's tip (a body part within ``eps * |d_corner|``, ~0.65 m for the Kinect, of the
+   lens) is cast over the whole image: correct, but such frames cost a few full-image passes;
 3. every pixel of every rectangle is intersected with its whole capsule (exact ray-capsule
    intersection, :mod:`svcctl.core.sensing.capsules`), all rectangles at once in one flat
    float32 batch;
@@ -121,6 +123,14 @@ class DepthCamera:
             in_range, self._floor_depth, np.float32(np.nan)
         ).astype(np.float32)
         self._noise = NormalSource(seed, H * W)
+        # Inward unit normals (4, 3) of the frustum's side planes through the optical center,
+        # half a pixel outside the outermost pixel rays.
+        u_lo, u_hi = (-0.5 - self.cx) / self.fx, (W - 0.5 - self.cx) / self.fx
+        v_lo, v_hi = (-0.5 - self.cy) / self.fy, (H - 0.5 - self.cy) / self.fy
+        planes = np.array(
+            [[1.0, 0.0, -u_lo], [-1.0, 0.0, u_hi], [0.0, 1.0, -v_lo], [0.0, -1.0, v_hi]]
+        )
+        self._frustum: FloatArray = planes / np.linalg.norm(planes, axis=1, keepdims=True)
         # Depth below which every hit is "no return" anyway (range_min), floored at 1 mm.
         self._eps = max(cam.range_min_m, 1e-3)
         self._corner_norm = float(
@@ -234,8 +244,8 @@ class DepthCamera:
             c1[near] = np.where(seen, cn1, 0).astype(np.intp)
             r0[near] = np.where(seen, rn0, 0).astype(np.intp)
             r1[near] = np.where(seen, rn1, 0).astype(np.intp)
-            # A capsule within reach of the frustum's tip may be hit anywhere at depth < eps.
-            at_lens = self._lens_clearance(a_s, b_s, r)[cap] <= 0.0
+            # A piece within reach of the frustum's tip may be hit anywhere at depth < eps.
+            at_lens = self._lens_clearance(p0, p1, pr_) <= 0.0
             c0[at_lens], r0[at_lens], c1[at_lens], r1[at_lens] = 0, 0, W, H
         keep = (c1 > c0) & (r1 > r0)
         return ScreenRects(cap[keep], r0[keep], r1[keep], c0[keep], c1[keep])
@@ -276,6 +286,9 @@ class DepthCamera:
         zmin = np.minimum(a_s[:, 2], b_s[:, 2]) - R
         zmax = np.maximum(a_s[:, 2], b_s[:, 2]) + R
         live = (zmax > 0.0) & (zmin <= self.spec.range_max_m) & (R > 0.0)
+        # ... or entirely outside one of the four side planes of the view frustum.
+        sd = np.maximum(a_s @ self._frustum.T, b_s @ self._frustum.T)  # (K, 4)
+        live &= np.all(sd + R[:, None] >= 0.0, axis=1)
         idx = np.flatnonzero(live)
         if idx.size == 0:
             self.last_rects = ScreenRects(*(np.zeros(0, dtype=np.intp),) * 5)

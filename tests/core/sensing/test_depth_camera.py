@@ -291,3 +291,27 @@ def test_render_agrees_with_range_limiting_the_plain_depth_image(
     np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
     np.testing.assert_array_equal(fast[~np.isnan(fast)], slow[~np.isnan(slow)])
     assert np.isnan(fast[..., 2]).sum() > 100
+
+
+@pytest.mark.parametrize("t", [0.0, 0.4, 0.5, 0.6, 1.0])
+def test_a_person_brushing_past_the_lens_renders_exactly(
+    small_camera: SensorProfile, t: float
+) -> None:
+    # Camera 2 m up at the base origin looking along +x; the person passes 0.3 m in front of
+    # it, from its left side (y = +1.2) to its right: beside, crossing the lens, beside.
+    cam = DepthCamera(small_camera, seed=0)
+    spec = HumanSpec(
+        height_m=2.2, waypoints=[Waypoint(t=0.0, xy=(0.3, 1.2)), Waypoint(t=1.0, xy=(0.3, -1.2))]
+    )
+    c = UrdfHuman(spec).capsules(t)
+    depth = cam.render_depth(c.a, c.b, c.radius)
+    ref = ray_capsule_distance(
+        np.zeros(3), cam.rays().reshape(-1, 3), cam.to_sensor(c.a), cam.to_sensor(c.b), c.radius
+    ).min(axis=1)
+    ref = np.minimum(ref.reshape(depth.shape), cam.render_depth(*NONE))
+    np.testing.assert_array_equal(np.isfinite(depth), np.isfinite(ref))
+    ok = np.isfinite(ref)
+    np.testing.assert_allclose(depth[ok], ref[ok], atol=2e-3)
+    if t == 0.0:  # entirely beside the camera: culled by the frustum, nothing cast
+        assert cam.last_rects is not None
+        assert cam.last_rects.pixels == 0
