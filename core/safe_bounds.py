@@ -59,7 +59,7 @@ def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray)
 
 
 #: Slack on D <= T [s]: floating-point round-off only.
-_T_TOLERANCE_S = 1e-12
+_T_TOLERANCE_S = 1e-9
 
 
 def _upper(
@@ -86,11 +86,11 @@ def _upper(
         k = dt + A / J
         a_cruise = J * (-k + np.sqrt(k * k - 2.0 * (v0 + A * A / J - A * T) / J))
     a_star = np.where(short_valid, a_short, a_cruise)
-    solved = np.isfinite(a_star) & (a_star >= a_bot - 1e-12)
+    solved = np.isfinite(a_star) & (a_star >= a_bot - 1e-6)  # round-off of J * (...)
     a_n = np.where(top_ok, a_top, np.clip(np.nan_to_num(a_star, nan=-np.inf), a_bot, a_top))
     c = v0 + a_n * dt
     # The closed forms assume the positive branch; verify the candidate (fail closed).
-    verified = stop_duration(c, a_n, A, J) <= T + 1e-9
+    verified = stop_duration(c, a_n, A, J) <= T + _T_TOLERANCE_S
     feasible = top_ok | (~negative_branch & solved & verified)
     return c, feasible, ~top_ok
 
@@ -133,9 +133,10 @@ def command_bounds(
     lo = np.maximum(-qd_max, reach_lo)
     hi = np.minimum(qd_max, reach_hi)
     if safe and np.isfinite(t_stop_available_s):
-        # One period less than the band's zero: the robot's acceleration is piecewise constant
-        # per period, so its stop is up to one period longer than the continuous profile's.
-        T = np.full_like(A, max(t_stop_available_s, 0.0)) - 2.5 * A / J - dt
+        # Two periods before the band's zero: one because the robot's acceleration is piecewise
+        # constant per period (its stop can last a period longer than the continuous
+        # profile's), one because the command computed now is reached one period later.
+        T = np.full_like(A, max(t_stop_available_s, 0.0)) - 2.5 * A / J - 2.0 * dt
         T = np.maximum(T, 0.0)
         s_hi, ok_hi, limit_hi = _upper(qd, qdd, T, A, J, dt)
         neg_lo, ok_lo, limit_lo = _upper(-qd, -qdd, T, A, J, dt)

@@ -28,13 +28,13 @@ from svcctl.core.braking import stopping_times
 from svcctl.core.controller import Controller
 from svcctl.core.kinematics import Kinematics, Pose
 from svcctl.core.monitor import MonitorResult, check_run
-from svcctl.core.perception.ellipse import Ellipse, ellipse_circle_distance
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_sim import KinematicRobot
-from svcctl.core.scenario import HumanSpec, human_heading, human_xy, max_human_speed
+from svcctl.core.scenario import max_human_speed
 from svcctl.core.separation import SeparationEstimate
+from svcctl.core.synthetic import GroundTruth, IdealSource, Reading, RenderedSource, make_human
 from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
 
 FloatArray = NDArray[np.float64]
@@ -79,18 +79,9 @@ def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
     return Trajectory(segs, rpy_matrix(cfg.orientation_rpy_rad))
 
 
-def footprint(spec: HumanSpec, t_s: float) -> Ellipse:
-    """The person's true XY footprint: shoulder width x body depth, across the heading."""
-    xy = human_xy(spec, t_s)
-    heading = human_heading(spec, t_s)
-    return Ellipse.from_axes(
-        xy, np.array([0.5 * spec.shoulder_width_m, 0.5 * spec.body_depth_m]), heading + math.pi / 2
-    )
-
-
 @dataclass(frozen=True)
 class Measurement:
-    """One sensor reading: separation to the workspace circle [m] (inf: nobody seen)."""
+    """One sensor reading in flight: separation [m] (inf: nobody), capture and arrival [s]."""
 
     separation_m: float
     captured_s: float
@@ -99,20 +90,7 @@ class Measurement:
 
 
 class MeasurementSource(Protocol):
-    def measure(self, t_capture_s: float, q: FloatArray) -> Measurement: ...
-
-
-class FootprintSensor:
-    """The ``ideal`` path: the scripted footprint's exact distance, less Z_d."""
-
-    def __init__(self, spec: HumanSpec | None, circle: Circle, z_d_m: float) -> None:
-        self.spec, self.circle, self.z_d = spec, circle, z_d_m
-
-    def measure(self, t_capture_s: float, q: FloatArray) -> Measurement:
-        if self.spec is None:
-            return Measurement(math.inf, t_capture_s, t_capture_s)
-        d = ellipse_circle_distance(footprint(self.spec, t_capture_s), self.circle)
-        return Measurement(max(0.0, d.distance_m - self.z_d), t_capture_s, t_capture_s)
+    def read(self, t_capture_s: float, q: FloatArray) -> Reading: ...
 
 
 @dataclass
@@ -176,16 +154,21 @@ def simulate(
         circle = Circle((0.0, 0.0), 0.0)
     spec = resolved.scenario.human if with_person else None
     sensor = resolved.sensor
+    human = make_human(spec) if spec is not None else None
+    script = resolved.scenario
+    n_cycles = round(script.duration_s / dt)
+    truth = GroundTruth(human, circle, np.arange(n_cycles, dtype=np.float64) * dt)
     if source is None:
-        source = FootprintSensor(spec, circle, sensor.position_uncertainty_m)
+        if sensor.kind == "ideal" or human is None:
+            source = IdealSource(truth, sensor.position_uncertainty_m)
+        else:
+            source = RenderedSource(resolved, human, circle, cfg.seed)
 
     controller = Controller(robot_profile, kin, traj, ccfg)
     robot = KinematicRobot(lim, q0, dt)
     estimate = SeparationEstimate(
         ccfg.v_h_m_s, ccfg.clear_distance_m, age_measurements=ccfg.sabotage != "no-t-acq"
     )
-    script = resolved.scenario
-    n_cycles = round(script.duration_s / dt)
     n = lim.n
     names = [
         "t_s",
@@ -234,10 +217,12 @@ def simulate(
             next_capture_j += 1
             if script.faults_at(max(t_cap, 0.0), "dropout"):
                 continue
-            m = source.measure(t_cap, robot.q)
+            reading = source.read(t_cap, robot.q)
             extra_latency = sum(f.latency_s for f in script.faults_at(max(t_cap, 0.0), "latency"))
             pending.append(
-                Measurement(m.separation_m, t_cap, t_cap + t_acq + extra_latency, m.extra)
+                Measurement(
+                    reading.separation_m, t_cap, t_cap + t_acq + extra_latency, reading.extra
+                )
             )
         while pending and pending[0].delivered_s <= t + 1e-12:
             m = pending.popleft()
@@ -306,13 +291,7 @@ def simulate(
 
     # True separation and Eq. 3 at the actual velocity, then the independent monitor.
     t_col_idx = col["separation_true_m"]
-    for r in range(done):
-        if spec is None:
-            data[r, t_col_idx] = math.inf
-        else:
-            data[r, t_col_idx] = ellipse_circle_distance(
-                footprint(spec, data[r, 0]), circle
-            ).distance_m
+    data[:, t_col_idx] = truth.samples[:done]
     qd_all = data[:, i_qd : i_qd + n]
     data[:, col["t_stop_s"]] = (
         (np.abs(qd_all) / lim.qdd_max + 2.5 * lim.qdd_max / lim.qddd_max).max(axis=1)
@@ -329,6 +308,12 @@ def simulate(
             assumptions.append(
                 f"person walks at {vmax:.2f} m/s, faster than v_h = {ccfg.v_h_m_s:.2f} m/s"
             )
+    closing = truth.closing_speed_max()
+    if closing > ccfg.v_h_m_s + 1e-6:
+        assumptions.append(
+            f"the person's body closes in at up to {closing:.2f} m/s (limbs included), "
+            f"faster than v_h = {ccfg.v_h_m_s:.2f} m/s"
+        )
     for f in script.faults:
         if f.kind == "latency" and f.latency_s > 0:
             assumptions.append(

@@ -399,6 +399,11 @@ class CylinderHuman:
         semi, angle = body_footprints(xy, heading, sw, bd, A, B, r)
         return FootprintTrack(t, xy, semi, angle)
 
+    def body_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
+        """Distance (T,) [m] on the floor from the body to a disc (as :class:`UrdfHuman`)."""
+        A, B, r = self.capsules_batch(ts)
+        return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
+
 
 def human_urdf_path() -> Path:
     """The example-robot-data human URDF shipped in the ``example-robot-data`` wheel."""

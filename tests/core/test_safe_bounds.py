@@ -75,7 +75,7 @@ def test_command_bounds_are_executable_and_safe(
         for c in (b.lower, b.upper):
             a_n = (c - qd) / DT
             D = stop_duration(c, a_n, LIM.qdd_max, LIM.qddd_max)
-            T = np.maximum(t_avail - 2.5 * LIM.qdd_max / LIM.qddd_max - DT, 0.0)
+            T = np.maximum(t_avail - 2.5 * LIM.qdd_max / LIM.qddd_max - 2 * DT, 0.0)
             assert np.all(D[free] <= T[free] + 1e-9)
             assert np.all(np.abs(c[free]) <= band[free] + 1e-9)  # inside Eq. 5's band
 

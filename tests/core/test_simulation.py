@@ -44,8 +44,10 @@ def test_robot_is_at_rest_while_the_person_is_at_the_workspace_circle(
         + r.sensor.t_acq_s
         + 2.5 * max(j.acceleration_max / j.jerk_max for j in r.robot.joints)
     )
-    at_circle = c["separation_true_m"] / r.config.controller.v_h_m_s <= threshold
-    assert at_circle.sum() > 1000  # the scenario does bring the person there
+    # The paper's t_col: the measured separation over v_h (the controller's, plus its age).
+    t_col = c["t_col_s"] + c["measurement_age_s"]
+    at_circle = t_col <= threshold
+    assert at_circle.sum() > 300  # the scenario does bring the person there
     assert np.abs(_qd(c)[at_circle]).max() < 1e-3
 
 
@@ -53,7 +55,9 @@ def test_full_task_speed_after_the_person_leaves(default: SimulationOutcome) -> 
     c = default.run.columns
     t_done = default.run.task_time_s
     assert t_done is not None
-    after = (c["t_s"] > 17.5) & (c["t_s"] < t_done - 0.01)
+    near = c["separation_true_m"] < 0.6  # beyond 0.6 m the band is wide open again
+    t_left = c["t_s"][near].max()
+    after = (c["t_s"] > t_left + 0.3) & (c["t_s"] < t_done - 0.01)
     assert after.sum() > 100
     assert np.all(c["time_scale"][after] == 1.0)
 

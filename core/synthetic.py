@@ -1,0 +1,163 @@
+"""The synthetic world of `simulate`: the scripted person, the truth, and the sensors.
+
+- :class:`GroundTruth`: the exact floor distance of the person's posed body
+  (:mod:`svcctl.core.sensing.human`) to the workspace circle, at every control period.
+- Measurement sources, one per sensor kind: ``ideal`` reads the truth itself (less Z_d);
+  ``depth_camera`` renders the person *and the robot* (z-buffer, floor, noise) and runs the
+  perception pipeline; ``laser_scanner`` does the same with a 2D scan. Point faults
+  (``nan_points``, ``clutter``) are applied to the rendered data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.perception.workspace import Circle
+from svcctl.core.pipeline import ResolvedPipeline
+from svcctl.core.robot_body import RobotBody
+from svcctl.core.scenario import ApproachScript, HumanSpec
+from svcctl.core.sensing.depth_camera import DepthCamera
+from svcctl.core.sensing.faults import add_clutter, drop_points
+from svcctl.core.sensing.human import CylinderHuman, UrdfHuman
+from svcctl.core.sensing.laser_scanner import LaserScanner
+
+FloatArray = NDArray[np.float64]
+
+
+def make_human(spec: HumanSpec) -> UrdfHuman | CylinderHuman:
+    return UrdfHuman(spec) if spec.model == "urdf" else CylinderHuman(spec)
+
+
+class GroundTruth:
+    """True separation [m] of the scripted person's body from the workspace circle.
+
+    The exact floor distance from the posed body (its capsules' projections) to the disc,
+    evaluated at every control period by vectorised forward kinematics
+    (``body_clearance``); other times (sensor captures) are evaluated on demand.
+    """
+
+    def __init__(
+        self,
+        human: UrdfHuman | CylinderHuman | None,
+        circle: Circle,
+        t_s: FloatArray,
+    ) -> None:
+        self.human = human
+        self.center = np.array(circle.center_xy, dtype=np.float64)
+        self.radius = circle.radius_m
+        self.t_s = np.asarray(t_s, dtype=np.float64)
+        self.samples = self._eval(self.t_s)
+
+    def _eval(self, t: FloatArray) -> FloatArray:
+        if self.human is None:
+            return np.full(t.shape, math.inf)
+        return self.human.body_clearance(np.maximum(t, 0.0), self.center, self.radius)
+
+    def at(self, t_s: float) -> float:
+        """True separation at time ``t_s`` [m] (a control period's sample when it is one)."""
+        if self.t_s.size > 1:
+            dt = self.t_s[1] - self.t_s[0]
+            k = round((t_s - self.t_s[0]) / dt)
+            if 0 <= k < self.t_s.size and abs(self.t_s[k] - t_s) < 1e-9:
+                return float(self.samples[k])
+        return float(self._eval(np.array([t_s]))[0])
+
+    def closing_speed_max(self) -> float:
+        """The fastest the body ever closes in on the circle [m/s] (the v_h assumption)."""
+        d = self.samples
+        if d.size < 2 or not np.isfinite(d).any():
+            return 0.0
+        v = -np.diff(d) / np.diff(self.t_s)
+        v = v[np.isfinite(v)]
+        return float(v.max()) if v.size else 0.0
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What a sensor delivered at capture: separation [m] (inf: nobody) and details."""
+
+    separation_m: float
+    extra: dict[str, Any]
+
+
+class IdealSource:
+    """The scripted footprint's exact (conservative) distance, less Z_d."""
+
+    def __init__(self, truth: GroundTruth, z_d_m: float) -> None:
+        self.truth, self.z_d = truth, z_d_m
+
+    def read(self, t_capture_s: float, q: FloatArray) -> Reading:
+        d = self.truth.at(t_capture_s)
+        return Reading(max(0.0, d - self.z_d) if math.isfinite(d) else math.inf, {})
+
+
+class RenderedSource:
+    """Render the person and the robot, then run the perception pipeline on the result."""
+
+    def __init__(
+        self,
+        resolved: ResolvedPipeline,
+        human: UrdfHuman | CylinderHuman | None,
+        circle: Circle,
+        seed: int,
+    ) -> None:
+        sensor = resolved.sensor
+        if sensor.extrinsic is None:
+            raise ValueError(f"sensor {sensor.name!r} has no extrinsic: cannot render it")
+        p = resolved.config.perception
+        self.kind = sensor.kind
+        self.camera = DepthCamera(sensor, seed=seed) if sensor.kind == "depth_camera" else None
+        self.scanner = LaserScanner(sensor, seed=seed) if sensor.kind == "laser_scanner" else None
+        spec_range = sensor.camera or sensor.scanner
+        assert spec_range is not None
+        config = PerceptionConfig(
+            roi_min_xyz_m=p.roi_min_xyz_m,
+            roi_max_xyz_m=p.roi_max_xyz_m,
+            floor_height_m=p.floor_height_m,
+            floor_margin_m=p.floor_margin_m,
+            range_min_m=spec_range.range_min_m,
+            range_max_m=spec_range.range_max_m,
+            self_filter_margin_m=p.self_filter_margin_m,
+            voxel_size_m=p.voxel_size_m,
+            cluster_tolerance_m=p.cluster_tolerance_m,
+            min_cluster_points=p.min_cluster_points if sensor.kind == "depth_camera" else 3,
+            decimation=p.decimation if sensor.kind == "depth_camera" else 1,
+        )
+        self.perception = Perception(
+            config, sensor.extrinsic.matrix(), circle, sensor.position_uncertainty_m
+        )
+        self.body = RobotBody(resolved.robot)
+        self.human = human
+        self.script: ApproachScript = resolved.scenario
+        self.rng = np.random.default_rng(seed + 1)
+
+    def read(self, t_capture_s: float, q: FloatArray) -> Reading:
+        robot = self.body.capsules(q)
+        bodies: list[Any] = [robot]
+        if self.human is not None:
+            bodies.insert(0, self.human.capsules(max(t_capture_s, 0.0)))
+        a = np.concatenate([b.a for b in bodies])
+        b_ = np.concatenate([b.b for b in bodies])
+        r = np.concatenate([b.radius for b in bodies])
+        if self.camera is not None:
+            cloud: NDArray[np.floating] = self.camera.render(a, b_, r)
+        else:
+            assert self.scanner is not None
+            cloud = self.scanner.scan_points(a, b_, r, floor=False)
+        t = max(t_capture_s, 0.0)
+        for f in self.script.faults_at(t, "nan_points"):
+            cloud = drop_points(cloud, f.fraction, self.rng)
+        for f in self.script.faults_at(t, "clutter"):
+            cloud = add_clutter(cloud, f.points, self.rng, (-0.5, -0.5, 0.5), (0.5, 0.5, 3.0))
+        result = self.perception.process(cloud, robot)
+        extra: dict[str, Any] = {"people": len(result.people)}
+        if result.nearest is not None:
+            cp = result.people[result.nearest].closest_point_xy
+            extra["closest_x_m"], extra["closest_y_m"] = float(cp[0]), float(cp[1])
+        return Reading(result.separation_m, extra)
