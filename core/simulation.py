@@ -32,7 +32,7 @@ from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_sim import KinematicRobot
-from svcctl.core.scenario import max_human_speed
+from svcctl.core.scenario import ApproachScript, max_human_speed
 from svcctl.core.separation import SeparationEstimate
 from svcctl.core.synthetic import GroundTruth, IdealSource, Reading, RenderedSource, make_human
 from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
@@ -93,6 +93,42 @@ class MeasurementSource(Protocol):
     def read(self, t_capture_s: float, q: FloatArray) -> Reading: ...
 
 
+class MeasurementStream(Protocol):
+    """Where measurements come from: a synthetic sensor on its schedule, or a recording."""
+
+    def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
+        """Every measurement captured by ``t_s`` not yet returned (q: the robot, now)."""
+        ...
+
+
+class ScheduledSensor:
+    """A synthetic sensor: captures at ``rate_hz`` (the first ``t_acq`` before t = 0), each
+    delivered ``t_acq`` (plus any ``latency`` fault) later; ``dropout`` faults drop captures."""
+
+    def __init__(
+        self, source: MeasurementSource, period_s: float, t_acq_s: float, script: ApproachScript
+    ) -> None:
+        self.source, self.period, self.t_acq, self.script = source, period_s, t_acq_s, script
+        self._j = 0
+
+    def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
+        out = []
+        while self._j * self.period - self.t_acq <= t_s + 1e-12:
+            t_cap = self._j * self.period - self.t_acq
+            self._j += 1
+            t_fault = max(t_cap, 0.0)
+            if self.script.faults_at(t_fault, "dropout"):
+                continue
+            reading = self.source.read(t_cap, q)
+            latency = sum(f.latency_s for f in self.script.faults_at(t_fault, "latency"))
+            out.append(
+                Measurement(
+                    reading.separation_m, t_cap, t_cap + self.t_acq + latency, reading.extra
+                )
+            )
+        return out
+
+
 @dataclass
 class Event:
     t_s: float
@@ -139,9 +175,14 @@ def simulate(
     circle: Circle | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
-    source: MeasurementSource | None = None,
+    stream: MeasurementStream | None = None,
+    duration_s: float | None = None,
 ) -> RunResult:
-    """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False)."""
+    """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False).
+
+    ``stream`` replaces the synthetic sensor (replays); then there is no ground truth and the
+    monitor checks against the measured separation. ``duration_s`` overrides the script's.
+    """
     cfg = resolved.config
     ccfg = cfg.controller
     robot_profile = resolved.robot
@@ -156,13 +197,16 @@ def simulate(
     sensor = resolved.sensor
     human = make_human(spec) if spec is not None else None
     script = resolved.scenario
-    n_cycles = round(script.duration_s / dt)
+    n_cycles = round((duration_s if duration_s is not None else script.duration_s) / dt)
     truth = GroundTruth(human, circle, np.arange(n_cycles, dtype=np.float64) * dt)
-    if source is None:
+    replay = stream is not None
+    if stream is None:
+        source: MeasurementSource
         if sensor.kind == "ideal" or human is None:
             source = IdealSource(truth, sensor.position_uncertainty_m)
         else:
             source = RenderedSource(resolved, human, circle, cfg.seed)
+        stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
 
     controller = Controller(robot_profile, kin, traj, ccfg)
     robot = KinematicRobot(lim, q0, dt)
@@ -195,7 +239,6 @@ def simulate(
 
     period = sensor.period_s
     t_acq = sensor.t_acq_s
-    next_capture_j = 0
     pending: deque[Measurement] = deque()
     events: list[Event] = []
     fallbacks = 0
@@ -211,19 +254,11 @@ def simulate(
         t = k * dt
         if should_stop is not None and should_stop():
             break
-        # 1. sensor: captures due by now, delivered t_acq (+ latency) later.
-        while next_capture_j * period - t_acq <= t + 1e-12:
-            t_cap = next_capture_j * period - t_acq
-            next_capture_j += 1
-            if script.faults_at(max(t_cap, 0.0), "dropout"):
-                continue
-            reading = source.read(t_cap, robot.q)
-            extra_latency = sum(f.latency_s for f in script.faults_at(max(t_cap, 0.0), "latency"))
-            pending.append(
-                Measurement(
-                    reading.separation_m, t_cap, t_cap + t_acq + extra_latency, reading.extra
-                )
-            )
+        # 1. sensor: captures due by now, used once delivered (t_acq, or latency, later).
+        for m in stream.due(t, robot.q):
+            pending.append(m)
+        if len(pending) > 1 and pending[-1].delivered_s < pending[-2].delivered_s:
+            pending = deque(sorted(pending, key=lambda m: m.delivered_s))
         while pending and pending[0].delivered_s <= t + 1e-12:
             m = pending.popleft()
             estimate.update(m.separation_m, m.captured_s)
@@ -291,16 +326,15 @@ def simulate(
 
     # True separation and Eq. 3 at the actual velocity, then the independent monitor.
     t_col_idx = col["separation_true_m"]
-    data[:, t_col_idx] = truth.samples[:done]
+    data[:, t_col_idx] = truth.samples[:done] if not replay else np.nan
+    monitor_sep = data[:, t_col_idx] if not replay else data[:, col["separation_m"]]
     qd_all = data[:, i_qd : i_qd + n]
     data[:, col["t_stop_s"]] = (
         (np.abs(qd_all) / lim.qdd_max + 2.5 * lim.qdd_max / lim.qddd_max).max(axis=1)
         if done
         else []
     )
-    mon = check_run(
-        data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], data[:, t_col_idx], lim, ccfg.v_h_m_s
-    )
+    mon = check_run(data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s)
     assumptions: list[str] = []
     if spec is not None:
         vmax = max_human_speed(spec)
