@@ -21,6 +21,7 @@ Each period, from the robot's measured state (q, qd, qdd) and the assumed separa
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,9 @@ from svcctl.core.safe_bounds import braking_command, command_bounds
 from svcctl.core.trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
+
+#: A baseline's rule (svcctl.core.baselines): separation [m], joint velocities -> s in [0, 1].
+SpeedOverride = Callable[[float, FloatArray], float]
 
 #: Time scaling recovers from 0 to 1 in no less than this [s] (it may fall at once).
 TIME_SCALE_RISE_S = 0.2
@@ -68,6 +72,7 @@ class Controller:
         trajectory: Trajectory,
         config: ControllerConfig,
         solver: BoxSolver | None = None,
+        speed_override: SpeedOverride | None = None,
     ) -> None:
         self.lim = profile.arrays()
         self.kin = kinematics
@@ -77,6 +82,9 @@ class Controller:
         self.k_p = np.asarray(config.k_p, dtype=np.float64)
         self.q_reg = 0.5 * (self.lim.q_max + self.lim.q_min)
         self.solver = solver or make_solver(config.solver, self.lim.n)
+        if config.mode != "adaptive" and speed_override is None:
+            raise ValueError(f"controller mode {config.mode!r} needs its speed override")
+        self.speed_override = speed_override
         self.tau = 0.0
         n = self.lim.n
         self._qp = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
@@ -102,7 +110,8 @@ class Controller:
         t_avail = max(0.0, t_col - dt)
         qd_brake = braking_velocity_limits(t_avail, lim)
         pinned_note: str | None = None
-        safe = cfg.safe_bounds and cfg.sabotage != "ignore-bounds"
+        adaptive = cfg.mode == "adaptive"
+        safe = adaptive and cfg.safe_bounds and cfg.sabotage != "ignore-bounds"
         if cfg.sabotage == "misprinted-eq5" and safe:
             # The seed's Eq. 5, clipped naively: (t' - 2.5 / j) * a, no acceleration awareness.
             band = np.clip((t_avail - 2.5 / lim.qddd_max) * lim.qdd_max, 0.0, lim.qd_max)
@@ -145,6 +154,9 @@ class Controller:
         # it falls at once and recovers at most 1 / TIME_SCALE_RISE_S per second.
         need = np.abs(u_ff)
         s_band = float(np.min(np.where(need > 1e-12, qd_brake / np.maximum(need, 1e-12), np.inf)))
+        if not adaptive:  # a baseline: its speed override replaces the band (baselines.py)
+            assert self.speed_override is not None
+            s_band = self.speed_override(separation_m, qd)
         s = min(1.0, s_band, self.time_scale + dt / TIME_SCALE_RISE_S)
         s = max(s, 0.0)
         u: FloatArray = u_fb + s * u_ff

@@ -24,6 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from svcctl.core.baselines import speed_override_for
 from svcctl.core.braking import stopping_times
 from svcctl.core.controller import Controller
 from svcctl.core.kinematics import Kinematics, Pose
@@ -208,7 +209,9 @@ def simulate(
             source = RenderedSource(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
 
-    controller = Controller(robot_profile, kin, traj, ccfg)
+    controller = Controller(
+        robot_profile, kin, traj, ccfg, speed_override=speed_override_for(resolved, circle)
+    )
     robot = KinematicRobot(lim, q0, dt)
     estimate = SeparationEstimate(
         ccfg.v_h_m_s, ccfg.clear_distance_m, age_measurements=ccfg.sabotage != "no-t-acq"
