@@ -21,17 +21,18 @@ Each period, from the robot's measured state (q, qd, qdd) and the assumed separa
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.braking import braking_velocity_limits
 from svcctl.core.errors import SolverError
-from svcctl.core.kinematics import Kinematics, Pose, pose_error
+from svcctl.core.fast import control_kernel
+from svcctl.core.kinematics import Kinematics
 from svcctl.core.pipeline import ControllerConfig
-from svcctl.core.qp import BoxQP, BoxSolver, build_qp, make_solver
+from svcctl.core.qp import BoxQP, BoxSolver, make_solver
 from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.safe_bounds import braking_command, command_bounds
 from svcctl.core.trajectory import Trajectory
@@ -89,106 +90,102 @@ class Controller:
         n = self.lim.n
         self._qp = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
         self._v_traj = np.zeros(6)
-        self._rhs = np.zeros((n, 2))
+        self._lo, self._hi = np.zeros(n), np.zeros(n)
+        self._safe_lo, self._safe_hi = np.zeros(n), np.zeros(n)
+        self._pinned = np.zeros(n, dtype=np.bool_)
+        self._u = np.zeros(n)
+        self._e, self._v_fb = np.zeros(6), np.zeros(6)
+        self._qd_reg, self._qd_brake = np.zeros(n), np.zeros(n)
+        self._safe = (
+            config.mode == "adaptive" and config.safe_bounds and config.sabotage != "ignore-bounds"
+        )
         self.time_scale = 1.0
-        self._target = Pose(trajectory.R, np.zeros(3))
 
     def step(
         self, q: FloatArray, qd: FloatArray, qdd: FloatArray, separation_m: float
     ) -> StepResult:
+        """One period (module docstring). The arrays of the result are reused next period."""
         cfg, lim, dt = self.cfg, self.lim, self.dt
-        self.kin.update(q)
-        pose = self.kin.pose()
-        J = self.kin.jacobian()
+        R, p, J = self.kin.update_pose_jacobian(q)
         p_traj, v_lin, _ = self.traj.sample(self.tau)
-        self._target = Pose(self.traj.R, p_traj)
-        e = pose_error(self._target, pose)
         self._v_traj[:3] = v_lin
-
-        # Eq. 4-5 (t_acq is already in the aged separation).
+        # Eq. 4 (t_acq is already in the aged separation); NaN fails closed to 0.
         t_col = separation_m / cfg.v_h_m_s if separation_m == separation_m else 0.0
         t_avail = max(0.0, t_col - dt)
-        qd_brake = braking_velocity_limits(t_avail, lim)
-        pinned_note: str | None = None
-        adaptive = cfg.mode == "adaptive"
-        safe = adaptive and cfg.safe_bounds and cfg.sabotage != "ignore-bounds"
-        if cfg.sabotage == "misprinted-eq5" and safe:
-            # The seed's Eq. 5, clipped naively: (t' - 2.5 / j) * a, no acceleration awareness.
-            band = np.clip((t_avail - 2.5 / lim.qddd_max) * lim.qdd_max, 0.0, lim.qd_max)
-            b = command_bounds(
-                qd, qdd, np.inf, lim.qdd_max, lim.qddd_max, lim.qd_max, dt, safe=False
-            )
-            lower = np.maximum(b.lower, -band)
-            upper = np.minimum(b.upper, band)
-            feasible = bool(np.all(lower <= upper))
-            safe_lo, safe_hi = -band, band
-        else:
-            b = command_bounds(
-                qd,
-                qdd,
-                t_avail,
-                lim.qdd_max,
-                lim.qddd_max,
-                lim.qd_max,
-                dt,
-                q=q,
-                q_min=lim.q_min,
-                q_max=lim.q_max,
-                position_margin=cfg.position_margin_rad,
-                safe=safe,
-            )
-            lower, upper, feasible = b.lower, b.upper, b.feasible
-            safe_lo, safe_hi = b.safe_lower, b.safe_upper
-            if b.pinned.any() and b.time_left_s > 2.0 * dt:
-                pinned_note = "joints " + ",".join(str(i + 1) for i in np.flatnonzero(b.pinned))
-
-        # Eq. 10 without bounds, split into its feedback and feed-forward parts (same H).
-        qd_reg = cfg.k_p_reg * (self.q_reg - q)
-        v_fb = self.k_p * e
-        qp = build_qp(J, v_fb, qd_reg, cfg.w_reg, lower, upper, out=self._qp)
-        self._rhs[:, 0] = -qp.g
-        self._rhs[:, 1] = 2.0 * (J.T @ self._v_traj)
-        X = np.linalg.solve(qp.H, self._rhs)
-        u_fb, u_ff = X[:, 0], X[:, 1]
-        # Time scaling: the share of the trajectory's joint speed that Eq. 5's band allows;
-        # it falls at once and recovers at most 1 / TIME_SCALE_RISE_S per second.
-        need = np.abs(u_ff)
-        s_band = float(np.min(np.where(need > 1e-12, qd_brake / np.maximum(need, 1e-12), np.inf)))
-        if not adaptive:  # a baseline: its speed override replaces the band (baselines.py)
-            assert self.speed_override is not None
-            s_band = self.speed_override(separation_m, qd)
-        s = min(1.0, s_band, self.time_scale + dt / TIME_SCALE_RISE_S)
-        s = max(s, 0.0)
-        u: FloatArray = u_fb + s * u_ff
-        qp.g -= s * self._rhs[:, 1]
-        binds = s < 1.0 or bool(np.any(u > safe_hi) or np.any(u < safe_lo))
-        self.time_scale = s
+        misprinted = cfg.sabotage == "misprinted-eq5"
+        if misprinted:
+            self._misprinted_box(qd, qdd, t_avail)
+        s_override = math.nan
+        if self.speed_override is not None:  # a baseline mode (baselines.py)
+            s_override = self.speed_override(separation_m, qd)
+        qp = self._qp
+        s, inside, binds, any_pinned, time_left = control_kernel(
+            R, p, self.traj.R, p_traj, self._v_traj, J, q, qd, qdd, t_avail,
+            lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
+            self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, self._safe,
+            not misprinted, s_override, self.time_scale, dt / TIME_SCALE_RISE_S,
+            self._e, self._v_fb, self._qd_reg, self._qd_brake,
+            self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,
+            qp.H, qp.g, self._u,
+        )  # fmt: skip
         fallback = None
-        if pinned_note is not None:
-            fallback = f"no admissible command for {pinned_note}: braking them at the limit"
+        if any_pinned:  # rare: brake those joints at their limit, then solve the box QP
+            self._pin_to_braking(qd, qdd)
+            inside = False
+            if time_left > 2.0 * dt:
+                joints = ",".join(str(i + 1) for i in np.flatnonzero(self._pinned))
+                fallback = f"no admissible command for joints {joints}: braking them at the limit"
+        feasible = bool(np.all(self._lo <= self._hi + 1e-12))
         if not feasible:
             s = 0.0
             fallback = "infeasible bounds"
-        elif np.all(u >= lower) and np.all(u <= upper) and np.all(np.isfinite(u)):
-            command = u
+            command = braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
+        elif inside:
+            command = self._u.copy()
         else:
+            qp.lb[:] = self._lo
+            qp.ub[:] = self._hi
             try:
                 command = self.solver.solve(qp)
             except SolverError as exc:
+                s = 0.0
                 fallback = str(exc)
-        if fallback is not None and (not feasible or pinned_note is None):
-            command = braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
+                command = braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
+        self.time_scale = s
         self.tau = min(self.tau + s * dt, self.traj.duration_s)
+        e, v_fb, vt = self._e, self._v_fb, self._v_traj
         return StepResult(
             command=command,
-            qd_brake=qd_brake,
-            lower=lower,
-            upper=upper,
+            qd_brake=self._qd_brake,
+            lower=self._lo,
+            upper=self._hi,
             t_col_s=t_col,
             t_stop_available_s=t_avail,
             time_scale=s,
-            tracking_error_m=float(np.linalg.norm(e[:3])),
-            v_des_m_s=float(np.linalg.norm(v_fb[:3] + s * self._v_traj[:3])),
-            safe_bound_binds=binds,
+            tracking_error_m=math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]),
+            v_des_m_s=math.hypot(v_fb[0] + s * vt[0], v_fb[1] + s * vt[1], v_fb[2] + s * vt[2]),
+            safe_bound_binds=bool(binds),
             fallback=fallback,
         )
+
+    def _pin_to_braking(self, qd: FloatArray, qdd: FloatArray) -> None:
+        """Joints with no admissible command brake at their limit (their box is one point)."""
+        lim, dt, p = self.lim, self.dt, self._pinned
+        reach_lo = qd + np.maximum(-lim.qdd_max, qdd - lim.qddd_max * dt) * dt
+        reach_hi = qd + np.minimum(lim.qdd_max, qdd + lim.qddd_max * dt) * dt
+        brake = np.clip(braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt), reach_lo, reach_hi)
+        for arr in (self._lo, self._hi, self._safe_lo, self._safe_hi):
+            arr[p] = brake[p]
+
+    def _misprinted_box(self, qd: FloatArray, qdd: FloatArray, t_avail: float) -> None:
+        """Sabotage for mutation tests: the seed's Eq. 5 (2.5 / j), clipped naively."""
+        lim = self.lim
+        band = np.clip((t_avail - 2.5 / lim.qddd_max) * lim.qdd_max, 0.0, lim.qd_max)
+        b = command_bounds(
+            qd, qdd, np.inf, lim.qdd_max, lim.qddd_max, lim.qd_max, self.dt, safe=False
+        )
+        self._lo[:] = np.maximum(b.lower, -band)
+        self._hi[:] = np.minimum(b.upper, band)
+        self._safe_lo[:] = -band
+        self._safe_hi[:] = band
+        self._pinned[:] = False

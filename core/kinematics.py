@@ -87,6 +87,17 @@ class Kinematics:
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
 
+    def update_pose_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The fast path's one call: R (3, 3), p (3,) and J (6, n) at ``q`` (views, valid until
+        the next update)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        M = self.data.oMf[self.frame_id]
+        J: FloatArray = pin.getFrameJacobian(
+            self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        return M.rotation, M.translation, J
+
     def pose(self) -> Pose:
         """End-effector pose at the last :meth:`update`."""
         M = self.data.oMf[self.frame_id]

@@ -105,6 +105,11 @@ class WorkspaceConfig(_Strict):
 
 class PerceptionSettings(_Strict):
     decimation: int = Field(2, ge=1, le=16, description="keep every k-th row and column")
+    render_decimated: bool = Field(
+        True,
+        description="simulate: render only the pixels perception keeps (a camera of 1/k the "
+        "resolution over the same field of view) instead of full frames decimated afterwards",
+    )
     floor_height_m: float = Field(0.0, description="floor plane height in the base frame [m]")
     floor_margin_m: NonNegFloat = Field(0.05, description="points this close to the floor dropped")
     roi_min_xyz_m: Vec3 = Field((-3.0, -3.0, -0.1), description="crop box, base frame [m]")

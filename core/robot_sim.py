@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from svcctl.core.fast import rate_limit_kernel
 from svcctl.core.robot_profile import JointArrays
 
 FloatArray = NDArray[np.float64]
@@ -30,21 +31,18 @@ class KinematicRobot:
         self.qd = np.zeros(limits.n)
         self.qdd = np.zeros(limits.n)
         self.clipped_cycles = 0
-        self._jdt = limits.qddd_max * dt
 
     def step(self, command: FloatArray) -> bool:
-        """Advance one period under ``command`` [rad/s]; True when the limiter clipped it."""
-        lim, dt = self.limits, self.dt
-        a = (command - self.qd) / dt
-        a_lim = np.clip(a, self.qdd - self._jdt, self.qdd + self._jdt)
-        np.clip(a_lim, -lim.qdd_max, lim.qdd_max, out=a_lim)
-        qd_new = self.qd + a_lim * dt
-        np.clip(qd_new, -lim.qd_max, lim.qd_max, out=qd_new)
-        a_lim = (qd_new - self.qd) / dt
-        clipped = bool(np.any(np.abs(qd_new - command) > CLIP_TOLERANCE))
-        self.q = self.q + 0.5 * (self.qd + qd_new) * dt
-        self.qd = qd_new
-        self.qdd = a_lim
+        """Advance one period under ``command`` [rad/s]; True when the limiter clipped it.
+
+        ``a = clip((c - qd)/dt, qdd -+ j dt, -+a_max)``, ``qd' = clip(qd + a dt, -+qd_max)``,
+        ``q' = q + (qd + qd') dt / 2`` (:func:`svcctl.core.fast.rate_limit_kernel`).
+        """
+        lim = self.limits
+        clipped = rate_limit_kernel(
+            np.ascontiguousarray(command, dtype=np.float64), self.q, self.qd, self.qdd,
+            lim.qd_max, lim.qdd_max, lim.qddd_max, self.dt, CLIP_TOLERANCE,
+        )  # fmt: skip
         if clipped:
             self.clipped_cycles += 1
-        return clipped
+        return bool(clipped)

@@ -108,10 +108,22 @@ class RenderedSource:
         seed: int,
     ) -> None:
         sensor = resolved.sensor
-        if sensor.extrinsic is None:
+        extrinsic = sensor.extrinsic
+        if extrinsic is None:
             raise ValueError(f"sensor {sensor.name!r} has no extrinsic: cannot render it")
         p = resolved.config.perception
         self.kind = sensor.kind
+        decimation = p.decimation if sensor.kind == "depth_camera" else 1
+        if sensor.camera is not None and decimation > 1 and p.render_decimated:
+            # Render only what perception keeps: the same field of view at 1/k resolution.
+            cam = sensor.camera.model_copy(
+                update={
+                    "width_px": sensor.camera.width_px // decimation,
+                    "height_px": sensor.camera.height_px // decimation,
+                }
+            )
+            sensor = sensor.model_copy(update={"camera": cam})
+            decimation = 1
         self.camera = DepthCamera(sensor, seed=seed) if sensor.kind == "depth_camera" else None
         self.scanner = LaserScanner(sensor, seed=seed) if sensor.kind == "laser_scanner" else None
         spec_range = sensor.camera or sensor.scanner
@@ -127,10 +139,10 @@ class RenderedSource:
             voxel_size_m=p.voxel_size_m,
             cluster_tolerance_m=p.cluster_tolerance_m,
             min_cluster_points=p.min_cluster_points if sensor.kind == "depth_camera" else 3,
-            decimation=p.decimation if sensor.kind == "depth_camera" else 1,
+            decimation=decimation,
         )
         self.perception = Perception(
-            config, sensor.extrinsic.matrix(), circle, sensor.position_uncertainty_m
+            config, extrinsic.matrix(), circle, sensor.position_uncertainty_m
         )
         self.body = RobotBody(resolved.robot)
         self.human = human

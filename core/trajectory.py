@@ -12,8 +12,9 @@ path instead of falling behind it.
 
 from __future__ import annotations
 
+import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,28 +24,31 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class TrapezoidSegment:
-    """A straight line from ``start`` to ``end`` [m] with a rest-to-rest trapezoidal profile."""
+    """A straight line from ``start`` to ``end`` [m] with a rest-to-rest trapezoidal profile.
+
+    Cruise speed ``v = min(vel_m_s, sqrt(L a))`` (a triangle when the segment is too short),
+    acceleration phases of ``v / a`` [s], duration ``2 v / a + (L - v^2 / a) / v`` [s].
+    """
 
     start: FloatArray
     end: FloatArray
     accel_m_s2: float
     vel_m_s: float
+    length_m: float = field(init=False)
+    peak_vel_m_s: float = field(init=False)
+    duration_s: float = field(init=False)
+    direction: FloatArray = field(init=False)
 
-    @property
-    def length_m(self) -> float:
-        return float(np.linalg.norm(self.end - self.start))
-
-    @property
-    def peak_vel_m_s(self) -> float:
-        """Cruise speed, or the triangle's peak when the segment is too short to cruise."""
-        return min(self.vel_m_s, math.sqrt(self.length_m * self.accel_m_s2))
-
-    @property
-    def duration_s(self) -> float:
-        L, a, v = self.length_m, self.accel_m_s2, self.peak_vel_m_s
-        if L == 0.0:
-            return 0.0
-        return 2.0 * v / a + (L - v * v / a) / v
+    def __post_init__(self) -> None:
+        L = float(np.linalg.norm(self.end - self.start))
+        a = self.accel_m_s2
+        v = min(self.vel_m_s, math.sqrt(L * a))
+        T = 0.0 if L == 0.0 else 2.0 * v / a + (L - v * v / a) / v
+        u = (self.end - self.start) / L if L > 0 else np.zeros(3)
+        object.__setattr__(self, "length_m", L)
+        object.__setattr__(self, "peak_vel_m_s", v)
+        object.__setattr__(self, "duration_s", T)
+        object.__setattr__(self, "direction", u)
 
     def arc(self, t: float) -> tuple[float, float]:
         """Distance along the segment [m] and speed [m/s] at local time ``t`` [s]."""
@@ -71,17 +75,18 @@ class Trajectory:
         self.duration_s = float(self._starts[-1])
         self.path_length_m = float(sum(s.length_m for s in segments))
         self._len_starts = np.cumsum([0.0] + [s.length_m for s in segments])
+        self._start_list = [float(x) for x in self._starts]
+        self._len_list = [float(x) for x in self._len_starts]
 
     def sample(self, tau: float) -> tuple[FloatArray, FloatArray, float]:
         """Position (3,) [m], linear velocity (3,) [m/s] and path covered [m] at clock ``tau``."""
         tau = min(max(tau, 0.0), self.duration_s)
-        k = int(np.searchsorted(self._starts, tau, side="right")) - 1
+        k = bisect.bisect_right(self._start_list, tau) - 1
         k = min(max(k, 0), len(self.segments) - 1)
         seg = self.segments[k]
-        s, v = seg.arc(tau - float(self._starts[k]))
-        L = seg.length_m
-        u = (seg.end - seg.start) / L if L > 0 else np.zeros(3)
-        return seg.start + s * u, v * u, float(self._len_starts[k]) + s
+        s, v = seg.arc(tau - self._start_list[k])
+        u = seg.direction
+        return seg.start + s * u, v * u, self._len_list[k] + s
 
     def completion(self, tau: float) -> float:
         """Fraction of the path covered at clock ``tau``, in [0, 1]."""

@@ -1,0 +1,353 @@
+"""The 1 kHz fast path: the per-period safety math compiled with numba.
+
+Each function here is a scalar, loop-per-joint transcription of a readable numpy reference
+(named in its docstring); the tests check every kernel against its reference on random
+states. numpy calls on 7-element arrays cost about a microsecond each in overhead, so the
+reference takes ~300 us per period where these take a few.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: Slack on D <= T [s] (floating-point round-off), as in :mod:`svcctl.core.safe_bounds`.
+T_TOLERANCE_S = 1e-9
+
+
+def _jit(fn: F) -> F:
+    """Compile ``fn`` with numba (cached on disk beside the module after the first run)."""
+    return cast(F, numba.njit(cache=True)(fn))
+
+
+@_jit
+def stop_duration_1(v: float, a: float, A: float, J: float) -> float:
+    """:func:`svcctl.core.safe_bounds.stop_duration` for one joint [s]."""
+    a = min(max(a, -A), A)
+    if v + a * abs(a) / (2.0 * J) < 0.0:
+        v, a = -v, -a
+    ap = math.sqrt(max(J * v + 0.5 * a * a, 0.0))
+    if ap > A:
+        return (a + A) / J + (v + 0.5 * a * a / J - A * A / J) / A + A / J
+    return (a + 2.0 * ap) / J
+
+
+@_jit
+def upper_1(
+    v0: float, a0: float, T: float, A: float, J: float, dt: float
+) -> tuple[float, bool, bool]:
+    """:func:`svcctl.core.safe_bounds._upper` for one joint: (c, feasible, limiting)."""
+    a_top = min(A, a0 + J * dt)
+    a_bot = max(-A, a0 - J * dt)
+    c_top = v0 + a_top * dt
+    if stop_duration_1(c_top, a_top, A, J) <= T + T_TOLERANCE_S:
+        return c_top, True, False
+    if c_top + a_top * abs(a_top) / (2.0 * J) < 0.0:
+        return c_top, False, True
+    b = 4.0 * J * dt + 2.0 * J * T
+    disc = b * b - 4.0 * (4.0 * J * v0 - J * J * T * T)
+    a_star = math.nan
+    if disc >= 0.0:
+        a_short = 0.5 * (-b + math.sqrt(disc))
+        c_short = v0 + a_short * dt
+        if J * c_short + 0.5 * a_short * a_short <= A * A and a_short <= J * T:
+            a_star = a_short
+    if math.isnan(a_star):
+        k = dt + A / J
+        disc2 = k * k - 2.0 * (v0 + A * A / J - A * T) / J
+        if disc2 >= 0.0:
+            a_star = J * (-k + math.sqrt(disc2))
+    if math.isnan(a_star) or a_star < a_bot - 1e-6:
+        return v0 + a_bot * dt, False, True
+    a_n = min(max(a_star, a_bot), a_top)
+    c = v0 + a_n * dt
+    ok = stop_duration_1(c, a_n, A, J) <= T + T_TOLERANCE_S
+    return c, ok, True
+
+
+@_jit
+def bounds_kernel(
+    qd: FloatArray,
+    qdd: FloatArray,
+    t_avail: float,
+    A: FloatArray,
+    J: FloatArray,
+    qd_max: FloatArray,
+    dt: float,
+    q: FloatArray,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    margin: float,
+    safe: bool,
+    use_position: bool,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    pinned: BoolArray,
+) -> float:
+    """:func:`svcctl.core.safe_bounds.command_bounds` without the pinned joints' braking
+    command (the caller fills those in). Writes the outputs; returns max_i T_i [s]."""
+    n = qd.shape[0]
+    apply_safe = safe and math.isfinite(t_avail)
+    t_left = -math.inf
+    for i in range(n):
+        reach_lo = qd[i] + max(-A[i], qdd[i] - J[i] * dt) * dt
+        reach_hi = qd[i] + min(A[i], qdd[i] + J[i] * dt) * dt
+        low = max(-qd_max[i], reach_lo)
+        high = min(qd_max[i], reach_hi)
+        pinned[i] = False
+        safe_lo[i] = -math.inf
+        safe_hi[i] = math.inf
+        if apply_safe:
+            T = max(max(t_avail, 0.0) - 2.5 * A[i] / J[i] - 2.0 * dt, 0.0)
+            t_left = max(t_left, T)
+            s_hi, ok_hi, lim_hi = upper_1(qd[i], qdd[i], T, A[i], J[i], dt)
+            neg_lo, ok_lo, lim_lo = upper_1(-qd[i], -qdd[i], T, A[i], J[i], dt)
+            low = max(low, -neg_lo)
+            high = min(high, s_hi)
+            if not (ok_hi and ok_lo) or low > high:
+                pinned[i] = True
+            if lim_hi or pinned[i]:
+                safe_hi[i] = high
+            if lim_lo or pinned[i]:
+                safe_lo[i] = low
+        if use_position:
+            tau = A[i] / J[i] + dt
+            room_hi = max(q_max[i] - margin - q[i], 0.0)
+            room_lo = max(q[i] - q_min[i] - margin, 0.0)
+            high = min(high, -A[i] * tau + math.sqrt((A[i] * tau) ** 2 + 2.0 * A[i] * room_hi))
+            low = max(low, A[i] * tau - math.sqrt((A[i] * tau) ** 2 + 2.0 * A[i] * room_lo))
+        lo[i] = low
+        hi[i] = high
+    return t_left if apply_safe else math.inf
+
+
+@_jit
+def qp_kernel(
+    J: FloatArray,
+    v_fb: FloatArray,
+    v_traj: FloatArray,
+    qd_reg: FloatArray,
+    w_reg: float,
+    qd_brake: FloatArray,
+    s_override: float,
+    s_prev: float,
+    s_rise: float,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    H: FloatArray,
+    g: FloatArray,
+    u: FloatArray,
+) -> tuple[float, bool, bool]:
+    """Eq. 10 without bounds and the time scaling of :mod:`svcctl.core.controller`.
+
+    Fills ``H = 2 (J^T J + w I)`` and ``g = -2 (J^T v_des + w qd_reg)`` for the box QP (with
+    ``v_des = v_fb + s v_traj``) and ``u = -H^{-1} g``, the unconstrained optimum. ``s`` is
+    ``min(1, min_i qd_brake_i / |u_ff,i|, s_prev + s_rise)`` (``s_override`` replaces the band
+    when it is not NaN: the baselines). Returns (s, u inside [lo, hi], a safe bound binds).
+    """
+    m, n = J.shape
+    rhs_fb = np.empty(n)
+    rhs_ff = np.empty(n)
+    for i in range(n):
+        sf = 0.0
+        st = 0.0
+        for r in range(m):
+            sf += J[r, i] * v_fb[r]
+            st += J[r, i] * v_traj[r]
+        rhs_fb[i] = 2.0 * (sf + w_reg * qd_reg[i])
+        rhs_ff[i] = 2.0 * st
+        for j in range(i, n):
+            h = 0.0
+            for r in range(m):
+                h += J[r, i] * J[r, j]
+            H[i, j] = 2.0 * h
+            H[j, i] = 2.0 * h
+        H[i, i] += 2.0 * w_reg
+    # Cholesky H = L L^T, then both solves.
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    return 0.0, False, True
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    u_fb = np.empty(n)
+    u_ff = np.empty(n)
+    for col in range(2):
+        b = rhs_fb if col == 0 else rhs_ff
+        y = np.empty(n)
+        for i in range(n):
+            acc = b[i]
+            for k in range(i):
+                acc -= L[i, k] * y[k]
+            y[i] = acc / L[i, i]
+        x = u_fb if col == 0 else u_ff
+        for i in range(n - 1, -1, -1):
+            acc = y[i]
+            for k in range(i + 1, n):
+                acc -= L[k, i] * x[k]
+            x[i] = acc / L[i, i]
+    if math.isnan(s_override):
+        s_band = math.inf
+        for i in range(n):
+            need = abs(u_ff[i])
+            if need > 1e-12:
+                s_band = min(s_band, qd_brake[i] / need)
+    else:
+        s_band = s_override
+    s = max(min(1.0, s_band, s_prev + s_rise), 0.0)
+    inside = True
+    binds = s < 1.0
+    for i in range(n):
+        u[i] = u_fb[i] + s * u_ff[i]
+        g[i] = -(rhs_fb[i] + s * rhs_ff[i])
+        if not (lo[i] <= u[i] <= hi[i]):  # also False for NaN
+            inside = False
+        if u[i] > safe_hi[i] or u[i] < safe_lo[i]:
+            binds = True
+    return s, inside, binds
+
+
+@_jit
+def rate_limit_kernel(
+    command: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    qd_max: FloatArray,
+    qdd_max: FloatArray,
+    qddd_max: FloatArray,
+    dt: float,
+    tolerance: float,
+) -> bool:
+    """:meth:`svcctl.core.robot_sim.KinematicRobot.step` in place; True when it clipped."""
+    clipped = False
+    for i in range(q.shape[0]):
+        a = (command[i] - qd[i]) / dt
+        jdt = qddd_max[i] * dt
+        a = min(max(a, qdd[i] - jdt), qdd[i] + jdt)
+        a = min(max(a, -qdd_max[i]), qdd_max[i])
+        v = min(max(qd[i] + a * dt, -qd_max[i]), qd_max[i])
+        if abs(v - command[i]) > tolerance:
+            clipped = True
+        q[i] += 0.5 * (qd[i] + v) * dt
+        qdd[i] = (v - qd[i]) / dt
+        qd[i] = v
+    return clipped
+
+
+@_jit
+def pose_error_kernel(
+    R: FloatArray, p: FloatArray, R_t: FloatArray, p_t: FloatArray, e: FloatArray
+) -> None:
+    """:func:`svcctl.core.kinematics.pose_error` into ``e`` (6,): ``[p_t - p; log3(R_t R^T)]``."""
+    E = R_t @ R.T
+    for i in range(3):
+        e[i] = p_t[i] - p[i]
+    vx = E[2, 1] - E[1, 2]
+    vy = E[0, 2] - E[2, 0]
+    vz = E[1, 0] - E[0, 1]
+    c = min(max(0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0), -1.0), 1.0)
+    theta = math.acos(c)
+    if theta < 1e-6:
+        k = 0.5 + theta * theta / 12.0  # theta / (2 sin theta), to second order
+    elif theta < math.pi - 1e-6:
+        k = theta / (2.0 * math.sin(theta))
+    else:  # a half turn: (E + I) / 2 = u u^T, the axis from its largest column
+        kk = 0
+        for r in range(1, 3):
+            if E[r, r] > E[kk, kk]:
+                kk = r
+        uk = math.sqrt(max(0.5 * (E[kk, kk] + 1.0), 1e-300))
+        for r in range(3):
+            e[3 + r] = theta * (0.5 * (E[r, kk] + E[kk, r]) / (2.0 * uk) if r != kk else uk)
+        return
+    e[3], e[4], e[5] = k * vx, k * vy, k * vz
+
+
+@_jit
+def control_kernel(
+    R: FloatArray,
+    p: FloatArray,
+    R_t: FloatArray,
+    p_t: FloatArray,
+    v_traj: FloatArray,
+    J: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    t_avail: float,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    qd_max: FloatArray,
+    A: FloatArray,
+    Jk: FloatArray,
+    k_p: FloatArray,
+    k_p_reg: float,
+    w_reg: float,
+    dt: float,
+    margin: float,
+    safe: bool,
+    band_from_box: bool,
+    s_override: float,
+    s_prev: float,
+    s_rise: float,
+    e: FloatArray,
+    v_fb: FloatArray,
+    qd_reg: FloatArray,
+    qd_brake: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    pinned: BoolArray,
+    H: FloatArray,
+    g: FloatArray,
+    u: FloatArray,
+) -> tuple[float, bool, bool, bool, float]:
+    """One controller period without the rare paths: pose error (Eq. 7), Eq. 9, Eq. 5, the
+    executable braking box, Eq. 10 unconstrained and the time scaling.
+
+    Returns (s, u inside the box, a safe bound binds, any joint pinned, max_i T_i). With
+    ``band_from_box`` False the box is left as the caller filled it (sabotage modes).
+    """
+    n = q.shape[0]
+    pose_error_kernel(R, p, R_t, p_t, e)
+    for r in range(6):
+        v_fb[r] = k_p[r] * e[r]
+    for i in range(n):
+        qd_reg[i] = k_p_reg * (0.5 * (q_max[i] + q_min[i]) - q[i])
+        qd_brake[i] = min(max((t_avail - 2.5 * A[i] / Jk[i]) * A[i], 0.0), qd_max[i])
+    t_left = math.inf
+    if band_from_box:
+        t_left = bounds_kernel(
+            qd, qdd, t_avail, A, Jk, qd_max, dt, q, q_min, q_max, margin, safe, True,
+            lo, hi, safe_lo, safe_hi, pinned,
+        )  # fmt: skip
+    any_pinned = False
+    for i in range(n):
+        if pinned[i]:
+            any_pinned = True
+    s, inside, binds = qp_kernel(
+        J, v_fb, v_traj, qd_reg, w_reg, qd_brake, s_override, s_prev, s_rise,
+        lo, hi, safe_lo, safe_hi, H, g, u,
+    )  # fmt: skip
+    return s, inside, binds, any_pinned, t_left

@@ -1,0 +1,117 @@
+"""The numba fast path against its readable numpy references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from svcctl.core.fast import (
+    bounds_kernel,
+    pose_error_kernel,
+    qp_kernel,
+    rate_limit_kernel,
+    stop_duration_1,
+    upper_1,
+)
+from svcctl.core.kinematics import Pose, pose_error
+from svcctl.core.qp import build_qp
+from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.safe_bounds import _upper, command_bounds, stop_duration
+
+LIM = load_robot_profile("franka-panda").arrays()
+DT = 1e-3
+unit = st.floats(-1, 1)
+
+
+@settings(max_examples=500, deadline=None)
+@given(v=st.floats(-3, 3), a=unit, T=st.floats(0, 0.5), i=st.integers(0, 6))
+def test_scalar_kernels_match_numpy(v: float, a: float, T: float, i: int) -> None:
+    A, J = LIM.qdd_max[i : i + 1], LIM.qddd_max[i : i + 1]
+    acc = a * A[0]
+    assert (
+        stop_duration_1(v, acc, A[0], J[0])
+        == stop_duration(np.array([v]), np.array([acc]), A, J)[0]
+    )
+    c, ok, limiting = upper_1(v, acc, T, A[0], J[0], DT)
+    c_ref, ok_ref, lim_ref = _upper(np.array([v]), np.array([acc]), np.array([T]), A, J, DT)
+    assert ok == bool(ok_ref[0])
+    assert limiting == bool(lim_ref[0])
+    if ok:
+        assert abs(c - c_ref[0]) < 1e-12
+
+
+@settings(max_examples=500, deadline=None)
+@given(
+    qd=st.lists(unit, min_size=7, max_size=7),
+    qdd=st.lists(unit, min_size=7, max_size=7),
+    qf=st.lists(st.floats(0, 1), min_size=7, max_size=7),
+    t_avail=st.one_of(st.floats(0, 0.5), st.just(float("inf"))),
+)
+def test_bounds_kernel_matches_command_bounds(
+    qd: list[float], qdd: list[float], qf: list[float], t_avail: float
+) -> None:
+    v = np.array(qd) * LIM.qd_max * 0.99
+    a = np.array(qdd) * LIM.qdd_max
+    q = LIM.q_min + np.array(qf) * (LIM.q_max - LIM.q_min)
+    ref = command_bounds(
+        v, a, t_avail, LIM.qdd_max, LIM.qddd_max, LIM.qd_max, DT,
+        q=q, q_min=LIM.q_min, q_max=LIM.q_max, position_margin=0.01,
+    )  # fmt: skip
+    lo, hi, slo, shi = (np.zeros(7) for _ in range(4))
+    pinned = np.zeros(7, dtype=np.bool_)
+    bounds_kernel(
+        v, a, t_avail, LIM.qdd_max, LIM.qddd_max, LIM.qd_max, DT,
+        q, LIM.q_min, LIM.q_max, 0.01, True, True, lo, hi, slo, shi, pinned,
+    )  # fmt: skip
+    np.testing.assert_array_equal(pinned, ref.pinned)
+    free = ~pinned
+    np.testing.assert_allclose(lo[free], ref.lower[free], atol=1e-12)
+    np.testing.assert_allclose(hi[free], ref.upper[free], atol=1e-12)
+
+
+def test_qp_kernel_is_the_unconstrained_optimum_with_time_scaling() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        J = rng.normal(size=(6, 7))
+        v_fb, v_tr, reg = rng.normal(size=6), rng.normal(size=6), rng.normal(size=7)
+        band = rng.uniform(0.0, 2.0, 7)
+        lo, hi = -np.full(7, 10.0), np.full(7, 10.0)
+        H, g, u = np.zeros((7, 7)), np.zeros(7), np.zeros(7)
+        s, inside, _ = qp_kernel(
+            J, v_fb, v_tr, reg, 1e-3, band, np.nan, 1.0, 1.0, lo, hi, lo, hi, H, g, u
+        )
+        qp = build_qp(J, v_fb + s * v_tr, reg, 1e-3, lo, hi)
+        np.testing.assert_allclose(H, qp.H, atol=1e-10)
+        np.testing.assert_allclose(g, qp.g, atol=1e-10)
+        np.testing.assert_allclose(u, np.linalg.solve(qp.H, -qp.g), atol=1e-8)
+        u_ff = np.linalg.solve(qp.H, 2 * J.T @ v_tr)
+        need = np.abs(u_ff)
+        assert s == pytest.approx(min(1.0, float(np.min(band / need))), rel=1e-9)
+        assert inside == bool(np.all(np.abs(u) <= 10.0))
+
+
+def test_pose_error_kernel_matches_pinocchio() -> None:
+    rng = np.random.default_rng(1)
+    e = np.zeros(6)
+    for k in range(2000):
+        w = rng.normal(size=3)
+        w *= (rng.uniform(0, 3.1) if k % 2 else rng.uniform(0, 1e-5)) / np.linalg.norm(w)
+        R_t = pin.exp3(rng.normal(size=3))
+        R = pin.exp3(w).T @ R_t
+        p, p_t = rng.normal(size=3), rng.normal(size=3)
+        pose_error_kernel(R, p, R_t, p_t, e)
+        np.testing.assert_allclose(e, pose_error(Pose(R_t, p_t), Pose(R, p)), atol=1e-9)
+    pose_error_kernel(pin.exp3(np.array([0, 0, np.pi])).T, p, np.eye(3), p, e)
+    np.testing.assert_allclose(np.abs(e[3:]), [0, 0, np.pi], atol=1e-9)
+
+
+def test_rate_limit_kernel_enforces_jerk_acceleration_velocity() -> None:
+    q, qd, qdd = np.zeros(7), np.zeros(7), np.zeros(7)
+    assert rate_limit_kernel(
+        np.full(7, 9.0), q, qd, qdd, LIM.qd_max, LIM.qdd_max, LIM.qddd_max, DT, 1e-9
+    )
+    np.testing.assert_allclose(qdd, LIM.qddd_max * DT)
+    np.testing.assert_allclose(qd, LIM.qddd_max * DT * DT)
