@@ -12,6 +12,7 @@ import traceback
 
 import typer
 
+from svcctl.cli import bench as _bench  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
 from svcctl.cli import simulate as _simulate  # noqa: F401
 from svcctl.cli import verify_limits  # noqa: F401

@@ -100,6 +100,8 @@ class Controller:
             config.mode == "adaptive" and config.safe_bounds and config.sabotage != "ignore-bounds"
         )
         self.time_scale = 1.0
+        #: Solve the box QP even when the unconstrained optimum is inside (benchmarks only).
+        self.always_solve = False
 
     def step(
         self, q: FloatArray, qd: FloatArray, qdd: FloatArray, separation_m: float
@@ -119,7 +121,7 @@ class Controller:
         if self.speed_override is not None:  # a baseline mode (baselines.py)
             s_override = self.speed_override(separation_m, qd)
         qp = self._qp
-        s, inside, binds, any_pinned, time_left = control_kernel(
+        s, inside, binds, any_pinned, time_left, feasible = control_kernel(
             R, p, self.traj.R, p_traj, self._v_traj, J, q, qd, qdd, t_avail,
             lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
             self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, self._safe,
@@ -135,12 +137,12 @@ class Controller:
             if time_left > 2.0 * dt:
                 joints = ",".join(str(i + 1) for i in np.flatnonzero(self._pinned))
                 fallback = f"no admissible command for joints {joints}: braking them at the limit"
-        feasible = bool(np.all(self._lo <= self._hi + 1e-12))
+            feasible = bool(np.all(self._lo <= self._hi + 1e-12))
         if not feasible:
             s = 0.0
             fallback = "infeasible bounds"
             command = braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
-        elif inside:
+        elif inside and not self.always_solve:
             command = self._u.copy()
         else:
             qp.lb[:] = self._lo

@@ -322,11 +322,12 @@ def control_kernel(
     H: FloatArray,
     g: FloatArray,
     u: FloatArray,
-) -> tuple[float, bool, bool, bool, float]:
+) -> tuple[float, bool, bool, bool, float, bool]:
     """One controller period without the rare paths: pose error (Eq. 7), Eq. 9, Eq. 5, the
     executable braking box, Eq. 10 unconstrained and the time scaling.
 
-    Returns (s, u inside the box, a safe bound binds, any joint pinned, max_i T_i). With
+    Returns (s, u inside the box, a safe bound binds, any joint pinned, max_i T_i, the box is
+    not empty). With
     ``band_from_box`` False the box is left as the caller filled it (sabotage modes).
     """
     n = q.shape[0]
@@ -343,11 +344,97 @@ def control_kernel(
             lo, hi, safe_lo, safe_hi, pinned,
         )  # fmt: skip
     any_pinned = False
+    feasible = True
     for i in range(n):
         if pinned[i]:
             any_pinned = True
+        if not lo[i] <= hi[i] + 1e-12:
+            feasible = False
     s, inside, binds = qp_kernel(
         J, v_fb, v_traj, qd_reg, w_reg, qd_brake, s_override, s_prev, s_rise,
         lo, hi, safe_lo, safe_hi, H, g, u,
     )  # fmt: skip
-    return s, inside, binds, any_pinned, t_left
+    return s, inside and feasible, binds, any_pinned, t_left, feasible
+
+
+@_jit
+def polish_kernel(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, x: FloatArray,
+                  tol: float) -> bool:  # fmt: skip
+    """:func:`svcctl.core.qp.polish` in place: refine ``x`` on its active set (exact KKT).
+
+    Returns False (``x`` untouched) when the refined point leaves the box or a multiplier
+    has the wrong sign; then the caller keeps the solver's ``x``.
+    """
+    n = x.shape[0]
+    y = x.copy()
+    free = np.empty(n, dtype=np.bool_)
+    nf = 0
+    for i in range(n):
+        if x[i] <= lb[i] + tol:
+            y[i] = lb[i]
+            free[i] = False
+        elif x[i] >= ub[i] - tol:
+            y[i] = ub[i]
+            free[i] = False
+        else:
+            free[i] = True
+            nf += 1
+    if nf > 0:
+        idx = np.empty(nf, dtype=np.int64)
+        k = 0
+        for i in range(n):
+            if free[i]:
+                idx[k] = i
+                k += 1
+        M = np.empty((nf, nf))
+        rhs = np.empty(nf)
+        for a in range(nf):
+            i = idx[a]
+            acc = -g[i]
+            for j in range(n):
+                if not free[j]:
+                    acc -= H[i, j] * y[j]
+            rhs[a] = acc
+            for b in range(nf):
+                M[a, b] = H[i, idx[b]]
+        L = np.zeros((nf, nf))  # Cholesky of the free block
+        for a in range(nf):
+            for b in range(a + 1):
+                acc = M[a, b]
+                for c in range(b):
+                    acc -= L[a, c] * L[b, c]
+                if a == b:
+                    if acc <= 0.0:
+                        return False
+                    L[a, a] = math.sqrt(acc)
+                else:
+                    L[a, b] = acc / L[b, b]
+        z = np.empty(nf)
+        for a in range(nf):
+            acc = rhs[a]
+            for c in range(a):
+                acc -= L[a, c] * z[c]
+            z[a] = acc / L[a, a]
+        for a in range(nf - 1, -1, -1):
+            acc = z[a]
+            for c in range(a + 1, nf):
+                acc -= L[c, a] * z[c]
+            z[a] = acc / L[a, a]
+        for a in range(nf):
+            y[idx[a]] = z[a]
+    for i in range(n):
+        if y[i] < lb[i] - 1e-12 or y[i] > ub[i] + 1e-12:
+            return False
+        if not free[i]:
+            grad = g[i]
+            for j in range(n):
+                grad += H[i, j] * y[j]
+            at_lb = y[i] == lb[i]
+            at_ub = y[i] == ub[i]
+            if at_lb and not at_ub and grad < -1e-9:
+                return False
+            if at_ub and not at_lb and grad > 1e-9:
+                return False
+    for i in range(n):
+        x[i] = min(max(y[i], lb[i]), ub[i])
+    return True

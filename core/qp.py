@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.errors import InputError, SolverError
+from svcctl.core.fast import polish_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -72,12 +73,14 @@ def check_solution(x: FloatArray | None, qp: BoxQP, solver: str) -> FloatArray:
     """The solution, clipped into its box, or SolverError if it is missing or wrong."""
     if x is None:
         raise SolverError(f"{solver}: no solution")
-    if x.shape != qp.lb.shape or not np.all(np.isfinite(x)):
+    if x.shape != qp.lb.shape:
         raise SolverError(f"{solver}: solution is not a finite vector of shape {qp.lb.shape}")
-    if np.any(x < qp.lb - BOX_TOLERANCE) or np.any(x > qp.ub + BOX_TOLERANCE):
-        worst = float(np.max(np.maximum(qp.lb - x, x - qp.ub)))
+    worst = float(np.max(np.maximum(qp.lb - x, x - qp.ub)))  # NaN for a NaN entry
+    if not worst <= BOX_TOLERANCE:
+        if worst != worst:
+            raise SolverError(f"{solver}: solution is not a finite vector of shape {qp.lb.shape}")
         raise SolverError(f"{solver}: solution leaves its bounds by {worst:.3g} rad/s")
-    return np.clip(x, qp.lb, qp.ub)
+    return np.minimum(np.maximum(x, qp.lb), qp.ub)
 
 
 class BoxSolver(Protocol):
@@ -114,7 +117,8 @@ class PiqpBoxSolver:
             self._ready = False  # start afresh next time
             raise SolverError(f"piqp: {status}")
         x = check_solution(np.asarray(s.result.x, dtype=np.float64), qp, self.name)
-        return polish(x, qp)
+        polish_kernel(qp.H, qp.g, qp.lb, qp.ub, x, 1e-7)  # keeps x when it cannot refine
+        return x
 
 
 def polish(x: FloatArray, qp: BoxQP, tol: float = 1e-7) -> FloatArray:

@@ -1,0 +1,281 @@
+"""`svcctl bench`: measured speed on this machine (issue #6).
+
+- ``controller_step_us``: one full controller period (kinematics + Jacobian, braking bounds,
+  QP build and solve, time scaling) on states recorded from the default scenario (person
+  approaching, bounds active and inactive), with the default solver; ``solvers``: the same
+  with the box QP solved every period, for every installed qpsolvers backend;
+- ``naive_step_us``: the same period written the way most users would: numpy everywhere,
+  fresh matrices, ``qpsolvers.solve_qp`` every call;
+- ``perception_ms``: a 512x424 organized Kinect v2 cloud with 30% NaN (person, robot, floor)
+  to separation, with the default pipeline's perception settings;
+- ``simulate_realtime_factor``: simulated seconds per wall second of the default pipeline with
+  the ``ideal`` and ``kinect-v2`` sensors (one run, the nominal reference excluded);
+- ``replay_realtime_factor``: replaying a Kinect v2 recording made by ``svcctl record``.
+
+Medians and 99th percentiles over many repetitions after a warm-up; timing uses
+``time.perf_counter``. No result is asserted anywhere: the numbers are reported.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from svcctl.core.braking import braking_velocity_limits
+from svcctl.core.controller import Controller
+from svcctl.core.kinematics import Kinematics, Pose, pose_error
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.perception.workspace import Circle
+from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.robot_body import RobotBody
+from svcctl.core.safe_bounds import command_bounds
+from svcctl.core.sensing.depth_camera import DepthCamera
+from svcctl.core.sensing.faults import drop_points
+from svcctl.core.sensing.human import CylinderHuman
+from svcctl.core.simulation import run_pipeline, simulate
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Timing:
+    median: float
+    p99: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"median": round(self.median, 3), "p99": round(self.p99, 3)}
+
+
+def _time(fn: Callable[[int], object], n: int, warmup: int, scale: float) -> Timing:
+    for k in range(warmup):
+        fn(k)
+    out = np.empty(n)
+    for k in range(n):
+        t0 = time.perf_counter()
+        fn(k)
+        out[k] = time.perf_counter() - t0
+    return Timing(float(np.median(out)) * scale, float(np.percentile(out, 99)) * scale)
+
+
+@dataclass(frozen=True)
+class RecordedStates:
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    separation_m: FloatArray
+    tau: FloatArray
+
+
+def recorded_states(resolved: ResolvedPipeline, n: int) -> RecordedStates:
+    """``n`` states spread evenly over the default scenario's run (ideal sensor): the person
+    far, approaching, close and leaving, so bounds are inactive and active as in use."""
+    ideal = resolve_pipeline(resolved.source, {"sensor": "ideal"})
+    run = run_pipeline(ideal).run
+    c = run.columns
+    sl = np.linspace(0, len(c["t_s"]) - 1, n).astype(np.int64)
+
+    def cols(prefix: str) -> FloatArray:
+        return np.column_stack([c[f"{prefix}_{i}"][sl] for i in range(1, resolved.robot.n + 1)])
+
+    traj_tau = c["task_progress"][sl]
+    return RecordedStates(cols("q"), cols("qd"), cols("qdd"), c["separation_m"][sl], traj_tau)
+
+
+def controller_timing(
+    resolved: ResolvedPipeline, states: RecordedStates, solver: str, always_solve: bool, n: int
+) -> Timing:
+    from svcctl.core.simulation import build_trajectory
+
+    cfg = resolved.config.controller.model_copy(update={"solver": solver})
+    kin = Kinematics(resolved.robot)
+    traj = build_trajectory(resolved.config.trajectory)
+    ctl = Controller(resolved.robot, kin, traj, cfg)
+    ctl.always_solve = always_solve
+    m = len(states.separation_m)
+
+    def one(k: int) -> None:
+        i = k % m
+        ctl.tau = float(states.tau[i]) * traj.duration_s
+        ctl.step(states.q[i], states.qd[i], states.qdd[i], float(states.separation_m[i]))
+
+    return _time(one, n, warmup=min(200, n), scale=1e6)
+
+
+def naive_timing(resolved: ResolvedPipeline, states: RecordedStates, n: int) -> Timing:
+    """The same period as most users would write it (numpy, fresh matrices, solve_qp)."""
+    import qpsolvers
+
+    from svcctl.core.simulation import build_trajectory
+
+    cfg = resolved.config.controller
+    lim = resolved.robot.arrays()
+    kin = Kinematics(resolved.robot)
+    traj = build_trajectory(resolved.config.trajectory)
+    k_p = np.array(cfg.k_p)
+    m = len(states.separation_m)
+
+    def one(k: int) -> None:
+        i = k % m
+        q, qd, qdd = states.q[i], states.qd[i], states.qdd[i]
+        kin.update(q)
+        J = kin.jacobian()
+        p_t, v_lin, _ = traj.sample(float(states.tau[i]) * traj.duration_s)
+        e = pose_error(Pose(traj.R, p_t), kin.pose())
+        v_des = k_p * e + np.concatenate([v_lin, np.zeros(3)])
+        t_col = float(states.separation_m[i]) / cfg.v_h_m_s
+        t_avail = max(0.0, t_col - cfg.dt_s)
+        braking_velocity_limits(t_avail, lim)
+        b = command_bounds(
+            qd, qdd, t_avail, lim.qdd_max, lim.qddd_max, lim.qd_max, cfg.dt_s,
+            q=q, q_min=lim.q_min, q_max=lim.q_max,
+        )  # fmt: skip
+        qd_reg = cfg.k_p_reg * (0.5 * (lim.q_min + lim.q_max) - q)
+        P = 2.0 * (J.T @ J + cfg.w_reg * np.eye(lim.n))
+        g = -2.0 * (J.T @ v_des + cfg.w_reg * qd_reg)
+        qpsolvers.solve_qp(P, g, lb=b.lower, ub=np.maximum(b.upper, b.lower), solver="piqp")
+
+    return _time(one, n, warmup=min(100, n), scale=1e6)
+
+
+def perception_timing(resolved: ResolvedPipeline, n: int) -> Timing:
+    sensor = resolved.sensor if resolved.sensor.kind == "depth_camera" else None
+    if sensor is None:
+        sensor = resolve_pipeline(resolved.source, {"sensor": "kinect-v2"}).sensor
+    assert sensor.extrinsic is not None
+    camera = DepthCamera(sensor, seed=0)
+    body = RobotBody(resolved.robot)
+    lim = resolved.robot.arrays()
+    robot = body.capsules(0.5 * (lim.q_min + lim.q_max))
+    spec = resolved.scenario.human
+    assert spec is not None
+    person = CylinderHuman(spec).capsules(4.0)
+    cloud = camera.render_bodies(person, robot)
+    cloud = drop_points(cloud, 0.3, np.random.default_rng(0))  # 30% NaN
+    p = resolved.config.perception
+    perception = Perception(
+        PerceptionConfig(
+            decimation=p.decimation,
+            floor_height_m=p.floor_height_m,
+            floor_margin_m=p.floor_margin_m,
+            self_filter_margin_m=p.self_filter_margin_m,
+            cluster_tolerance_m=p.cluster_tolerance_m,
+            min_cluster_points=p.min_cluster_points,
+        ),
+        sensor.extrinsic.matrix(),
+        Circle((0.28, 0.0), 0.46),
+        sensor.position_uncertainty_m,
+    )
+    return _time(lambda _k: perception.process(cloud, robot), n, warmup=10, scale=1e3)
+
+
+def simulate_rtf(resolved: ResolvedPipeline, sensor: str, duration_s: float | None) -> float:
+    r = resolve_pipeline(resolved.source, {"sensor": sensor})
+    circle = Circle((0.28, 0.0), 0.46)
+    simulate(r, circle=circle, with_person=False, duration_s=1.0)  # compile and warm up
+    t0 = time.perf_counter()
+    run = simulate(r, circle=circle, duration_s=duration_s)
+    wall = time.perf_counter() - t0
+    return run.cycles * r.config.controller.dt_s / wall
+
+
+def replay_rtf(resolved: ResolvedPipeline, duration_s: float) -> float | None:
+    """Record a Kinect v2 run with `svcctl record`'s code, then time its replay."""
+    try:
+        from svcctl.core import record as record_mod
+        from svcctl.core import replay as replay_mod
+    except ImportError:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.bag"
+        rec: Any = record_mod
+        rep: Any = replay_mod
+        rec.bench_recording(resolved, path, duration_s)
+        t0 = time.perf_counter()
+        run = rep.bench_replay(resolved, path)
+        wall = time.perf_counter() - t0
+        return float(run.cycles * resolved.config.controller.dt_s / wall)
+
+
+def machine_facts() -> dict[str, Any]:
+    def version(name: str) -> str | None:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return None
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": version("numpy"),
+        "numba": version("numba"),
+        "pinocchio": version("pin"),
+        "solvers": {n: version(n) for n in ("piqp", "daqp", "quadprog", "qpsolvers")},
+        "platform": platform.platform(),
+    }
+
+
+def run_bench(
+    solvers: list[str] | None = None, quick: bool = False, pipeline: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Every measurement of the module docstring; ``quick`` for a short run (smoke test)."""
+    import qpsolvers
+
+    say = progress or (lambda _s: None)
+    resolved = resolve_pipeline(pipeline)
+    n = 300 if quick else 20000
+    say("recording controller states")
+    states = recorded_states(resolved, 400 if quick else 4000)
+    names = solvers or sorted(qpsolvers.available_solvers)
+    say("controller step")
+    default = resolved.config.controller.solver
+    step = controller_timing(resolved, states, default, False, n)
+    per_solver = {}
+    for name in names:
+        say(f"controller step, QP solved every period with {name}")
+        per_solver[name] = controller_timing(resolved, states, name, True, n // 4).as_dict()
+    say("naive step")
+    naive = naive_timing(resolved, states, max(200, n // 10))
+    say("perception")
+    perc = perception_timing(resolved, 30 if quick else 300)
+    dur = 3.0 if quick else None
+    say("simulate (ideal)")
+    rtf_ideal = simulate_rtf(resolved, "ideal", dur)
+    say("simulate (kinect-v2)")
+    rtf_kinect = simulate_rtf(resolved, "kinect-v2", dur)
+    say("replay")
+    rtf_replay = replay_rtf(resolved, 3.0 if quick else 20.0)
+    return {
+        "controller_step_us": {**step.as_dict(), "solver": default},
+        "solvers": per_solver,
+        "naive_step_us": naive.as_dict(),
+        "speedup_vs_naive": round(naive.median / step.median, 2),
+        "perception_ms": perc.as_dict(),
+        "simulate_realtime_factor": {
+            "ideal": round(rtf_ideal, 2),
+            "kinect-v2": round(rtf_kinect, 2),
+        },
+        "replay_realtime_factor": None if rtf_replay is None else round(rtf_replay, 2),
+        "machine": machine_facts(),
+        "quick": quick,
+    }
