@@ -67,6 +67,7 @@ def build_report(
         "rate_limiter_clipped_cycles": run.clipped_cycles,
         "braking_fallbacks": run.fallbacks,
         "first_violation_s": mon.first_violation_s,
+        "sensing": sensing_accuracy(run, resolved.sensor.position_uncertainty_m),
     }
     doc: dict[str, Any] = to_jsonable(
         {
@@ -97,6 +98,28 @@ def build_report(
         }
     )
     return doc
+
+
+def sensing_accuracy(run: RunResult, z_d_m: float, near_m: float = 1.0) -> dict[str, Any]:
+    """Sensed (before Z_d) against true separation at each capture, person within ``near_m``.
+
+    ``worst_over_m`` is the largest amount by which a measurement exceeded the truth: it must
+    not exceed the sensor's stated tolerance Z_d (``within_tolerance``).
+    """
+    m = run.measurements
+    raw, true = m[:, 3], m[:, 4]
+    ok = np.isfinite(raw) & np.isfinite(true) & (true < near_m)
+    if not ok.any():
+        return {"frames_within_1m": 0}
+    err = raw[ok] - true[ok]
+    return {
+        "frames_within_1m": int(ok.sum()),
+        "median_abs_error_m": float(np.median(np.abs(err))),
+        "worst_abs_error_m": float(np.max(np.abs(err))),
+        "worst_over_m": float(np.max(err)),
+        "tolerance_m": z_d_m,
+        "within_tolerance": bool(np.max(err) <= z_d_m + 1e-9),
+    }
 
 
 def timeseries_csv(run: RunResult) -> str:

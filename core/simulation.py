@@ -157,6 +157,9 @@ class RunResult:
     task_completion: float
     assumption_violations: list[str]
     q_samples: FloatArray
+    #: Every measurement used, (M, 5): captured_s, delivered_s, separation_m (after Z_d),
+    #: raw_separation_m (before Z_d), true separation at capture [m] (NaN in replays).
+    measurements: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
 
 
 def _start_configuration(
@@ -230,6 +233,7 @@ def simulate(
     names += [f"qd_cmd_{i + 1}" for i in range(n)]
     names += [f"q_{i + 1}" for i in range(n)]
     names += ["tracking_error_m", "time_scale", "v_des_m_s", "task_progress", "measurement_age_s"]
+    names += ["people", "closest_x_m", "closest_y_m"]
     col = {k: i for i, k in enumerate(names)}
     data = np.full((n_cycles, len(names)), np.nan)
     i_qd, i_qdd, i_brake, i_cmd, i_q = (
@@ -252,6 +256,8 @@ def simulate(
     task_time: float | None = None
     stale_after = 2.0 * period + t_acq + 1e-9
     q_samples: list[FloatArray] = []
+    used: list[tuple[float, float, float, float, float]] = []
+    last_extra: dict[str, Any] = {}
     k = 0
     for k in range(n_cycles):
         t = k * dt
@@ -265,6 +271,16 @@ def simulate(
         while pending and pending[0].delivered_s <= t + 1e-12:
             m = pending.popleft()
             estimate.update(m.separation_m, m.captured_s)
+            last_extra = m.extra
+            used.append(
+                (
+                    m.captured_s,
+                    m.delivered_s,
+                    m.separation_m,
+                    float(m.extra.get("raw_separation_m", math.nan)),
+                    truth.at(m.captured_s) if not replay else math.nan,
+                )
+            )
         age = estimate.age_s(t)
         if age > stale_after and not stale:
             stale = True
@@ -313,6 +329,9 @@ def simulate(
         row[col["v_des_m_s"]] = out.v_des_m_s
         row[col["task_progress"]] = controller.tau / traj.duration_s
         row[col["measurement_age_s"]] = age
+        row[col["people"]] = last_extra.get("people", math.nan)
+        row[col["closest_x_m"]] = last_extra.get("closest_x_m", math.nan)
+        row[col["closest_y_m"]] = last_extra.get("closest_y_m", math.nan)
         if task_time is None and controller.tau >= traj.duration_s:
             task_time = t + dt
             events.append(Event(t + dt, "task_done"))
@@ -382,6 +401,7 @@ def simulate(
         task_completion=min(1.0, traj.completion(controller.tau)),
         assumption_violations=assumptions,
         q_samples=np.array(q_samples) if q_samples else q0[None, :],
+        measurements=np.array(used, dtype=np.float64).reshape(-1, 5),
     )
 
 

@@ -94,7 +94,8 @@ class IdealSource:
 
     def read(self, t_capture_s: float, q: FloatArray) -> Reading:
         d = self.truth.at(t_capture_s)
-        return Reading(max(0.0, d - self.z_d) if math.isfinite(d) else math.inf, {})
+        sep = max(0.0, d - self.z_d) if math.isfinite(d) else math.inf
+        return Reading(sep, {"raw_separation_m": d, "people": int(math.isfinite(d))})
 
 
 class RenderedSource:
@@ -168,7 +169,10 @@ class RenderedSource:
         for f in self.script.faults_at(t, "clutter"):
             cloud = add_clutter(cloud, f.points, self.rng, (-0.5, -0.5, 0.5), (0.5, 0.5, 3.0))
         result = self.perception.process(cloud, robot)
-        extra: dict[str, Any] = {"people": len(result.people)}
+        extra: dict[str, Any] = {
+            "people": len(result.people),
+            "raw_separation_m": result.raw_separation_m,
+        }
         if result.nearest is not None:
             cp = result.people[result.nearest].closest_point_xy
             extra["closest_x_m"], extra["closest_y_m"] = float(cp[0]), float(cp[1])

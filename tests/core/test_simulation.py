@@ -97,3 +97,21 @@ def test_the_monitor_catches_a_controller_that_ignores_the_bounds(
     )
     assert sabotaged.monitor.violations > 0
     assert sabotaged.monitor.first_violation_s is not None
+
+
+def test_kinect_never_overstates_the_separation_beyond_its_tolerance(
+    default: SimulationOutcome,
+) -> None:
+    """Issue #4: sensed (before Z_d) minus true separation <= Z_d while within 1 m."""
+    from svcctl.core.report import sensing_accuracy
+
+    z_d = resolve_pipeline(None).sensor.position_uncertainty_m
+    acc = sensing_accuracy(default.run, z_d)
+    assert acc["frames_within_1m"] > 100
+    assert acc["worst_over_m"] <= z_d
+    assert acc["within_tolerance"] is True
+    # and the report's columns carry what perception saw
+    c = default.run.columns
+    near = c["separation_true_m"] < 1.0
+    assert np.nanmax(c["people"][near]) >= 1
+    assert np.isfinite(c["closest_x_m"][near]).any()
