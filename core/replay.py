@@ -1,0 +1,435 @@
+"""`svcctl replay`: the simulated robot runs its task while recorded clouds feed the controller.
+
+A replay is :func:`svcctl.core.simulation.simulate` with a :class:`BagStream` in place of the
+synthetic sensor. Per recorded cloud (``sensor_msgs/PointCloud2`` or ``LaserScan``):
+
+- clock: the capture time is the header stamp (the bag's receive time when the stamp is zero)
+  relative to the first cloud of the topic, ``c_i = s_i - s_0``. The run's ``t = 0`` is when the
+  first cloud arrives, so in run time a cloud is captured at ``t_cap = c_i - t_acq`` and used from
+  ``t_cap + t_acq``, with ``t_acq`` the sensor profile's latency (this is simulate's schedule,
+  whose first capture is ``t_acq`` before ``t = 0``);
+- frame: the cloud goes to the robot base frame (the URDF's root link, ``panda_link0``, or the
+  sensor extrinsic's ``parent_frame`` meaning the same) by ``/tf_static`` + ``/tf`` when they
+  connect the cloud's frame to it (looked up at the cloud's stamp), else by the sensor profile's
+  extrinsic when the profile describes that frame; any other frame is an input error naming
+  the known frames. Frame ids with a leading slash are the same frames;
+- order: a cloud captured before the last one used is skipped (counted, an event);
+- perception: :class:`svcctl.core.perception.pipeline.Perception` with the simulated robot's
+  current configuration for the self-filter, configured as the synthetic sensor's
+  (:func:`perception_config`).
+
+The bag is streamed: clouds are read one at a time when the run reaches their capture time.
+Gaps age the last measurement at v_h like any silent sensor, so the robot brakes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from svcctl.core.bags.failures import bag_error
+from svcctl.core.bags.messages import CLOUD_TYPES, normalise_frame, stamp_seconds
+from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
+from svcctl.core.bags.tf import TfTree
+from svcctl.core.errors import BagError, InputError
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.perception.workspace import Circle
+from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.robot_body import RobotBody
+from svcctl.core.robot_profile import RobotProfile
+from svcctl.core.scenario import ApproachScript
+from svcctl.core.sensor_profile import SensorProfile
+from svcctl.core.simulation import Event, Measurement, RunResult, simulate, workspace_circle
+
+FloatArray = NDArray[np.float64]
+
+#: Times are rounded to this many decimals of a second (the 1 ns resolution of ROS stamps).
+STAMP_DECIMALS = 9
+#: At most this many out-of-order events are listed (the count is always complete).
+MAX_ORDER_EVENTS = 50
+
+
+@cache
+def _urdf_root(urdf: str) -> str:
+    tree = ET.parse(urdf)
+    links = [link.get("name", "") for link in tree.getroot().iter("link")]
+    children = {c.get("link", "") for c in tree.getroot().iter("child")}
+    roots = [name for name in links if name not in children]
+    return roots[0] if roots else (links[0] if links else "base_link")
+
+
+def base_frame(robot: RobotProfile) -> str:
+    """The robot base frame: the root link of the robot's URDF (``panda_link0``)."""
+    return _urdf_root(str(robot.collision_urdf_path()))
+
+
+def perception_config(
+    resolved: ResolvedPipeline, cloud_shape: tuple[int, ...] | None = None
+) -> PerceptionConfig:
+    """The perception settings of the pipeline's sensor, as the synthetic sensor uses them.
+
+    Decimation (depth cameras): an organized cloud of ``cloud_shape`` (H, W, 3) is decimated by
+    the pipeline's k unless it is no wider than the profile's ``width_px / k``: then it was
+    already decimated at the source (``simulate`` renders only the pixels perception keeps,
+    and ``record`` writes those) and is used as it is.
+
+    Raises:
+        InputError: an ``ideal`` sensor profile (it has no points to process).
+    """
+    sensor = resolved.sensor
+    spec = sensor.camera or sensor.scanner
+    if spec is None:
+        raise InputError(
+            f"sensor profile {sensor.name!r} is {sensor.kind}: a replay needs a depth_camera or "
+            "laser_scanner profile (its range limits, rate and t_acq)",
+            field="sensor",
+        )
+    p = resolved.config.perception
+    camera = sensor.camera
+    k = p.decimation if camera is not None else 1
+    shape = cloud_shape or ()
+    if camera is not None and len(shape) == 3 and shape[1] * k <= camera.width_px:
+        k = 1
+    return PerceptionConfig(
+        roi_min_xyz_m=p.roi_min_xyz_m,
+        roi_max_xyz_m=p.roi_max_xyz_m,
+        floor_height_m=p.floor_height_m,
+        floor_margin_m=p.floor_margin_m,
+        range_min_m=spec.range_min_m,
+        range_max_m=spec.range_max_m,
+        self_filter_margin_m=p.self_filter_margin_m,
+        voxel_size_m=p.voxel_size_m,
+        cluster_tolerance_m=p.cluster_tolerance_m,
+        min_cluster_points=p.min_cluster_points if camera is not None else 3,
+        decimation=k,
+    )
+
+
+class FramePlacer:
+    """``base_T_frame`` (4, 4) for a cloud's frame: identity, tf, or the sensor's extrinsic.
+
+    ``base_frames``: the robot base frame and its aliases (the extrinsic's ``parent_frame``).
+    """
+
+    def __init__(
+        self, tf: TfTree, robot: RobotProfile, sensor: SensorProfile, source: str, topic: str
+    ) -> None:
+        self.tf = tf
+        self.sensor = sensor
+        self.root = base_frame(robot)
+        ext = sensor.extrinsic
+        self.base_frames = [self.root]
+        if ext is not None and normalise_frame(ext.parent_frame) != self.root:
+            self.base_frames.append(normalise_frame(ext.parent_frame))
+        self.source, self.topic = source, topic
+        self.how: dict[str, str] = {}
+
+    def known_frames(self) -> list[str]:
+        names = set(self.tf.frames()) | set(self.base_frames)
+        if self.sensor.extrinsic is not None:
+            names.add(normalise_frame(self.sensor.frame_id))
+        return sorted(names)
+
+    def place(self, frame_id: str, t_s: float) -> FloatArray:
+        """``base_T_frame`` at absolute time ``t_s`` [s] (the cloud's stamp).
+
+        Raises:
+            BagError: a frame neither tf nor the sensor profile connects to the base frame.
+        """
+        frame = normalise_frame(frame_id)
+        if frame in self.base_frames:
+            self.how.setdefault(frame, "base frame")
+            return np.eye(4)
+        tf_frames = set(self.tf.frames())
+        if frame in tf_frames:
+            failures: list[str] = []
+            for base in self.base_frames:
+                if base not in tf_frames:
+                    continue
+                try:
+                    T = self.tf.lookup(base, frame, t_s)
+                except BagError as exc:
+                    failures.append(exc.problems[0].message.split(" (known frames")[0])
+                    continue
+                self.how.setdefault(frame, "tf")
+                return T
+            why = failures[-1] if failures else f"the tf tree has no frame {self.root!r}"
+        else:
+            why = "it is not in the tf tree" if tf_frames else "the bag has no /tf or /tf_static"
+        ext = self.sensor.extrinsic
+        if ext is not None and frame == normalise_frame(self.sensor.frame_id):
+            self.how.setdefault(frame, "sensor extrinsic")
+            T_ext: FloatArray = ext.matrix()
+            return T_ext
+        profile = (
+            f"the sensor profile {self.sensor.name!r} places frame {self.sensor.frame_id!r}"
+            if ext is not None
+            else f"the sensor profile {self.sensor.name!r} has no extrinsic"
+        )
+        raise bag_error(
+            self.source,
+            f"topic {self.topic}: cloud frame {frame_id!r} cannot be placed in the robot base "
+            f"frame {self.root!r}: {why}, and {profile} (known frames: "
+            f"{', '.join(repr(f) for f in self.known_frames())})",
+        )
+
+
+def clock_value(stamp_s: float, bag_time_s: float) -> float:
+    """A message's capture clock [s]: its header stamp, or its bag time when the stamp is zero."""
+    return stamp_s if stamp_s > 0.0 else bag_time_s
+
+
+@dataclass
+class CaptureClock:
+    """Run time of recorded messages: ``t = round(value - origin, 9) - t_acq`` [s]."""
+
+    origin_s: float
+    t_acq_s: float
+
+    def run_time(self, value_s: float) -> float:
+        return round(value_s - self.origin_s, STAMP_DECIMALS) - self.t_acq_s
+
+
+@dataclass(frozen=True)
+class ReplayedCapture:
+    """One cloud as the replay used it: run-time capture [s], separation [m], points."""
+
+    captured_s: float
+    separation_m: float
+    frame_id: str
+    n_points: int
+    people: int
+
+
+@dataclass
+class StreamStats:
+    """What a :class:`BagStream` saw: clouds used and skipped, frames, events."""
+
+    used: int = 0
+    out_of_order: int = 0
+    zero_stamps: int = 0
+    captures: list[ReplayedCapture] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+
+
+class BagStream:
+    """A :class:`~svcctl.core.simulation.MeasurementStream` over a bag topic's clouds.
+
+    ``frames`` is consumed lazily; ``first`` (already read from it) sets the clock's origin.
+    Perception runs when a cloud's capture time is reached, with the robot at ``q`` then.
+    """
+
+    def __init__(
+        self,
+        frames: Iterator[CloudFrame],
+        *,
+        placer: FramePlacer,
+        resolved: ResolvedPipeline,
+        circle: Circle,
+        body: RobotBody,
+        z_d_m: float,
+        t_acq_s: float,
+        clock: CaptureClock,
+    ) -> None:
+        self._frames = frames
+        self._next: CloudFrame | None = None
+        self.placer, self.resolved, self.circle, self.body = placer, resolved, circle, body
+        self.z_d, self.t_acq, self.clock = z_d_m, t_acq_s, clock
+        self._perception: dict[tuple[bytes, tuple[int, ...]], Perception] = {}
+        self._last_capture = -math.inf
+        self.stats = StreamStats()
+
+    def _perception_for(self, T: FloatArray, shape: tuple[int, ...]) -> Perception:
+        key = (T.tobytes(), shape if len(shape) == 3 else ())
+        p = self._perception.get(key)
+        if p is None:
+            config = perception_config(self.resolved, shape)
+            p = self._perception[key] = Perception(config, T, self.circle, self.z_d)
+        return p
+
+    def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
+        """Every recorded cloud captured by ``t_s`` not yet returned, measured with the robot at q."""
+        out: list[Measurement] = []
+        while True:
+            if self._next is None:
+                self._next = next(self._frames, None)
+                if self._next is None:
+                    return out
+            f = self._next
+            value = clock_value(f.stamp_s, f.bag_time_s)
+            t_cap = self.clock.run_time(value)
+            if t_cap > t_s + 1e-12:
+                return out
+            self._next = None
+            if f.stamp_s <= 0.0:
+                self.stats.zero_stamps += 1
+            if t_cap < self._last_capture:
+                self.stats.out_of_order += 1
+                if self.stats.out_of_order <= MAX_ORDER_EVENTS:
+                    self.stats.events.append(
+                        Event(
+                            t_s,
+                            "message_out_of_order",
+                            {
+                                "captured_s": round(t_cap, 6),
+                                "last_used_captured_s": round(self._last_capture, 6),
+                            },
+                        )
+                    )
+                continue
+            self._last_capture = t_cap
+            T = self.placer.place(f.frame_id, value)
+            result = self._perception_for(T, f.points.shape).process(
+                f.points, self.body.capsules(q)
+            )
+            self.stats.used += 1
+            self.stats.captures.append(
+                ReplayedCapture(
+                    t_cap, result.separation_m, f.frame_id, result.n_input, len(result.people)
+                )
+            )
+            out.append(
+                Measurement(
+                    result.separation_m,
+                    t_cap,
+                    t_cap + self.t_acq,
+                    {"people": len(result.people), "frame_id": f.frame_id},
+                )
+            )
+
+
+@dataclass(frozen=True)
+class CloudSpan:
+    """A topic's clouds at a glance: count, clock origin [s], last capture relative to it [s]."""
+
+    topic: str
+    count: int
+    origin_s: float
+    span_s: float
+
+
+def cloud_span(bags: BagSet, topic: str | None) -> tuple[CloudSpan, CloudFrame]:
+    """The clouds' count and time span (one streamed pass reading only the headers).
+
+    Returns the span and the first cloud (decoded), whose frame the caller checks early.
+
+    Raises:
+        BagError: no such topic, no cloud topic, or a topic without messages.
+    """
+    first = next(bags.iter_clouds(topic), None)
+    if first is None:
+        name = topic or "?"
+        raise bag_error(bags.source, f"topic {name} has no messages")
+    origin = clock_value(first.stamp_s, first.bag_time_s)
+    count, last = 0, 0.0
+    for m in bags.messages([first.topic], CLOUD_TYPES):
+        value = clock_value(stamp_seconds(m.msg.header.stamp), m.bag_time_s)
+        last = max(last, round(value - origin, STAMP_DECIMALS))
+        count += 1
+    return CloudSpan(first.topic, count, origin, last), first
+
+
+class ReplayOutcome(NamedTuple):
+    """A replay's report document, its run, and what the bag stream saw."""
+
+    report: dict[str, Any]
+    run: RunResult
+    stats: StreamStats
+
+
+def _nominal_circle(resolved: ResolvedPipeline) -> tuple[Circle, float | None]:
+    """The pipeline's workspace circle and nominal task time, as :func:`run_pipeline` has them."""
+    nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
+    return workspace_circle(resolved, nominal.q_samples), nominal.task_time_s
+
+
+def replay_bags(
+    paths: Sequence[Path],
+    topic: str | None = None,
+    pipeline: str | Path | None = None,
+    *,
+    sensor: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> ReplayOutcome:
+    """Replay the clouds of ``topic`` (the only cloud topic if None) through the pipeline.
+
+    The pipeline's robot runs its task at the controller rate from the first cloud's arrival to
+    the last one's; the workspace circle and nominal task time come from a nominal run of the
+    pipeline (nobody around), as in ``simulate``. The report is simulate's, with
+    ``separation_true_m`` empty, plus a ``replay`` section.
+
+    Raises:
+        InputError: a bad pipeline or sensor profile, a bag that cannot be read, no such
+            topic, no clouds, or a cloud frame that cannot be placed in the base frame.
+    """
+    from svcctl.core.report import build_report
+
+    resolved = resolve_pipeline(pipeline, {"sensor": str(sensor)} if sensor is not None else None)
+    perception_config(resolved)  # an ideal sensor fails here, before the bag is read
+    dt = resolved.config.controller.dt_s
+    t_acq = resolved.sensor.t_acq_s
+    with open_bags(list(paths)) as bags:
+        span, first = cloud_span(bags, topic)
+        placer = FramePlacer(
+            bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, span.topic
+        )
+        placer.place(first.frame_id, clock_value(first.stamp_s, first.bag_time_s))  # fail early
+        circle, nominal_time = _nominal_circle(resolved)
+        stream = BagStream(
+            bags.iter_clouds(span.topic),
+            placer=placer,
+            resolved=resolved,
+            circle=circle,
+            body=RobotBody(resolved.robot),
+            z_d_m=resolved.sensor.position_uncertainty_m,
+            t_acq_s=t_acq,
+            clock=CaptureClock(span.origin_s, t_acq),
+        )
+        duration = span.span_s + dt
+        script = ApproachScript(name=f"replay of {bags.source}", duration_s=duration)
+        run = simulate(
+            dataclasses.replace(resolved, scenario=script),
+            with_person=False,
+            circle=circle,
+            stream=stream,
+            duration_s=duration,
+            progress=progress,
+            should_stop=should_stop,
+        )
+        source = bags.source
+    stats = stream.stats
+    run.events.extend(stats.events)
+    run.events.sort(key=lambda e: e.t_s)
+    report = build_report(resolved, run, nominal_time)
+    measured = [c.separation_m for c in stats.captures if math.isfinite(c.separation_m)]
+    report["summary"]["min_measured_separation_m"] = min(measured) if measured else None
+    report["summary"]["out_of_order_skipped"] = stats.out_of_order
+    report["replay"] = {
+        "bags": [str(p) for p in paths],
+        "source": source,
+        "topic": span.topic,
+        "clouds": span.count,
+        "clouds_used": stats.used,
+        "out_of_order_skipped": stats.out_of_order,
+        "zero_stamps": stats.zero_stamps,
+        "span_s": span.span_s,
+        "frames": dict(placer.how),
+        "base_frame": placer.root,
+        "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
+    }
+    return ReplayOutcome(report, run, stats)
+
+
+def bench_replay(resolved: ResolvedPipeline, path: Path) -> RunResult:
+    """Replay a Kinect v2 recording (from :func:`svcctl.core.record.bench_recording`)."""
+    return replay_bags([path], pipeline=resolved.source, sensor="kinect-v2").run
