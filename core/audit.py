@@ -1,0 +1,418 @@
+r"""`svcctl replay --audit`: check a recorded robot against the bounds its recorded clouds imply.
+
+No simulation: the recorded ``sensor_msgs/JointState`` messages (positions, velocities; the
+velocity by forward differences of the positions when the publisher left it out) are checked at
+each message time :math:`t` against the separation the recorded clouds give. With the clouds on
+the replay's clock (:mod:`svcctl.core.replay`: captured at :math:`t_m`, usable from
+:math:`t_m + t_{acq}`), the last usable measurement :math:`d_m` is aged at :math:`v_h`:
+
+.. math:: d_s = \max(0, d_m - v_h (t - t_m)), \quad t_{col} = d_s / v_h,
+          \quad t'_{stop} = \max(0, t_{col} - \Delta t)
+
+(the age already covers :math:`t_{acq}`), before any measurement :math:`d_s = 0`. Two checks per
+joint i, each failure listed with its time and joint:
+
+- ``eq5_band``: :math:`|\dot q_i| \le |\dot q_{brake,i}|(t'_{stop})` (Eq. 5-6);
+- ``braking_rollout``: the monitor's criterion, the time-optimal jerk-limited stop from
+  :math:`(\dot q_i, \ddot q_i)` lasts no longer than :math:`t_{col}`, with :math:`\ddot q_i` the
+  forward difference of the recorded velocities (the motion over the next interval; backward
+  at the last message). Eq. 5's band is the stricter check: a joint inside it passes the
+  roll-out whatever its acceleration, so the roll-out adds only what the band cannot see
+  (a joint at rest that is about to move).
+
+Perception runs per cloud with the robot at the last joint state recorded at or before its
+capture (the self-filter). The workspace circle is the pipeline's ``fixed`` one, or (``auto``)
+the smallest circle around the robot's capsules over the *recorded* configurations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from svcctl.core.bags.failures import bag_error
+from svcctl.core.bags.reader import BagSet, JointStateFrame, open_bags
+from svcctl.core.braking import braking_velocity_limits, stopping_times
+from svcctl.core.perception.pipeline import Perception
+from svcctl.core.perception.workspace import Circle, workspace_circle_auto
+from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.replay import (
+    MAX_ORDER_EVENTS,
+    CaptureClock,
+    FramePlacer,
+    ReplayedCapture,
+    clock_value,
+    cloud_span,
+    perception_config,
+)
+from svcctl.core.robot_body import RobotBody
+from svcctl.core.safe_bounds import stop_duration
+from svcctl.core.separation import SeparationEstimate
+from svcctl.core.serialize import to_jsonable
+from svcctl.core.simulation import Event
+
+FloatArray = NDArray[np.float64]
+
+#: Slack of both checks: floating-point round-off only [rad/s] and [s].
+TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class AuditViolation:
+    """One joint breaking one check at one joint-state message.
+
+    ``eq5_band``: ``value`` = |qd| [rad/s], ``limit`` = |qd_brake| [rad/s];
+    ``braking_rollout``: ``value`` = stop duration [s], ``limit`` = t_col [s].
+    """
+
+    t_s: float
+    joint: str
+    kind: Literal["eq5_band", "braking_rollout"]
+    value: float
+    limit: float
+    separation_m: float
+
+    def as_dict(self) -> dict[str, Any]:
+        units = "rad/s" if self.kind == "eq5_band" else "s"
+        return {
+            "t_s": round(self.t_s, 6),
+            "joint": self.joint,
+            "kind": self.kind,
+            "value": self.value,
+            "limit": self.limit,
+            "unit": units,
+            "separation_m": self.separation_m,
+        }
+
+
+@dataclass
+class AuditResult:
+    """Every violation, and what the audit saw."""
+
+    violations: list[AuditViolation] = field(default_factory=list)
+    joint_states: int = 0
+    violating_joint_states: int = 0
+    captures: list[ReplayedCapture] = field(default_factory=list)
+    clouds_out_of_order: int = 0
+    joint_states_out_of_order: int = 0
+    events: list[Event] = field(default_factory=list)
+    min_time_to_collision_s: float = math.inf
+    max_stop_time_s: float = 0.0
+    max_braking_rollout_s: float = 0.0
+    first_t_s: float | None = None
+    last_t_s: float | None = None
+    complete: bool = True
+
+
+class AuditOutcome(NamedTuple):
+    report: dict[str, Any]
+    result: AuditResult
+
+
+@dataclass(frozen=True)
+class _State:
+    """One joint-state message on the run clock: t [s], q [rad], qd [rad/s] (profile order)."""
+
+    t_s: float
+    q: FloatArray
+    qd: FloatArray | None
+
+
+def _states(
+    frames: Iterator[JointStateFrame],
+    names: list[str],
+    clock: CaptureClock,
+    source: str,
+    result: AuditResult,
+) -> Iterator[_State]:
+    """The joint states in the profile's joint order, on the run clock; older ones skipped."""
+    index: tuple[tuple[str, ...], list[int]] | None = None
+    last = -math.inf
+    for f in frames:
+        if index is None or index[0] != f.names:
+            missing = [n for n in names if n not in f.names]
+            if missing:
+                raise bag_error(
+                    source,
+                    f"joint states at bag time {f.bag_time_s:.6f} s lack the robot's joints "
+                    f"{', '.join(missing)} (they name {', '.join(f.names) or 'none'})",
+                )
+            index = (f.names, [f.names.index(n) for n in names])
+        t = clock.run_time(clock_value(f.stamp_s, f.bag_time_s))
+        if t <= last:
+            result.joint_states_out_of_order += 1
+            if result.joint_states_out_of_order <= MAX_ORDER_EVENTS:
+                result.events.append(Event(t, "joint_state_out_of_order", {"last_t_s": last}))
+            continue
+        last = t
+        idx = index[1]
+        qd = f.velocity[idx] if f.velocity.size else None
+        yield _State(t, f.position[idx].copy(), None if qd is None else qd.copy())
+
+
+def _auto_circle(bags: BagSet, topic: str | None, resolved: ResolvedPipeline) -> Circle:
+    """The smallest circle around the robot's capsules over the recorded configurations."""
+    names = resolved.robot.joint_names
+    count = next((t.count for t in bags.topics() if topic is not None and t.name == topic), 0)
+    stride = max(1, count // resolved.config.workspace.samples)
+    qs: list[FloatArray] = []
+    for k, f in enumerate(bags.iter_joint_states(topic)):
+        if k % stride == 0 and all(n in f.names for n in names):
+            qs.append(f.position[[f.names.index(n) for n in names]])
+    if not qs:
+        raise bag_error(bags.source, "no joint states with the robot's joints: no workspace")
+    return workspace_circle_auto(RobotBody(resolved.robot), np.array(qs))
+
+
+def _js_topic(bags: BagSet, topic: str | None) -> str:
+    first = next(bags.iter_joint_states(topic), None)
+    if first is None:
+        raise bag_error(bags.source, f"topic {topic or '?'} has no joint states")
+    # the resolved name: the only JointState topic, or the one asked for (with its slash)
+    for t in bags.topics():
+        if "sensor_msgs/msg/JointState" in t.msgtypes and (
+            topic is None or t.name in (topic, "/" + topic)
+        ):
+            return t.name
+    return topic or ""
+
+
+def audit_bags(
+    paths: Sequence[Path],
+    topic: str | None = None,
+    joint_states_topic: str | None = None,
+    pipeline: str | Path | None = None,
+    *,
+    sensor: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> AuditOutcome:
+    """Audit the recorded joint states against the safe bounds of the recorded clouds.
+
+    Raises:
+        InputError: a bad pipeline or sensor, an unreadable bag, a missing cloud or joint-state
+            topic, joint states without the robot's joints, or a cloud frame that cannot be
+            placed in the base frame.
+    """
+    resolved = resolve_pipeline(pipeline, {"sensor": str(sensor)} if sensor is not None else None)
+    perception_config(resolved)  # an ideal sensor fails before the bag is read
+    ccfg = resolved.config.controller
+    lim = resolved.robot.arrays()
+    names = resolved.robot.joint_names
+    t_acq = resolved.sensor.t_acq_s
+    result = AuditResult()
+    with open_bags(list(paths)) as bags, open_bags(list(paths)) as js_bags:
+        span, first = cloud_span(bags, topic)
+        js_name = _js_topic(js_bags, joint_states_topic)
+        placer = FramePlacer(
+            bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, span.topic
+        )
+        placer.place(first.frame_id, clock_value(first.stamp_s, first.bag_time_s))
+        ws = resolved.config.workspace
+        if ws.mode == "fixed":
+            assert ws.center_xy_m is not None
+            assert ws.radius_m is not None
+            circle = Circle(ws.center_xy_m, ws.radius_m)
+        else:
+            circle = _auto_circle(js_bags, js_name, resolved)
+        clock = CaptureClock(span.origin_s, t_acq)
+        body = RobotBody(resolved.robot)
+        perceptions: dict[tuple[bytes, tuple[int, ...]], Perception] = {}
+        clouds = bags.iter_clouds(span.topic)
+        next_cloud = next(clouds, None)
+        last_capture = -math.inf
+        pending: deque[tuple[float, float]] = deque()  # (captured_s, separation_m)
+        estimate = SeparationEstimate(ccfg.v_h_m_s, ccfg.clear_distance_m)
+        js_count = next((t.count for t in js_bags.topics() if t.name == js_name), 0)
+
+        states = _states(js_bags.iter_joint_states(js_name), names, clock, bags.source, result)
+        prev: _State | None = None
+        cur = next(states, None)
+        nxt = next(states, None)
+        while cur is not None:
+            if should_stop is not None and should_stop():
+                result.complete = False
+                break
+            # clouds captured by now: perception with the robot at its last state before capture
+            while next_cloud is not None:
+                value = clock_value(next_cloud.stamp_s, next_cloud.bag_time_s)
+                t_cap = clock.run_time(value)
+                if t_cap > cur.t_s + 1e-12:
+                    break
+                f, next_cloud = next_cloud, next(clouds, None)
+                if t_cap < last_capture:
+                    result.clouds_out_of_order += 1
+                    if result.clouds_out_of_order <= MAX_ORDER_EVENTS:
+                        result.events.append(
+                            Event(t_cap, "message_out_of_order", {"captured_s": round(t_cap, 6)})
+                        )
+                    continue
+                last_capture = t_cap
+                at = prev if prev is not None and t_cap < cur.t_s else cur
+                T = placer.place(f.frame_id, value)
+                shape = f.points.shape if f.points.ndim == 3 else ()
+                key = (T.tobytes(), shape)
+                perception = perceptions.get(key)
+                if perception is None:
+                    perception = perceptions[key] = Perception(
+                        perception_config(resolved, f.points.shape),
+                        T,
+                        circle,
+                        resolved.sensor.position_uncertainty_m,
+                    )
+                r = perception.process(f.points, body.capsules(at.q))
+                result.captures.append(
+                    ReplayedCapture(t_cap, r.separation_m, f.frame_id, r.n_input, len(r.people))
+                )
+                pending.append((t_cap, r.separation_m))
+            while pending and pending[0][0] + t_acq <= cur.t_s + 1e-12:
+                captured, sep_m = pending.popleft()
+                estimate.update(sep_m, captured)
+            _check(cur, prev, nxt, estimate, lim, names, ccfg.dt_s, ccfg.v_h_m_s, result)
+            if progress is not None and result.joint_states % 1000 == 0:
+                progress(result.joint_states, js_count)
+            prev, cur, nxt = cur, nxt, next(states, None)
+        source = bags.source
+    if progress is not None:
+        progress(result.joint_states, result.joint_states)
+    report = audit_report(resolved, result, circle, paths, source, span.topic, js_name, placer)
+    return AuditOutcome(report, result)
+
+
+def _check(
+    cur: _State,
+    prev: _State | None,
+    nxt: _State | None,
+    estimate: SeparationEstimate,
+    lim: Any,
+    names: list[str],
+    dt: float,
+    v_h: float,
+    result: AuditResult,
+) -> None:
+    """Both checks of the module docstring at one joint state."""
+    # Forward differences (the motion over the next interval; backward at the last message).
+    lo, hi = (cur, nxt) if nxt is not None else (prev if prev is not None else cur, cur)
+    span = hi.t_s - lo.t_s
+    if cur.qd is not None:
+        qd = cur.qd
+        qdd = (
+            (hi.qd - lo.qd) / span
+            if span > 0 and hi.qd is not None and lo.qd is not None
+            else np.zeros_like(qd)
+        )
+    else:  # no recorded velocities: differences of the positions
+        qd = (hi.q - lo.q) / span if span > 0 else np.zeros_like(cur.q)
+        qdd = np.zeros_like(qd)
+    sep = estimate.at(cur.t_s)
+    t_col = sep / v_h
+    qd_brake = braking_velocity_limits(max(0.0, t_col - dt), lim)
+    D = stop_duration(qd, qdd, lim.qdd_max, lim.qddd_max)
+    result.joint_states += 1
+    result.first_t_s = cur.t_s if result.first_t_s is None else result.first_t_s
+    result.last_t_s = cur.t_s
+    result.min_time_to_collision_s = min(result.min_time_to_collision_s, t_col)
+    result.max_stop_time_s = max(result.max_stop_time_s, float(stopping_times(qd, lim).max()))
+    result.max_braking_rollout_s = max(result.max_braking_rollout_s, float(D.max()))
+    band = np.flatnonzero(np.abs(qd) > qd_brake + TOLERANCE)
+    roll = np.flatnonzero(t_col + TOLERANCE < D)
+    for i in band:
+        result.violations.append(
+            AuditViolation(
+                cur.t_s, names[i], "eq5_band", float(abs(qd[i])), float(qd_brake[i]), sep
+            )
+        )
+    for i in roll:
+        result.violations.append(
+            AuditViolation(cur.t_s, names[i], "braking_rollout", float(D[i]), t_col, sep)
+        )
+    if band.size or roll.size:
+        result.violating_joint_states += 1
+
+
+def audit_report(
+    resolved: ResolvedPipeline,
+    result: AuditResult,
+    circle: Circle,
+    paths: Sequence[Path],
+    source: str,
+    cloud_topic: str,
+    js_topic: str,
+    placer: FramePlacer,
+) -> dict[str, Any]:
+    """The audit's report document (``report.json``)."""
+    lim = resolved.robot.arrays()
+    per_joint = stopping_times(lim.qd_max, lim)
+    worst = int(np.argmax(per_joint))
+    measured = [c.separation_m for c in result.captures if math.isfinite(c.separation_m)]
+    first = result.violations[0].t_s if result.violations else None
+    duration = (
+        result.last_t_s - result.first_t_s
+        if result.first_t_s is not None and result.last_t_s is not None
+        else 0.0
+    )
+    events = [e.as_dict() for e in sorted(result.events, key=lambda e: e.t_s)]
+    if first is not None:
+        events.append(
+            {"t_s": round(first, 6), "kind": "violation", "count": len(result.violations)}
+        )
+    doc: dict[str, Any] = to_jsonable(
+        {
+            "mode": "audit",
+            "summary": {
+                "compliant": not result.violations and result.complete,
+                "complete": result.complete,
+                "violations": len(result.violations),
+                "violating_joint_states": result.violating_joint_states,
+                "joint_states": result.joint_states,
+                "clouds_used": len(result.captures),
+                "out_of_order_skipped": result.clouds_out_of_order
+                + result.joint_states_out_of_order,
+                "duration_s": duration,
+                "min_measured_separation_m": min(measured) if measured else None,
+                "min_time_to_collision_s": result.min_time_to_collision_s,
+                "max_stop_time_s": result.max_stop_time_s,
+                "max_braking_rollout_s": result.max_braking_rollout_s,
+                "first_violation_s": first,
+            },
+            "violations": [v.as_dict() for v in result.violations],
+            "stop_time": {
+                "per_joint_worst_case_s": [float(x) for x in per_joint],
+                "limiting_joint": lim.names[worst],
+                "worst_case_s": float(per_joint[worst]),
+            },
+            "events": events,
+            "workspace": {
+                "center_xy": [float(circle.center_xy[0]), float(circle.center_xy[1])],
+                "radius_m": float(circle.radius_m),
+            },
+            "audit": {
+                "bags": [str(p) for p in paths],
+                "source": source,
+                "cloud_topic": cloud_topic,
+                "joint_states_topic": js_topic,
+                "frames": dict(placer.how),
+                "base_frame": placer.root,
+                "clouds_out_of_order": result.clouds_out_of_order,
+                "joint_states_out_of_order": result.joint_states_out_of_order,
+                "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
+            },
+            "pipeline": {
+                "name": resolved.config.name,
+                "source": resolved.source,
+                "robot": resolved.robot.name,
+                "sensor": resolved.sensor.name,
+                "dt_s": resolved.config.controller.dt_s,
+                "v_h_m_s": resolved.config.controller.v_h_m_s,
+                "t_acq_s": resolved.sensor.t_acq_s,
+            },
+        }
+    )
+    return doc
