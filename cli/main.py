@@ -14,6 +14,8 @@ import typer
 
 from svcctl.cli import bench as _bench  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
+from svcctl.cli import record as _record  # noqa: F401
+from svcctl.cli import replay as _replay  # noqa: F401
 from svcctl.cli import simulate as _simulate  # noqa: F401
 from svcctl.cli import verify_limits  # noqa: F401
 from svcctl.cli.app import app

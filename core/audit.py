@@ -201,7 +201,7 @@ def audit_bags(
             topic, joint states without the robot's joints, or a cloud frame that cannot be
             placed in the base frame.
     """
-    resolved = resolve_pipeline(pipeline, {"sensor": str(sensor)} if sensor is not None else None)
+    resolved = resolve_pipeline(pipeline, {"sensor": str(sensor)} if sensor is not None else {})
     perception_config(resolved)  # an ideal sensor fails before the bag is read
     ccfg = resolved.config.controller
     lim = resolved.robot.arrays()

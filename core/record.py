@@ -117,6 +117,7 @@ class RecordResult:
     circle: Circle
     captures: list[RecordedCapture] = field(default_factory=list)
     topic: str = ""
+    duration_s: float = 0.0
 
 
 def _check_sensor(resolved: ResolvedPipeline) -> None:
@@ -323,7 +324,10 @@ def record_script(
         progress=(lambda d, t: progress("write", d, t)) if progress else None,
     )
     bag = write_bag(out, fmt, _stoppable(items, should_stop), force=force)
-    return RecordResult(bag, run, circle, captures, cloud_topic(resolved.sensor.name))
+    dt = resolved.config.controller.dt_s
+    return RecordResult(
+        bag, run, circle, captures, cloud_topic(resolved.sensor.name), run.cycles * dt
+    )
 
 
 def _stoppable(

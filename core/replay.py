@@ -339,11 +339,12 @@ def cloud_span(bags: BagSet, topic: str | None) -> tuple[CloudSpan, CloudFrame]:
 
 
 class ReplayOutcome(NamedTuple):
-    """A replay's report document, its run, and what the bag stream saw."""
+    """A replay's report document, its run, what the bag stream saw, and the pipeline."""
 
     report: dict[str, Any]
     run: RunResult
     stats: StreamStats
+    resolved: ResolvedPipeline
 
 
 def _nominal_circle(resolved: ResolvedPipeline) -> tuple[Circle, float | None]:
@@ -358,6 +359,7 @@ def replay_bags(
     pipeline: str | Path | None = None,
     *,
     sensor: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> ReplayOutcome:
@@ -366,7 +368,9 @@ def replay_bags(
     The pipeline's robot runs its task at the controller rate from the first cloud's arrival to
     the last one's; the workspace circle and nominal task time come from a nominal run of the
     pipeline (nobody around), as in ``simulate``. The report is simulate's, with
-    ``separation_true_m`` empty, plus a ``replay`` section.
+    ``separation_true_m`` empty, plus a ``replay`` section; write it with
+    :func:`svcctl.core.report.write_report` and the outcome's ``resolved``. ``overrides`` are
+    pipeline overrides as for :func:`~svcctl.core.pipeline.resolve_pipeline` (``sensor`` wins).
 
     Raises:
         InputError: a bad pipeline or sensor profile, a bag that cannot be read, no such
@@ -374,7 +378,7 @@ def replay_bags(
     """
     from svcctl.core.report import build_report
 
-    resolved = resolve_pipeline(pipeline, {"sensor": str(sensor)} if sensor is not None else None)
+    resolved = resolve_pipeline(pipeline, _overrides(overrides, sensor))
     perception_config(resolved)  # an ideal sensor fails here, before the bag is read
     dt = resolved.config.controller.dt_s
     t_acq = resolved.sensor.t_acq_s
@@ -427,7 +431,14 @@ def replay_bags(
         "base_frame": placer.root,
         "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
     }
-    return ReplayOutcome(report, run, stats)
+    return ReplayOutcome(report, run, stats, resolved)
+
+
+def _overrides(overrides: dict[str, Any] | None, sensor: str | Path | None) -> dict[str, Any]:
+    out = dict(overrides or {})
+    if sensor is not None:
+        out["sensor"] = str(sensor)
+    return out
 
 
 def bench_replay(resolved: ResolvedPipeline, path: Path) -> RunResult:

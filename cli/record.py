@@ -1,0 +1,97 @@
+"""`svcctl record SCRIPT --out PATH`: render an approach script into a rosbag (thin wrapper of
+svcctl.core.record)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn
+
+from svcctl.cli.app import app
+from svcctl.cli.output import console, print_json
+from svcctl.cli.simulate import _Interrupt
+
+
+@app.command("record")
+def record(
+    script: Annotated[str, typer.Argument(help="approach script TOML, or a bundled name")],
+    out: Annotated[Path, typer.Option(help="the bag: a .bag file (ros1) or a ROS 2 bag folder")],
+    fmt: Annotated[
+        str | None,
+        typer.Option(
+            "--format", help="ros1 | ros2-sqlite3 | ros2-mcap (default: ros1 for *.bag, else mcap)"
+        ),
+    ] = None,
+    sensor: Annotated[
+        str | None, typer.Option(help="sensor profile (default: the pipeline's)")
+    ] = None,
+    with_robot: Annotated[
+        bool, typer.Option("--with-robot", help="also record the simulated /joint_states")
+    ] = False,
+    force: Annotated[bool, typer.Option("--force", help="replace an existing bag")] = False,
+    pipeline: Annotated[
+        str | None, typer.Option(help="pipeline TOML or bundled name (default: the paper's)")
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="end of the run [s] (default: the script's)")
+    ] = None,
+    start: Annotated[float, typer.Option(help="write only messages from this time [s]")] = 0.0,
+    decimate: Annotated[
+        int, typer.Option(help="depth camera: keep every k-th row and column in the bag")
+    ] = 1,
+    joint_state_rate: Annotated[
+        float, typer.Option(help="--with-robot: joint state rate [Hz]")
+    ] = 100.0,
+    json_out: Annotated[bool, typer.Option("--json", help="one JSON document on stdout")] = False,
+) -> None:
+    """Render a scripted approach with a synthetic sensor into a rosbag (atomically)."""
+    from svcctl.core.record import RecordingInterrupted, record_script
+
+    chosen: Any = fmt if fmt is not None else ("ros1" if out.suffix == ".bag" else "ros2-mcap")
+    with (
+        _Interrupt() as interrupt,
+        Progress(
+            TextColumn("[bold]record[/] {task.description}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>3.0f}%"),
+            console=console,
+            transient=True,
+        ) as bar,
+    ):
+        task = bar.add_task("simulate", total=1.0)
+
+        def progress(phase: str, done: int, total: int) -> None:
+            bar.update(task, description=phase, completed=done / max(total, 1))
+
+        try:
+            result = record_script(
+                script, out, chosen, sensor, with_robot, force, pipeline,
+                duration_s=duration, start_s=start, decimation=decimate,
+                joint_state_rate_hz=joint_state_rate, progress=progress,
+                should_stop=lambda: interrupt.requested,
+            )  # fmt: skip
+        except RecordingInterrupted as exc:
+            console.print(f"interrupted: {exc}")
+            raise typer.Exit(130) from exc
+    bag = result.bag
+    doc = {
+        "bag": str(bag.path),
+        "format": bag.fmt,
+        "messages": bag.message_count,
+        "topics": bag.topics,
+        "cloud_topic": result.topic,
+        "duration_s": result.duration_s,
+        "captures": len(result.captures),
+        "workspace": {
+            "center_xy": list(result.circle.center_xy),
+            "radius_m": result.circle.radius_m,
+        },
+    }
+    console.print(
+        f"wrote {bag.path} ({bag.fmt}): {bag.message_count} messages, "
+        + ", ".join(f"{k} x{v}" for k, v in sorted(bag.topics.items()))
+    )
+    if json_out:
+        print_json(doc)

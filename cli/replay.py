@@ -1,0 +1,142 @@
+"""`svcctl replay BAG...`: recorded clouds through the pipeline (or, with --audit, the recorded
+robot checked against them). Thin: parses options and calls svcctl.core.replay / audit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from svcctl.cli.app import app
+from svcctl.cli.output import console, print_json
+from svcctl.cli.simulate import _Interrupt, summary_table
+
+#: The audit table lists at most this many violations (report.json has them all).
+SHOWN_VIOLATIONS = 20
+
+
+def _progress_bar(label: str) -> Progress:
+    return Progress(
+        TextColumn(f"[bold]{label}[/] {{task.description}}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    )
+
+
+def _audit_table(report: dict[str, Any]) -> Table:
+    s = report["summary"]
+    t = Table(title=f"audit of {report['audit']['source']}")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    for key in (
+        "compliant",
+        "violations",
+        "violating_joint_states",
+        "joint_states",
+        "clouds_used",
+        "out_of_order_skipped",
+        "duration_s",
+        "min_measured_separation_m",
+        "min_time_to_collision_s",
+        "max_stop_time_s",
+    ):
+        v = s[key]
+        t.add_row(key.replace("_", " "), f"{v:.4g}" if isinstance(v, float) else str(v))
+    for v in report["violations"][:SHOWN_VIOLATIONS]:
+        t.add_row(
+            f"t = {v['t_s']:.3f} s {v['joint']}",
+            f"{v['kind']}: {v['value']:.4g} > {v['limit']:.4g} {v['unit']}",
+        )
+    more = len(report["violations"]) - SHOWN_VIOLATIONS
+    if more > 0:
+        t.add_row(f"... {more} more", "see report.json")
+    return t
+
+
+@app.command("replay")
+def replay(
+    bags: Annotated[
+        list[Path],
+        typer.Argument(metavar="BAG...", help="ROS 1 .bag files or ROS 2 bag folders"),
+    ],
+    topic: Annotated[
+        str | None, typer.Option(help="cloud topic (default: the bag's only cloud topic)")
+    ] = None,
+    pipeline: Annotated[
+        str | None, typer.Option(help="pipeline TOML or bundled name (default: the paper's)")
+    ] = None,
+    sensor: Annotated[
+        str | None, typer.Option(help="sensor profile: rate, t_acq, range, extrinsic")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="output folder for the report")] = Path("svcctl-replay"),
+    json_out: Annotated[bool, typer.Option("--json", help="print report.json on stdout")] = False,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")] = False,
+    audit: Annotated[
+        bool,
+        typer.Option("--audit", help="no simulation: check the recorded joint states instead"),
+    ] = False,
+    joint_states_topic: Annotated[
+        str | None,
+        typer.Option(help="--audit: JointState topic (default: the only one, e.g. /joint_states)"),
+    ] = None,
+) -> None:
+    """Replay recorded clouds through the pipeline; exit 1 when the run is not compliant."""
+    from svcctl.core.atomic import atomic_write_text
+
+    outcome: Any
+    result: Any
+    with _Interrupt() as interrupt, _progress_bar("audit" if audit else "replay") as bar:
+        task = bar.add_task(", ".join(str(b) for b in bags), total=1.0)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done / max(total, 1))
+
+        stop = lambda: interrupt.requested  # noqa: E731
+        if audit:
+            from svcctl.core.audit import audit_bags
+
+            outcome = audit_bags(
+                bags, topic, joint_states_topic, pipeline, sensor=sensor,
+                progress=progress, should_stop=stop,
+            )  # fmt: skip
+            report = outcome.report
+            complete = outcome.result.complete
+        else:
+            from svcctl.core.replay import replay_bags
+
+            result = replay_bags(
+                bags, topic, pipeline, sensor=sensor, progress=progress, should_stop=stop,
+                overrides={"report": {"plots": False}} if no_plots else None,
+            )  # fmt: skip
+            report = result.report
+            complete = result.run.complete
+    if audit:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+        console.print(_audit_table(report))
+    else:
+        from svcctl.core.report import write_report
+
+        write_report(out, result.resolved, result.run, report)
+        table = summary_table(report, f"replay of {report['replay']['source']}")
+        r = report["replay"]
+        table.add_row("clouds used", f"{r['clouds_used']} of {r['clouds']}")
+        table.add_row("out of order (skipped)", str(r["out_of_order_skipped"]))
+        ms = report["summary"]["min_measured_separation_m"]
+        table.add_row("min measured separation", "n/a" if ms is None else f"{ms:.4g} m")
+        console.print(table)
+    console.print(f"report: {out / 'report.json'}")
+    if json_out:
+        print_json(report)
+    if not complete:
+        console.print("interrupted: the report covers the run so far (complete: false)")
+        raise typer.Exit(130)
+    if not report["summary"]["compliant"]:
+        raise typer.Exit(1)
