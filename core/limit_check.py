@@ -320,7 +320,10 @@ def check_robot_sheet(
     problems.extend(_urdf_problems(data, path.resolve().parent, raw, file))
 
     # One joint's problems together, in file order; sheet-level problems first.
-    order = {e.get("name"): i for i, e in reversed(list(enumerate(raw)))}
+    # (a name that is not a string, e.g. a list, is reported by the validation above)
+    order = {
+        e["name"]: i for i, e in reversed(list(enumerate(raw))) if isinstance(e.get("name"), str)
+    }
     problems.sort(key=lambda p: -1 if p.joint is None else order.get(p.joint, len(raw)))
 
     sheets: list[JointSheet] = []

@@ -99,7 +99,9 @@ class ApproachScript(_Strict):
     name: str = Field(min_length=1)
     description: str = ""
     expect: str = Field("", description="the behaviour this script is expected to produce")
-    duration_s: PositiveFloat = Field(description="length of the run [s]")
+    duration_s: PositiveFloat = Field(
+        le=3600.0, description="length of the run [s], at most an hour (stored at 1 kHz)"
+    )
     human: HumanSpec | None = Field(None, description="no [human] table: nobody comes")
     faults: list[Fault] = Field(default_factory=list)
 

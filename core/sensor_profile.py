@@ -108,7 +108,10 @@ class SensorProfile(_Strict):
     name: str = Field(min_length=1)
     kind: Literal["depth_camera", "laser_scanner", "ideal"]
     source: str = Field(min_length=1, description="where the numbers come from")
-    rate_hz: PositiveFloat = Field(description="measurement rate [Hz]")
+    rate_hz: PositiveFloat = Field(
+        le=1.0e4,
+        description="measurement rate [Hz], at most 10 kHz (a simulation delivers every capture)",
+    )
     t_acq_s: NonNegFloat = Field(
         description="acquisition latency t_acq, capture to use [s] (Eq. 4)"
     )

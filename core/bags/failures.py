@@ -3,7 +3,10 @@
 rosbags 0.11 raises its own ``AnyReaderError`` on open, but damaged data can also surface
 later, mid-iteration, as ``rosbag1.ReaderError``, ``rosbag2.ReaderError``, ``KeyError``
 (unknown type), ``RuntimeError`` (lz4), ``OSError`` (bz2), zstd and apsw (sqlite) errors,
-``UnicodeDecodeError``, ``AssertionError``, ``struct.error``, ``IndexError`` or ``ValueError``.
+``UnicodeDecodeError``, ``AssertionError``, ``struct.error``, ``IndexError``, ``ValueError``,
+``MemoryError`` or ``OverflowError`` (a corrupt record length in an MCAP file),
+``TypeError`` (a damaged ``metadata.yaml``), ``EOFError`` (truncated zstd storage) or
+``SyntaxError`` (a damaged message definition, which rosbags compiles).
 :data:`READ_ERRORS` is that list; callers wrap exactly the rosbags call that can fail.
 """
 
@@ -46,6 +49,11 @@ READ_ERRORS: tuple[type[Exception], ...] = (
     AssertionError,
     struct.error,
     ValueError,
+    MemoryError,  # a corrupt record length makes rosbags try to read gigabytes (mcap)
+    TypeError,  # a damaged metadata.yaml: a field of the wrong type (str + int on open)
+    OverflowError,  # a corrupt length too large for a C size (mcap skip)
+    EOFError,  # a truncated zstd-compressed storage file
+    SyntaxError,  # a damaged message definition: rosbags compiles the generated type
     *_optional_error("apsw", "Error"),  # sqlite3 storage
     *_optional_error("backports.zstd", "ZstdError"),  # zstd on Python < 3.14
     *_optional_error("compression.zstd", "ZstdError"),  # zstd on Python >= 3.14
