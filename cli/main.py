@@ -13,6 +13,7 @@ import traceback
 import typer
 
 from svcctl.cli import bench as _bench  # noqa: F401
+from svcctl.cli import compare as _compare  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
 from svcctl.cli import record as _record  # noqa: F401
 from svcctl.cli import replay as _replay  # noqa: F401

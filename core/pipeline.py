@@ -61,6 +61,11 @@ class ControllerConfig(_Strict):
     zone_speed_factor: float = Field(0.3, gt=0.0, le=1.0, description="zones: reduced speed")
     iso_c_m: NonNegFloat = Field(0.0, description="iso-ssm: intrusion distance C [m]")
     iso_z_r_m: NonNegFloat = Field(0.0, description="iso-ssm: robot position uncertainty Z_r [m]")
+    iso_v_r_m_s: NonNegFloat | None = Field(
+        None,
+        description="iso-ssm: robot speed toward the person at full task speed v_r [m/s], "
+        "scaled with the speed override (default: the trajectory's cruise speed)",
+    )
     sabotage: Literal["none", "ignore-bounds", "misprinted-eq5", "no-t-acq"] = Field(
         "none", description="deliberately broken controllers, for mutation tests only"
     )

@@ -1,0 +1,99 @@
+"""`svcctl compare [PIPELINE]`: the same scenario under several controller modes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn
+from rich.table import Table
+
+from svcctl.cli.app import app
+from svcctl.cli.output import console, print_json
+
+_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("compliant", "compliant", ""),
+    ("violations", "violations (periods)", ""),
+    ("task_time_s", "task time", " s"),
+    ("task_time_lost_s", "task time lost", " s"),
+    ("time_at_rest_s", "time at rest (during task)", " s"),
+    ("mean_speed", "mean task progress rate", " m/s"),
+    ("min_separation_m", "min separation (true)", " m"),
+    ("max_tracking_error_m", "max tracking error", " m"),
+    ("task_completion", "task completion", ""),
+)
+
+
+def _fmt(v: Any, unit: str) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}{unit}"
+    return f"{v}{unit}"
+
+
+def compare_table(doc: dict[str, Any], title: str) -> Table:
+    """One column per mode, one row per quantity (plus the shared nominal task time)."""
+    t = Table(title=title)
+    t.add_column("quantity")
+    modes = doc["modes"]
+    for m in modes:
+        t.add_column(m, justify="right")
+    for key, label, unit in _ROWS:
+        t.add_row(label, *(_fmt(s.get(key), unit) for s in modes.values()))
+    t.add_row("nominal task time", *(_fmt(doc["nominal_task_time_s"], " s") for _ in modes))
+    return t
+
+
+@app.command()
+def compare(
+    pipeline: Annotated[
+        str | None, typer.Argument(help="pipeline TOML, or a bundled name (default: the paper's)")
+    ] = None,
+    scenario: Annotated[str | None, typer.Option(help="approach script (name or path)")] = None,
+    modes: Annotated[
+        str, typer.Option(help="comma-separated controller modes")
+    ] = "adaptive,zones,iso-ssm",
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("svcctl-compare"),
+    json_out: Annotated[
+        bool, typer.Option("--json", help="print the comparison on stdout")
+    ] = False,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")] = False,
+) -> None:
+    """Run the same scenario under several controller modes and report them side by side."""
+    from svcctl.core.compare import compare_modes, parse_modes, write_comparison
+    from svcctl.core.pipeline import resolve_pipeline
+
+    mode_list = parse_modes(modes)
+    overrides: dict[str, Any] = {}
+    if scenario is not None:
+        overrides["scenario"] = scenario
+    if no_plots:
+        overrides["report"] = {"plots": False}
+    resolved = resolve_pipeline(pipeline, overrides)
+    with Progress(
+        TextColumn("[bold]compare[/] {task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        console=console,
+        transient=True,
+    ) as bar:
+        task = bar.add_task(resolved.config.name, total=float(len(mode_list)))
+
+        def progress(mode: str, done: int, total: int) -> None:
+            i = mode_list.index(mode)
+            bar.update(task, completed=i + done / max(total, 1), description=mode)
+
+        comparison = compare_modes(resolved, mode_list, progress=progress)
+    title = f"{resolved.config.name}: {resolved.scenario.name}"
+    write_comparison(out, comparison, title=title)
+    doc = comparison.document()
+    console.print(compare_table(doc, title))
+    console.print(f"comparison: {out / 'compare.json'}")
+    if json_out:
+        print_json(doc)
+    if not comparison.compliant:
+        raise typer.Exit(1)

@@ -1,0 +1,82 @@
+"""The paper's Fig. 5 / Fig. 6 behaviour, checked on the default run's adaptive timeseries.
+
+- Fig. 5: Eq. 5's band shrinks as the person nears (monotone in t_col) and braking begins where
+  the measured time to collision reaches :math:`t_{stop} + \\Delta t + t_{acq}`.
+- Fig. 6: the tracking error grows while the bounds slow the task and recovers after.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from svcctl.core.pipeline import resolve_pipeline
+from svcctl.core.simulation import SimulationOutcome, run_pipeline
+
+DT, T_ACQ, PERIOD = 0.001, 0.03, 1.0 / 30.0
+
+
+@pytest.fixture(scope="module")
+def outcome() -> SimulationOutcome:
+    resolved = resolve_pipeline(None)
+    assert resolved.config.controller.mode == "adaptive"
+    assert (resolved.config.controller.dt_s, resolved.sensor.t_acq_s) == (DT, T_ACQ)
+    return run_pipeline(resolved)
+
+
+def test_the_default_run_is_compliant(outcome: SimulationOutcome) -> None:
+    assert outcome.run.monitor.violations == 0
+    assert outcome.run.task_time_s is not None
+
+
+def test_the_band_shrinks_monotonically_with_t_col(outcome: SimulationOutcome) -> None:
+    c = outcome.run.columns
+    order = np.argsort(c["t_col_s"], kind="stable")
+    for j in range(1, 8):
+        band = c[f"qd_brake_{j}"][order]
+        assert np.all(np.diff(band) >= -1e-12), f"joint {j}"
+        assert band[0] == 0.0  # at the circle: no speed allowed
+    # ... and it really closes in: joint 2's band (Eq. 5's limiting joint) spans 0 to its limit.
+    assert c["qd_brake_2"].max() == pytest.approx(2.175)
+
+
+def test_braking_starts_where_t_col_reaches_the_stop_time(outcome: SimulationOutcome) -> None:
+    c = outcome.run.columns
+    t, s = c["t_s"], c["time_scale"]
+    t_col_measured = c["t_col_s"] + c["measurement_age_s"]
+    threshold = c["t_stop_s"] + DT + T_ACQ
+    onset = int(np.flatnonzero(s < 1.0)[0])
+    crossing = int(np.flatnonzero(t_col_measured <= threshold)[0])
+    # Never late: by the time the measured t_col reaches t_stop + dt + t_acq, braking has begun.
+    assert onset <= crossing
+    # Never early by more than the measurement's ageing between frames (up to one sensor
+    # period after arrival: the controller's separation shrinks at v_h since capture) plus the
+    # few periods the executable bounds anticipate to build up the deceleration.
+    age_beyond_arrival = c["measurement_age_s"][onset] - T_ACQ
+    assert 0.0 <= age_beyond_arrival <= PERIOD + 1e-9
+    assert t_col_measured[onset] <= threshold[onset] + age_beyond_arrival + 0.005
+    # In the controller's own (aged) terms the paper's rule holds to within those periods.
+    assert c["t_col_s"][onset] <= c["t_stop_s"][onset] + DT + 0.005
+    # The robot's stop time then follows the shrinking time to collision down to rest.
+    rest = onset + int(np.flatnonzero(c["t_col_s"][onset:] <= 0.0)[0])
+    assert c["t_stop_s"][rest] == pytest.approx(2.5 * 7.5 / 3750)  # Eq. 3 at rest
+    assert t[rest] > t[onset]
+
+
+def test_tracking_error_grows_while_bounded_and_recovers(outcome: SimulationOutcome) -> None:
+    c = outcome.run.columns
+    t, s, err = c["t_s"], c["time_scale"], c["tracking_error_m"]
+    slowed = s < 1.0
+    assert slowed.any()
+    assert err[slowed].max() > 2.0 * np.median(err[~slowed])
+    # After the person has left (true separation beyond 2 m for good) and the bounds let go,
+    # the error is back at the nominal run's level.
+    sep = c["separation_true_m"]
+    left = t[sep < 2.0].max()
+    task_end = outcome.run.task_time_s
+    assert task_end is not None
+    assert task_end > left + 1.0
+    after = (t > left + 1.0) & (t < task_end)
+    nominal_err = outcome.nominal.columns["tracking_error_m"]
+    assert err[after].max() <= 1.5 * nominal_err.max() + 1e-5
+    assert err[after].max() < 0.5 * err[slowed].max()
