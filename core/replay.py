@@ -54,6 +54,8 @@ FloatArray = NDArray[np.float64]
 
 #: Times are rounded to this many decimals of a second (the 1 ns resolution of ROS stamps).
 STAMP_DECIMALS = 9
+#: The longest replay simulated [s] (the run is stored at the controller rate).
+MAX_REPLAY_S = 3600.0
 #: At most this many out-of-order events are listed (the count is always complete).
 MAX_ORDER_EVENTS = 50
 
@@ -384,6 +386,12 @@ def replay_bags(
     t_acq = resolved.sensor.t_acq_s
     with open_bags(list(paths)) as bags:
         span, first = cloud_span(bags, topic)
+        if span.span_s > MAX_REPLAY_S:
+            raise bag_error(
+                bags.source,
+                f"topic {span.topic}: the clouds span {span.span_s:.1f} s, longer than the "
+                f"{MAX_REPLAY_S:.0f} s a replay simulates; replay the bags one at a time",
+            )
         placer = FramePlacer(
             bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, span.topic
         )
