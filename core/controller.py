@@ -118,13 +118,16 @@ class Controller:
         if misprinted:
             self._misprinted_box(qd, qdd, t_avail)
         s_override = math.nan
+        safe, t_box = self._safe, t_avail
         if self.speed_override is not None:  # a baseline mode (baselines.py)
             s_override = self.speed_override(separation_m, qd)
+            if s_override <= 0.0:  # protective stop: brake to rest at once and hold there
+                safe, t_box = True, 0.0
         qp = self._qp
         s, inside, binds, any_pinned, time_left, feasible = control_kernel(
-            R, p, self.traj.R, p_traj, self._v_traj, J, q, qd, qdd, t_avail,
+            R, p, self.traj.R, p_traj, self._v_traj, J, q, qd, qdd, t_box,
             lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
-            self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, self._safe,
+            self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, safe,
             not misprinted, s_override, self.time_scale, dt / TIME_SCALE_RISE_S,
             self._e, self._v_fb, self._qd_reg, self._qd_brake,
             self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,
