@@ -33,6 +33,7 @@ from svcctl.core.config_loading import read_toml, resolve_path, validate
 FloatArray = NDArray[np.float64]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
@@ -41,7 +42,9 @@ class _Strict(BaseModel):
 
 class Waypoint(_Strict):
     t: NonNegFloat = Field(description="time [s] since the start of the run")
-    xy: tuple[float, float] = Field(description="person's position in the robot base frame [m]")
+    xy: tuple[FiniteFloat, FiniteFloat] = Field(
+        description="person's position in the robot base frame [m]"
+    )
 
 
 class Gesture(_Strict):
@@ -49,7 +52,9 @@ class Gesture(_Strict):
 
     start_s: NonNegFloat
     end_s: NonNegFloat
-    toward_xyz: tuple[float, float, float] = Field(description="target point, base frame [m]")
+    toward_xyz: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = Field(
+        description="target point, base frame [m]"
+    )
     arm: Literal["left", "right"] = "right"
 
 

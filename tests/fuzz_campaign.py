@@ -259,7 +259,7 @@ def cli_args(target: str, path: Path, out: Path) -> list[str]:
     if target == "robot":
         return ["verify-limits", str(path), "--json"]
     if target == "pipeline":
-        return ["simulate", str(path), "--out", str(out), "--json", "--no-plots"]
+        return ["simulate", str(path), "--out", str(out), "--json"]  # --no-plots would override
     if target.startswith("sensor"):
         return ["simulate", "--sensor", str(path), "--out", str(out), "--json", "--no-plots"]
     return ["simulate", "--scenario", str(path), "--out", str(out), "--json", "--no-plots"]

@@ -149,9 +149,10 @@ def test_clutter_is_compliant_and_slows_the_robot_for_phantoms() -> None:
 
 
 def test_a_person_faster_than_v_h_is_flagged_and_the_monitor_reports_violations() -> None:
-    r, run = _run("fault-fast-person", "kinect-v2")
+    r, run = _run("fault-fast-person", "ideal")
     assert any("2.50 m/s, faster than v_h" in a for a in run.assumption_violations)
-    # Expected: not compliant. The bounds assume v_h, the person closes in 1.56 times faster.
+    # Expected with the ideal sensor (no margin): not compliant; the bounds assume v_h, the
+    # person closes in 1.56 times faster. (With the Kinect, Z_d = 0.10 m may absorb it.)
     assert run.monitor.violations > 0
     assert run.monitor.first_violation_s is not None
     assert run.monitor.first_violation_s > 1.0  # only once the person runs
@@ -162,7 +163,7 @@ def test_a_person_faster_than_v_h_is_flagged_and_the_monitor_reports_violations(
 
 
 def test_a_person_appearing_inside_the_braking_distance_is_reported_honestly() -> None:
-    r, run = _run("fault-occlusion", "kinect-v2")
+    r, run = _run("fault-occlusion", "ideal")
     t_appear = r.scenario.human.waypoints[2].t if r.scenario.human else 0.0
     fallbacks = [e for e in run.events if e.kind == "braking_fallback"]
     assert fallbacks
@@ -176,15 +177,16 @@ def test_a_person_appearing_inside_the_braking_distance_is_reported_honestly() -
     assert report["summary"]["compliant"] is False
     assert report["summary"]["braking_fallbacks"] == run.fallbacks
     # The violations are the unavoidable ones: within Eq. 3's worst case (0.3 s) of the
-    # appearance. Then the robot crawls at what the Kinect's separation (~0.03-0.06 m after
-    # Z_d) allows while the person stands there.
+    # appearance. Then the robot works on inside Eq. 5's band for the person's separation.
     c = run.columns
     t_violating = c["t_s"][run.monitor.violation]
     assert t_violating.max() < t_appear + 0.3
-    qd = np.abs(_qd(run)).max(axis=1)
+    qd = np.abs(_qd(run))
     assert qd[c["t_s"] < t_appear].max() > 1.0
     standing = (c["t_s"] > t_appear + 0.3) & (c["t_s"] < 5.0)
-    assert qd[standing].max() < 0.3
+    band = np.column_stack([c[f"qd_brake_{i}"] for i in range(1, N + 1)])
+    slack = r.robot.arrays().qdd_max * r.config.controller.dt_s  # one period's shrink
+    assert np.all(qd[standing] <= band[standing] + slack)
 
 
 class FailingSolver:
