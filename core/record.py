@@ -221,7 +221,7 @@ def _messages(
                 ),
             )
             seq += 1
-        if with_robot and k % js_every == 0 and t >= t_first:
+        if with_robot and k % js_every == 0 and t >= start_s - 1e-9:
             js = joint_state_message(
                 fmt, stamp_ns=_ns(t), names=names, position=q_all[k], velocity=qd_all[k]
             )
@@ -259,8 +259,9 @@ def record_script(
 ) -> RecordResult:
     """Render ``script`` with the pipeline's (or ``sensor``'s) synthetic sensor into a bag at ``out``.
 
-    ``duration_s`` cuts the run short (default: the script's); only messages stamped from
-    ``start_s - t_acq`` on are written; ``decimation`` keeps every k-th row and column of a
+    ``duration_s`` cuts the run short (default: the script's); only clouds and poses captured
+    from ``start_s - t_acq`` on (so the first arrives at ``start_s``) and joint states from
+    ``start_s`` on are written; ``decimation`` keeps every k-th row and column of a
     depth camera's cloud (smaller bags; then not the cloud simulate saw). ``progress`` gets
     (phase, done, total) with phase ``"simulate"`` or ``"write"``.
 
