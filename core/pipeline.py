@@ -22,7 +22,8 @@ from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Vec3 = tuple[float, float, float]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 
 DEFAULT_PIPELINE = "paper-experiment"
 
