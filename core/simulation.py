@@ -42,6 +42,8 @@ FloatArray = NDArray[np.float64]
 
 #: Joint speed below which a joint counts as at rest [rad/s].
 REST_SPEED = 1e-3
+#: After a stop, the robot has resumed once a joint moves faster than this [rad/s].
+RESUME_SPEED = 2e-2
 #: A braking episode ends after this long without a binding safe bound [s].
 RELEASE_HOLD_S = 0.25
 
@@ -306,11 +308,11 @@ def simulate(
         elif braking and t - last_bind_t >= RELEASE_HOLD_S:
             braking = False
             events.append(Event(t, "braking_released", {"t_col_s": round(out.t_col_s, 4)}))
-        at_rest = bool(np.all(np.abs(qd) < REST_SPEED))
-        if braking and at_rest and not stopped and out.time_scale == 0.0:
+        speed = float(np.max(np.abs(qd)))
+        if braking and speed < REST_SPEED and not stopped and out.time_scale == 0.0:
             stopped = True
             events.append(Event(t, "stopped"))
-        elif stopped and not at_rest:
+        elif stopped and speed > RESUME_SPEED:  # hysteresis: noise near rest is not a restart
             stopped = False
             events.append(Event(t, "resumed"))
 
