@@ -65,3 +65,27 @@ def test_ctrl_c_during_simulate_leaves_a_complete_partial_report(tmp_path: Path)
     assert (out / "summary.md").read_text().strip()
     leftovers = [p.name for p in out.iterdir() if p.name.startswith(".") or p.suffix == ".tmp"]
     assert leftovers == []
+
+
+def test_ctrl_c_during_replay_leaves_a_complete_partial_report(tmp_path: Path) -> None:
+    bag = Path(__file__).resolve().parents[2] / "recordings" / "paper-walk-in-laser.bag"
+    out = tmp_path / "replay"
+    args = ["replay", str(bag), "--sensor", "laser-scanner", "--out", str(out), "--json"]
+    # SIGINT must land while the replay runs (after the imports and the nominal run, before
+    # the 8 s bag is done): try a few moments until one does.
+    report = None
+    for delay_s in (2.0, 3.0, 1.5, 4.0, 2.5):
+        done = _interrupt_after(args, tmp_path, delay_s)
+        assert "Traceback" not in done.stderr
+        if (out / "report.json").exists():
+            candidate = json.loads((out / "report.json").read_text())
+            if not candidate["summary"]["complete"]:
+                report = candidate
+                break
+    assert report is not None, "no attempt interrupted the replay mid-run"
+    assert done.returncode == 130
+    assert json.loads(done.stdout) == report
+    assert report["summary"]["compliant"] is False
+    with (out / "timeseries.csv").open() as fh:
+        assert len(list(csv.reader(fh))) == report["summary"]["cycles"] + 1
+    assert [p.name for p in out.iterdir() if p.name.startswith(".") or p.suffix == ".tmp"] == []
