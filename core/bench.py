@@ -189,7 +189,12 @@ def simulate_rtf(resolved: ResolvedPipeline, sensor: str, duration_s: float | No
 
 
 def replay_rtf(resolved: ResolvedPipeline, duration_s: float) -> float | None:
-    """Record a Kinect v2 run with `svcctl record`'s code, then time its replay."""
+    """Replay speed: run length / wall time of ``svcctl replay``'s code on a recording.
+
+    The recording is a full-resolution Kinect v2 bag (512 x 424 organized clouds at 30 Hz, as
+    a real driver publishes; :func:`svcctl.core.record.bench_recording`) of ``duration_s``;
+    the wall time is the whole :func:`svcctl.core.replay.replay_bags`, nominal run included.
+    """
     try:
         from svcctl.core import record as record_mod
         from svcctl.core import replay as replay_mod

@@ -342,13 +342,32 @@ def _stoppable(
 
 
 def bench_recording(resolved: ResolvedPipeline, path: Path, duration_s: float) -> RecordResult:
-    """A Kinect v2 recording of the pipeline's script for ``svcctl bench`` (replay speed)."""
-    return record_script(
-        resolved.config.scenario,
-        path,
-        "ros1" if path.suffix == ".bag" else "ros2-mcap",
-        sensor="kinect-v2",
-        pipeline=resolved.source,
-        duration_s=duration_s,
-        force=True,
+    """A full-resolution Kinect v2 recording of the pipeline's script for ``svcctl bench``.
+
+    What a real Kinect v2 driver publishes: organized 512 x 424 clouds at 30 Hz (about 2.6 MB
+    each), rendered with ``perception.render_decimated = false`` (every pixel, not the 1/k
+    camera ``simulate`` renders by default), so the timed replay decodes and decimates full
+    frames. ``record_script``'s two passes (module docstring) on that pipeline; the bag at
+    ``path`` (``.bag``: ROS 1, else ROS 2 MCAP) is replaced if it exists.
+    """
+    full = resolve_pipeline(
+        resolved.source,
+        {
+            "scenario": str(resolved.config.scenario),
+            "sensor": "kinect-v2",
+            "perception": {"render_decimated": False},
+        },
     )
+    _check_sensor(full)
+    fmt: BagFormat = "ros1" if path.suffix == ".bag" else "ros2-mcap"
+    nominal = simulate(full, with_person=False, circle=Circle((0.0, 0.0), 0.0))
+    circle = workspace_circle(full, nominal.q_samples)
+    run = simulate(full, circle=circle, duration_s=duration_s)
+    captures: list[RecordedCapture] = []
+    items = _messages(
+        full, run, circle, fmt, with_robot=False, start_s=0.0, decimation=1,
+        joint_state_rate_hz=100.0, captures=captures, progress=None,
+    )  # fmt: skip
+    bag = write_bag(path, fmt, items, force=True)
+    dt = full.config.controller.dt_s
+    return RecordResult(bag, run, circle, captures, cloud_topic(full.sensor.name), run.cycles * dt)

@@ -16,9 +16,12 @@ synthetic sensor. Per recorded cloud (``sensor_msgs/PointCloud2`` or ``LaserScan
 - order: a cloud captured before the last one used is skipped (counted, an event);
 - perception: :class:`svcctl.core.perception.pipeline.Perception` with the simulated robot's
   current configuration for the self-filter, configured as the synthetic sensor's
-  (:func:`perception_config`).
+  (:func:`perception_config`). Its first step, decimation of an organized cloud, happens in
+  the decoding: only every k-th row and column is decoded (:func:`decode_stride`), and
+  perception runs at decimation 1 on those points (the same points, the same result).
 
-The bag is streamed: clouds are read one at a time when the run reaches their capture time.
+The bag is streamed: clouds are read one at a time when the run reaches their capture time;
+the run's length comes from the bags' indexes and the topic's last clouds (:func:`cloud_span`).
 Gaps age the last measurement at v_h like any silent sensor, so the robot brakes.
 """
 
@@ -97,10 +100,7 @@ def perception_config(
         )
     p = resolved.config.perception
     camera = sensor.camera
-    k = p.decimation if camera is not None else 1
-    shape = cloud_shape or ()
-    if camera is not None and len(shape) == 3 and shape[1] * k <= camera.width_px:
-        k = 1
+    k = cloud_decimation(resolved, cloud_shape or ())
     return PerceptionConfig(
         roi_min_xyz_m=p.roi_min_xyz_m,
         roi_max_xyz_m=p.roi_max_xyz_m,
@@ -114,6 +114,33 @@ def perception_config(
         min_cluster_points=p.min_cluster_points if camera is not None else 3,
         decimation=k,
     )
+
+
+def cloud_decimation(resolved: ResolvedPipeline, cloud_shape: tuple[int, ...]) -> int:
+    """The k perception decimates a cloud of ``cloud_shape`` by (:func:`perception_config`).
+
+    The pipeline's ``perception.decimation`` for an organized cloud (H, W, 3) of a depth camera
+    wider than the profile's ``width_px / k``; else 1.
+    """
+    camera = resolved.sensor.camera
+    if camera is None or len(cloud_shape) != 3:
+        return 1
+    k = resolved.config.perception.decimation
+    return 1 if cloud_shape[1] * k <= camera.width_px else k
+
+
+def decode_stride(resolved: ResolvedPipeline) -> Callable[[int, int], int]:
+    """``stride(height, width)``: decode an organized cloud at the decimation perception applies.
+
+    Perception's first step keeps every k-th row and column (:func:`cloud_decimation`), so
+    :meth:`BagSet.iter_clouds` decodes only those pixels; the :class:`BagStream` then runs
+    perception at decimation 1 on them (the same points, so the same result).
+    """
+
+    def stride(height: int, width: int) -> int:
+        return cloud_decimation(resolved, (height, width, 3))
+
+    return stride
 
 
 class FramePlacer:
@@ -246,15 +273,20 @@ class BagStream:
         self._next: CloudFrame | None = None
         self.placer, self.resolved, self.circle, self.body = placer, resolved, circle, body
         self.z_d, self.t_acq, self.clock = z_d_m, t_acq_s, clock
-        self._perception: dict[tuple[bytes, tuple[int, ...]], Perception] = {}
+        self._perception: dict[tuple[bytes, tuple[int, ...], int], Perception] = {}
         self._last_capture = -math.inf
         self.stats = StreamStats()
 
-    def _perception_for(self, T: FloatArray, shape: tuple[int, ...]) -> Perception:
-        key = (T.tobytes(), shape if len(shape) == 3 else ())
+    def _perception_for(self, T: FloatArray, f: CloudFrame) -> Perception:
+        """Perception for the frame's placement and cloud size; decimation 1 for a cloud
+        already decoded at a stride (its perception decimation: :func:`decode_stride`)."""
+        shape = f.points.shape
+        key = (T.tobytes(), shape if len(shape) == 3 else (), f.stride)
         p = self._perception.get(key)
         if p is None:
             config = perception_config(self.resolved, shape)
+            if f.stride > 1:
+                config = config.model_copy(update={"decimation": 1})
             p = self._perception[key] = Perception(config, T, self.circle, self.z_d)
         return p
 
@@ -290,13 +322,11 @@ class BagStream:
                 continue
             self._last_capture = t_cap
             T = self.placer.place(f.frame_id, value)
-            result = self._perception_for(T, f.points.shape).process(
-                f.points, self.body.capsules(q)
-            )
+            result = self._perception_for(T, f).process(f.points, self.body.capsules(q))
             self.stats.used += 1
             self.stats.captures.append(
                 ReplayedCapture(
-                    t_cap, result.separation_m, f.frame_id, result.n_input, len(result.people)
+                    t_cap, result.separation_m, f.frame_id, f.n_recorded, len(result.people)
                 )
             )
             out.append(
@@ -320,7 +350,19 @@ class CloudSpan:
 
 
 def cloud_span(bags: BagSet, topic: str | None) -> tuple[CloudSpan, CloudFrame]:
-    """The clouds' count and time span (one streamed pass reading only the headers).
+    """The clouds' count and time span, from the bags' indexes and the topic's last clouds.
+
+    ``count`` is the indexes' message count of the topic. ``span_s``, the run length the clouds
+    need, is the longer of (a) the last capture ``c_i`` (header-stamp clock, the stream's) of
+    the clouds received in the topic's last 0.25 s (:meth:`BagSet.last_messages`) and (b) the
+    topic's receive-time span, last receipt minus the first cloud's. They agree when the
+    stamps follow the bag clock at a constant latency; when they differ (jittering latency,
+    a stamp clock other than the bag's) the longer one is kept, so the run does not end
+    before the last cloud arrives on either clock; a longer run only ages the last
+    measurement (the robot brakes), it never drops a cloud. Not covered: a cloud stamped later
+    than every cloud of that last window by more than (b) (clouds out of order by more than
+    the window); it is then not reached (``clouds_used`` + ``out_of_order_skipped`` <
+    ``clouds`` in the report shows it).
 
     Returns the span and the first cloud (decoded), whose frame the caller checks early.
 
@@ -332,12 +374,15 @@ def cloud_span(bags: BagSet, topic: str | None) -> tuple[CloudSpan, CloudFrame]:
         name = topic or "?"
         raise bag_error(bags.source, f"topic {name} has no messages")
     origin = clock_value(first.stamp_s, first.bag_time_s)
-    count, last = 0, 0.0
-    for m in bags.messages([first.topic], CLOUD_TYPES):
+    count = next(t.count for t in bags.topics() if t.name == first.topic)
+    tail = bags.last_messages(first.topic, CLOUD_TYPES)
+    last = 0.0
+    for m in tail:
         value = clock_value(stamp_seconds(m.msg.header.stamp), m.bag_time_s)
         last = max(last, round(value - origin, STAMP_DECIMALS))
-        count += 1
-    return CloudSpan(first.topic, count, origin, last), first
+    received = max((m.t_ns for m in tail), default=0)
+    last = max(last, round(received * 1e-9 - first.bag_time_s, STAMP_DECIMALS))
+    return CloudSpan(first.topic, max(count, len(tail)), origin, last), first
 
 
 class ReplayOutcome(NamedTuple):
@@ -398,7 +443,7 @@ def replay_bags(
         placer.place(first.frame_id, clock_value(first.stamp_s, first.bag_time_s))  # fail early
         circle, nominal_time = _nominal_circle(resolved)
         stream = BagStream(
-            bags.iter_clouds(span.topic),
+            bags.iter_clouds(span.topic, stride=decode_stride(resolved)),
             placer=placer,
             resolved=resolved,
             circle=circle,

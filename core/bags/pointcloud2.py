@@ -15,6 +15,7 @@ organized cloud (``height > 1``) keeps its ``(H, W, 3)`` shape so pixel neighbou
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -94,28 +95,37 @@ def xyz_dtype(
         CloudLayoutError: a field is missing, has an unknown datatype, or ends past
             ``point_step``.
     """
-    first: dict[str, PointFieldLike] = {}
-    for f in fields:
-        first.setdefault(f.name, f)  # like PCL, the first field of a name wins
+    layout = tuple((str(f.name), int(f.offset), int(f.datatype)) for f in fields)
+    return _xyz_dtype(layout, int(point_step), bool(is_bigendian))
+
+
+@lru_cache(maxsize=64)
+def _xyz_dtype(
+    layout: tuple[tuple[str, int, int], ...], point_step: int, is_bigendian: bool
+) -> np.dtype[Any]:
+    """:func:`xyz_dtype` of the fields' (name, offset, datatype), cached: a topic's clouds
+    share one layout."""
+    first: dict[str, tuple[str, int, int]] = {}
+    for f in layout:
+        first.setdefault(f[0], f)  # like PCL, the first field of a name wins
     missing = [n for n in ("x", "y", "z") if n not in first]
     if missing:
-        have = ", ".join(f.name for f in fields) or "none"
+        have = ", ".join(f[0] for f in layout) or "none"
         raise CloudLayoutError(f"PointCloud2 has no field {', '.join(missing)} (fields: {have})")
     order = ">" if is_bigendian else "<"
     formats: list[np.dtype[Any]] = []
     offsets: list[int] = []
     for n in ("x", "y", "z"):
-        f = first[n]
-        code = POINTFIELD_DTYPES.get(int(f.datatype))
+        _, offset, datatype = first[n]
+        code = POINTFIELD_DTYPES.get(datatype)
         if code is None:
             raise CloudLayoutError(
-                f"PointCloud2 field {n} has datatype {int(f.datatype)}; expected 1-8 (INT8..FLOAT64)"
+                f"PointCloud2 field {n} has datatype {datatype}; expected 1-8 (INT8..FLOAT64)"
             )
         dt = np.dtype(order + code)
-        offset = int(f.offset)
         if offset < 0 or offset + dt.itemsize > point_step:
             raise CloudLayoutError(
-                f"PointCloud2 field {n} ({POINTFIELD_NAMES[int(f.datatype)]} at offset {offset}) "
+                f"PointCloud2 field {n} ({POINTFIELD_NAMES[datatype]} at offset {offset}) "
                 f"does not fit in point_step {point_step}"
             )
         formats.append(dt)
@@ -126,19 +136,29 @@ def xyz_dtype(
     )
 
 
-def decode_xyz(msg: PointCloud2Like) -> Points:
+def decode_xyz(msg: PointCloud2Like, stride: int = 1) -> Points:
     """The cloud's points as float32 xyz [m]: ``(H, W, 3)`` if ``height > 1``, else ``(W, 3)``.
 
     Points without a return (any coordinate NaN/Inf, or exactly ``(0, 0, 0)``) are all-NaN
     rows, kept in place: use :func:`valid_mask` / :func:`valid_points` to drop them.
 
+    ``stride`` k (organized clouds only; an unorganized cloud is decoded whole): decode only
+    every k-th row and column, ``(ceil(H / k), ceil(W / k), 3)``, exactly
+    ``decode_xyz(msg)[::k, ::k]`` without reading the skipped points (the structured view's
+    strides become ``k * row_step`` and ``k * point_step``).
+
     Raises:
         CloudLayoutError: fields, steps and data length that do not describe a cloud.
+        ValueError: ``stride < 1``.
     """
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1, not {stride}")
     h, w = int(msg.height), int(msg.width)
     step, row = int(msg.point_step), int(msg.row_step)
     dtype = xyz_dtype(msg.fields, step, bool(msg.is_bigendian))
-    shape: tuple[int, ...] = (h, w, 3) if h > 1 else (h * w, 3)
+    k = stride if h > 1 else 1
+    h_out, w_out = -(-h // k), -(-w // k)
+    shape: tuple[int, ...] = (h_out, w_out, 3) if h > 1 else (h * w, 3)
     if h == 0 or w == 0:
         return np.empty(shape, dtype=np.float32)
     if row < w * step:
@@ -157,14 +177,32 @@ def decode_xyz(msg: PointCloud2Like) -> Points:
             f"PointCloud2 data has {buf.size} bytes; {h}x{w} points with point_step {step} and "
             f"row_step {row} need {need}"
         )
-    rec = np.ndarray(shape=(h, w), dtype=dtype, buffer=buf, offset=0, strides=(row, step))
-    with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 -> inf -> NaN
-        x, y, z = (rec[n].astype(np.float32) for n in ("x", "y", "z"))  # contiguous (H, W)
+    strides = (k * row, k * step)
+    fields: dict[str, Any] = dict(dtype.fields or {})
+    offsets = [int(fields[n][1]) for n in ("x", "y", "z")]
+    packed = all(fields[n][0] == np.dtype(np.float32) for n in ("x", "y", "z"))
+    if packed and offsets[1:] == [offsets[0] + 4, offsets[0] + 8]:
+        # native float32 x, y, z side by side (the usual layout): one strided copy
+        view = np.ndarray(
+            shape=(h_out, w_out, 3),
+            dtype=np.float32,
+            buffer=buf,
+            offset=offsets[0],
+            strides=(*strides, 4),
+        )
+        out = view.astype(np.float32)
+    else:
+        rec = np.ndarray(shape=(h_out, w_out), dtype=dtype, buffer=buf, offset=0, strides=strides)
+        out = np.empty((h_out, w_out, 3), dtype=np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32: inf, NaN
+            for i, n in enumerate(("x", "y", "z")):
+                out[..., i] = rec[n]
+    x, y, z = out[..., 0], out[..., 1], out[..., 2]
     no_return = ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(z))
     no_return |= (x == 0.0) & (y == 0.0) & (z == 0.0)
     for column in (x, y, z):
         column[no_return] = np.nan
-    return np.stack((x, y, z), axis=-1).reshape(shape)
+    return out.reshape(shape)
 
 
 def valid_mask(points: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.bool_]:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import heapq
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Literal, Self
@@ -81,7 +82,10 @@ class CloudFrame:
     """One cloud or scan: its stamps [s], sensor frame and points [m] in that frame.
 
     ``points`` is float32 ``(N, 3)``, or ``(H, W, 3)`` for an organized PointCloud2; points
-    without a return are all-NaN rows (PointCloud2) or dropped (LaserScan).
+    without a return are all-NaN rows (PointCloud2) or dropped (LaserScan). ``stride`` k > 1:
+    only every k-th row and column of the organized cloud was decoded (``points`` is then
+    ``(ceil(H / k), ceil(W / k), 3)``); ``n_recorded`` is the message's point count ``H * W``
+    (or N) whatever the stride.
     """
 
     topic: str
@@ -89,6 +93,12 @@ class CloudFrame:
     bag_time_s: float
     frame_id: str
     points: npt.NDArray[np.float32]
+    stride: int = 1
+    n_recorded: int = -1
+
+    def __post_init__(self) -> None:
+        if self.n_recorded < 0:
+            object.__setattr__(self, "n_recorded", int(np.prod(self.points.shape[:-1])))
 
 
 @dataclass(frozen=True)
@@ -254,10 +264,12 @@ class BagSet:
 
     # --- messages -----------------------------------------------------------------------
 
-    def _raw_stream(self, index: int, connections: list[Connection]) -> Iterator[_Raw]:
-        """One reader's raw messages; read errors mid-iteration become BagError."""
+    def _raw_stream(
+        self, index: int, connections: list[Connection], start_ns: int | None = None
+    ) -> Iterator[_Raw]:
+        """One reader's raw messages (from ``start_ns`` on); read errors become BagError."""
         file, reader = self.files[index], self._readers[index]
-        stream = reader.messages(connections=connections)
+        stream = reader.messages(connections=connections, start=start_ns)
         while True:
             try:
                 connection, t_ns, raw = next(stream)
@@ -266,6 +278,27 @@ class BagSet:
             except READ_ERRORS as exc:
                 raise bag_error(file, f"cannot read messages: {describe(exc)}") from exc
             yield t_ns, index, connection, raw
+
+    def _deserialize(self, t_ns: int, index: int, connection: Connection, raw: bytes) -> BagMessage:
+        file = self.files[index]
+        try:
+            msg = self._readers[index].deserialize(raw, connection.msgtype)
+        except READ_ERRORS as exc:
+            raise bag_error(
+                file,
+                f"topic {connection.topic}: cannot decode {connection.msgtype} at bag time "
+                f"{t_ns * 1e-9:.6f} s: {describe(exc)}",
+            ) from exc
+        return BagMessage(str(file), connection.topic, connection.msgtype, t_ns, msg)
+
+    def _connections(
+        self, index: int, topics: set[str] | None, msgtypes: set[str] | None
+    ) -> list[Connection]:
+        return [
+            c
+            for c in self._readers[index].connections
+            if (topics is None or c.topic in topics) and (msgtypes is None or c.msgtype in msgtypes)
+        ]
 
     def messages(
         self,
@@ -282,26 +315,38 @@ class BagSet:
         topic_set = set(topics) if topics is not None else None
         type_set = set(msgtypes) if msgtypes is not None else None
         streams: list[Iterator[_Raw]] = []
-        for index, reader in enumerate(self._readers):
-            conns = [
-                c
-                for c in reader.connections
-                if (topic_set is None or c.topic in topic_set)
-                and (type_set is None or c.msgtype in type_set)
-            ]
+        for index in range(len(self._readers)):
+            conns = self._connections(index, topic_set, type_set)
             if conns:
                 streams.append(self._raw_stream(index, conns))
-        for t_ns, index, connection, raw in heapq.merge(*streams, key=lambda item: item[0]):
-            file = self.files[index]
-            try:
-                msg = self._readers[index].deserialize(raw, connection.msgtype)
-            except READ_ERRORS as exc:
-                raise bag_error(
-                    file,
-                    f"topic {connection.topic}: cannot decode {connection.msgtype} at bag time "
-                    f"{t_ns * 1e-9:.6f} s: {describe(exc)}",
-                ) from exc
-            yield BagMessage(str(file), connection.topic, connection.msgtype, t_ns, msg)
+        for item in heapq.merge(*streams, key=lambda item: item[0]):
+            yield self._deserialize(*item)
+
+    def last_messages(
+        self, topic: str, msgtypes: Iterable[str], window_s: float = 0.25
+    ) -> list[BagMessage]:
+        """The messages of ``topic`` received in the last ``window_s`` [s] before each bag's
+        end (widened x4 until the topic has one), in receive order; read from the bags' indexes.
+
+        Raises:
+            BagError: a message that cannot be read or deserialised.
+        """
+        type_set = set(msgtypes)
+        raws: list[_Raw] = []
+        for index, reader in enumerate(self._readers):
+            conns = self._connections(index, {topic}, type_set)
+            if not conns:
+                continue
+            start, end = int(reader.start_time), int(reader.end_time)
+            window = max(1, round(window_s * 1e9))
+            while True:
+                tail = list(self._raw_stream(index, conns, max(start, end - window)))
+                if tail or end - window <= start:
+                    break
+                window *= 4
+            raws.extend(tail)
+        raws.sort(key=lambda item: (item[0], item[1]))
+        return [self._deserialize(*item) for item in raws]
 
     def _decoded(
         self, m: BagMessage, decode: Callable[[Any], npt.NDArray[np.float32]]
@@ -316,8 +361,13 @@ class BagSet:
                 f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {why}",
             ) from exc
 
-    def iter_clouds(self, topic: str | None = None) -> Iterator[CloudFrame]:
+    def iter_clouds(
+        self, topic: str | None = None, stride: Callable[[int, int], int] | None = None
+    ) -> Iterator[CloudFrame]:
         """The clouds of a PointCloud2 or LaserScan ``topic`` (the only such topic if None).
+
+        ``stride(height, width)`` -> k: decode only every k-th row and column of an organized
+        PointCloud2 (``height > 1``) of that size (:func:`decode_xyz`'s ``stride``); None: all.
 
         Raises:
             BagError: no such topic (lists the topics), not a cloud topic, no cloud topic at
@@ -325,7 +375,13 @@ class BagSet:
         """
         name = self._pick_topic(topic, CLOUD_TYPES, "PointCloud2 or LaserScan")
         for m in self.messages([name], CLOUD_TYPES):
-            decode = decode_xyz if m.msgtype == POINTCLOUD2 else scan_to_points
+            k, n_recorded = 1, -1
+            decode: Callable[[Any], npt.NDArray[np.float32]] = scan_to_points
+            if m.msgtype == POINTCLOUD2:
+                h, w = int(m.msg.height), int(m.msg.width)
+                k = max(1, stride(h, w)) if stride is not None and h > 1 else 1
+                n_recorded = h * w
+                decode = partial(decode_xyz, stride=k)
             points = self._decoded(m, decode)
             yield CloudFrame(
                 topic=m.topic,
@@ -333,6 +389,8 @@ class BagSet:
                 bag_time_s=m.bag_time_s,
                 frame_id=normalise_frame(str(m.msg.header.frame_id)),
                 points=points,
+                stride=k,
+                n_recorded=n_recorded,
             )
 
     def iter_joint_states(self, topic: str | None = None) -> Iterator[JointStateFrame]:

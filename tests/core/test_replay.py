@@ -11,6 +11,7 @@ self-filter). A scanner's points are float64 in simulate and float32 in the bag,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from importlib import resources
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from svcctl.core import replay as replay_mod
 from svcctl.core.bags.messages import BagFormat
 from svcctl.core.bags.reader import CloudFrame, open_bags
 from svcctl.core.bags.tf import transform_matrix
@@ -39,6 +41,8 @@ from svcctl.core.replay import (
     BagStream,
     CaptureClock,
     FramePlacer,
+    cloud_span,
+    decode_stride,
     perception_config,
     replay_bags,
 )
@@ -145,6 +149,39 @@ def test_records_pass_is_simulate_itself(
     np.testing.assert_array_equal(run.columns["q_3"], rec.run.columns["q_3"])
 
 
+def test_full_resolution_clouds_decoded_at_the_stride_give_what_full_decoding_gives(
+    inputs: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A full-resolution recording (render_decimated = false): the replay decodes every 2nd
+    row and column only, and measures exactly what perception measures on the full frame it
+    decimates itself (record's pass), point counts included."""
+    pipe = inputs / "pipe-full.toml"  # beside walk.toml, which it names
+    pipe.write_text((inputs / "pipe.toml").read_text() + "[perception]\nrender_decimated = false\n")
+    sensor = inputs / "kinect-small.toml"
+    path = tmp_path / "full.bag"
+    rec = record_script(inputs / "walk.toml", path, "ros1", sensor, pipeline=pipe)
+    resolved = resolve_pipeline(pipe, {"sensor": str(sensor)})
+    assert decode_stride(resolved)(106, 128) == 2
+    with open_bags([path]) as bags:
+        (f, *_) = bags.iter_clouds(None, stride=decode_stride(resolved))
+        assert (f.points.shape, f.stride, f.n_recorded) == ((53, 64, 3), 2, 128 * 106)
+    rep = replay_bags([path], pipeline=pipe, sensor=sensor)
+    a, b = rec.captures, rep.stats.captures
+    assert len(a) == len(b) > 50
+    assert any(math.isfinite(x.separation_m) and x.separation_m < 1.0 for x in a)
+    for x, y in zip(a, b, strict=True):
+        assert y.captured_s == pytest.approx(x.captured_s, abs=1e-9)
+        assert y.n_points == x.n_points == 128 * 106
+        assert y.separation_m == pytest.approx(x.separation_m, abs=1e-9, rel=0)
+    # against the same replay decoding full frames (perception decimates): bit for bit
+    monkeypatch.setattr(replay_mod, "decode_stride", lambda _r: lambda _h, _w: 1)
+    whole = replay_bags([path], pipeline=pipe, sensor=sensor)
+    assert [dataclasses.astuple(c) for c in whole.stats.captures] == [
+        dataclasses.astuple(c) for c in b
+    ]
+    np.testing.assert_array_equal(whole.run.columns["q_4"], rep.run.columns["q_4"])
+
+
 def test_record_then_replay_reproduces_simulate_with_a_laser_scanner(
     inputs: Path, tmp_path: Path
 ) -> None:
@@ -188,6 +225,27 @@ def test_out_of_order_clouds_are_skipped_counted_and_reported(inputs: Path, tmp_
     assert [e["captured_s"] for e in kinds] == [pytest.approx(0.02), pytest.approx(0.06)]
     assert out.report["replay"]["span_s"] == pytest.approx(0.2)
     assert out.run.cycles == 201
+
+
+def test_the_span_is_the_longer_of_the_stamp_and_the_bag_clock(
+    inputs: Path, tmp_path: Path
+) -> None:
+    """From the index and the topic's last clouds, not a pass over every header: the stamps'
+    last capture, or the receive-time span when that is longer (jittering latency)."""
+    stamps = [5.0 + 0.04 * k for k in range(30)]
+    same = _clouds_bag(tmp_path / "same.bag", stamps, bag_times_s=[s + 0.03 for s in stamps])
+    late = [s + 0.03 for s in stamps[:-1]] + [stamps[-1] + 0.53]  # the last one 0.5 s late
+    jitter = _clouds_bag(tmp_path / "late.bag", stamps, bag_times_s=late)
+    with open_bags([same]) as bags:
+        span, first = cloud_span(bags, None)
+    assert (span.count, span.origin_s, span.span_s) == (30, 5.0, pytest.approx(1.16))
+    assert first.stamp_s == 5.0
+    with open_bags([jitter]) as bags:
+        span, _ = cloud_span(bags, None)
+    assert span.span_s == pytest.approx(1.66)
+    out = replay_bags([jitter], pipeline=inputs / "pipe.toml")
+    assert out.stats.used == 30  # every cloud reached; the run only ends later
+    assert out.run.cycles == 1661
 
 
 def test_zero_stamps_fall_back_to_bag_time(inputs: Path, tmp_path: Path) -> None:

@@ -235,3 +235,55 @@ def test_real_ouster_zeros_match_oracle(realbags: Path) -> None:
     )
     np.testing.assert_array_equal(decode_xyz(sub), oracle_xyz(sub))
     np.testing.assert_array_equal(decode_xyz(m.msg)[:4], oracle_xyz(sub))
+
+
+# --- decoding at a stride (only the pixels perception keeps) ------------------------------
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(clouds(), st.integers(1, 5))
+def test_a_strided_decode_is_the_full_decode_decimated(cloud: Cloud, k: int) -> None:
+    """Any layout, any stride: exactly ``decode_xyz(msg)[::k, ::k]`` (NaNs included);
+    an unorganized cloud (height 1) is decoded whole."""
+    full = decode_xyz(cloud)
+    got = decode_xyz(cloud, k)
+    want = full[::k, ::k] if cloud.height > 1 else full
+    assert got.dtype == np.float32
+    assert got.shape == want.shape
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("k", [2, 3, 7])
+def test_a_strided_decode_of_an_encoded_kinect_frame(k: int) -> None:
+    """The packed float32 x, y, z layout (12 or 16 bytes a point) at the Kinect's 512 x 424,
+    odd sizes on purpose (425 rows): the strided view over the message's own buffer."""
+    rng = np.random.default_rng(k)
+    pts = rng.uniform(-3.0, 3.0, size=(425, 512, 3)).astype(np.float32)
+    pts[rng.random((425, 512)) < 0.3] = np.nan
+    pts[rng.random((425, 512)) < 0.1] = 0.0
+    pts[5, 7, 1] = np.inf
+    for fmt, step in (("ros1", 12), ("ros2-mcap", 16)):
+        msg = encode_pointcloud2(
+            pts, typestore=typestore_for(fmt), stamp_ns=1, frame_id="f", point_step=step
+        )
+        full = decode_xyz(msg)
+        got = decode_xyz(msg, k)
+        assert got.shape == (-(-425 // k), -(-512 // k), 3)
+        np.testing.assert_array_equal(got, full[::k, ::k])
+
+
+def test_a_strided_decode_of_a_real_organized_cloud(realbags: Path) -> None:
+    """The Ouster's 2048 x 64 organized cloud, point_step 48, ~85k (0, 0, 0) points."""
+    with open_bags([realbags / "pointcloudset_ouster_os1_points.bag"]) as bags:
+        msgs = [m.msg for m in bags.messages(["/os1_cloud_node/points"])]
+    assert len(msgs) == 2
+    assert msgs[0].height == 64
+    for msg in msgs:
+        full = decode_xyz(msg)
+        for k in (2, 3, 4):
+            np.testing.assert_array_equal(decode_xyz(msg, k), full[::k, ::k])
+
+
+def test_a_stride_below_one_is_refused() -> None:
+    with pytest.raises(ValueError, match="stride must be >= 1, not 0"):
+        decode_xyz(_float_cloud(), 0)
