@@ -396,7 +396,9 @@ class ReplayOutcome(NamedTuple):
 
 def _nominal_circle(resolved: ResolvedPipeline) -> tuple[Circle, float | None]:
     """The pipeline's workspace circle and nominal task time, as :func:`run_pipeline` has them."""
-    nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
+    nominal = simulate(
+        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
+    )
     return workspace_circle(resolved, nominal.q_samples), nominal.task_time_s
 
 

@@ -183,11 +183,13 @@ def simulate(
     should_stop: Callable[[], bool] | None = None,
     stream: MeasurementStream | None = None,
     duration_s: float | None = None,
+    until_task_done: bool = False,
 ) -> RunResult:
     """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False).
 
     ``stream`` replaces the synthetic sensor (replays); then there is no ground truth and the
-    monitor checks against the measured separation. ``duration_s`` overrides the script's.
+    monitor checks against the measured separation. ``duration_s`` overrides the script's;
+    ``until_task_done`` ends the run with the task (the nominal reference needs no more).
     """
     cfg = resolved.config
     ccfg = cfg.controller
@@ -261,9 +263,11 @@ def simulate(
     used: list[tuple[float, float, float, float, float]] = []
     last_extra: dict[str, Any] = {}
     k = 0
+    interrupted = finished_early = False
     for k in range(n_cycles):
         t = k * dt
         if should_stop is not None and should_stop():
+            interrupted = True
             break
         # 1. sensor: captures due by now, used once delivered (t_acq, or latency, later).
         for m in stream.due(t, robot.q):
@@ -343,7 +347,10 @@ def simulate(
         robot.step(out.command)
         if progress is not None and k % 1000 == 0:
             progress(k, n_cycles)
-    done = k + 1 if n_cycles and not (should_stop is not None and should_stop()) else k
+        if until_task_done and task_time is not None:
+            finished_early = True
+            break
+    done = k if interrupted else (k + 1 if n_cycles else 0)
     data = data[:done]
     if progress is not None:
         progress(done, n_cycles)
@@ -395,7 +402,7 @@ def simulate(
         ),
         circle=circle,
         trajectory=traj,
-        complete=done == n_cycles,
+        complete=done == n_cycles or finished_early,
         cycles=done,
         clipped_cycles=robot.clipped_cycles,
         fallbacks=fallbacks,
@@ -439,7 +446,9 @@ def run_pipeline(
     should_stop: Callable[[], bool] | None = None,
 ) -> SimulationOutcome:
     """The nominal task (nobody around: nominal task time, workspace samples), then the run."""
-    nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
+    nominal = simulate(
+        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
+    )
     circle = workspace_circle(resolved, nominal.q_samples)
     run = simulate(resolved, circle=circle, progress=progress, should_stop=should_stop)
     return SimulationOutcome(run, nominal, circle)

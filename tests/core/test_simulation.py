@@ -66,10 +66,11 @@ def test_braking_is_never_early(default: SimulationOutcome) -> None:
     """Until the first cycle a safe bound binds, the motion equals the run with nobody."""
     first = next(e.t_s for e in default.run.events if e.kind == "braking_began")
     a, b = default.run.columns, default.nominal.columns
-    before = a["t_s"] < first - 1e-9
-    assert before.sum() > 1000
+    t = a["t_s"]
+    before = np.flatnonzero(t < first - 1e-9)
+    assert before.size > 1000
     np.testing.assert_allclose(_qd(a)[before], _qd(b)[before], atol=1e-9, rtol=0)
-    after = (a["t_s"] > first + 0.05) & (a["t_s"] < first + 0.5)
+    after = np.flatnonzero((t > first + 0.05) & (t < first + 0.5))
     assert np.abs(_qd(a)[after] - _qd(b)[after]).max() > 1e-3  # and then it does brake
 
 
@@ -79,9 +80,13 @@ def test_nobody_equals_the_unconstrained_controller(default: SimulationOutcome) 
         with_person=False,
         circle=default.circle,
     )
-    nominal = default.nominal
+    nominal = default.nominal  # it ends with the task
+    n = nominal.cycles
+    assert n > 10000
     np.testing.assert_allclose(
-        nominal.columns["tracking_error_m"], unconstrained.columns["tracking_error_m"], atol=1e-12
+        nominal.columns["tracking_error_m"],
+        unconstrained.columns["tracking_error_m"][:n],
+        atol=1e-12,
     )
     assert nominal.task_time_s is not None
     assert unconstrained.task_time_s is not None
