@@ -77,18 +77,20 @@ class RecordedStates:
 
 
 def recorded_states(resolved: ResolvedPipeline, n: int) -> RecordedStates:
-    """``n`` states spread evenly over the default scenario's run (ideal sensor): the person
-    far, approaching, close and leaving, so bounds are inactive and active as in use."""
+    """The first ``n`` periods of the default scenario's run (ideal sensor): the robot's states
+    and the separation the controller saw, in order, so a fresh controller fed with them goes
+    through exactly that run (person far, approaching, close, leaving)."""
     ideal = resolve_pipeline(resolved.source, {"sensor": "ideal"})
     run = run_pipeline(ideal).run
     c = run.columns
-    sl = np.linspace(0, len(c["t_s"]) - 1, n).astype(np.int64)
+    sl = slice(0, min(n, len(c["t_s"])))
 
     def cols(prefix: str) -> FloatArray:
         return np.column_stack([c[f"{prefix}_{i}"][sl] for i in range(1, resolved.robot.n + 1)])
 
-    traj_tau = c["task_progress"][sl]
-    return RecordedStates(cols("q"), cols("qd"), cols("qdd"), c["separation_m"][sl], traj_tau)
+    return RecordedStates(
+        cols("q"), cols("qd"), cols("qdd"), c["separation_m"][sl], c["task_progress"][sl]
+    )
 
 
 def controller_timing(
@@ -105,7 +107,8 @@ def controller_timing(
 
     def one(k: int) -> None:
         i = k % m
-        ctl.tau = float(states.tau[i]) * traj.duration_s
+        if i == 0:  # start the run again: a fresh trajectory clock and time scale
+            ctl.tau, ctl.time_scale = 0.0, 1.0
         ctl.step(states.q[i], states.qd[i], states.qdd[i], float(states.separation_m[i]))
 
     return _time(one, n, warmup=min(200, n), scale=1e6)
@@ -248,9 +251,9 @@ def run_bench(
 
     say = progress or (lambda _s: None)
     resolved = resolve_pipeline(pipeline)
-    n = 300 if quick else 20000
+    n = 300 if quick else 26000
     say("recording controller states")
-    states = recorded_states(resolved, 400 if quick else 4000)
+    states = recorded_states(resolved, 400 if quick else 26000)
     names = solvers or sorted(qpsolvers.available_solvers)
     say("controller step")
     default = resolved.config.controller.solver

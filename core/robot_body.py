@@ -23,6 +23,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from svcctl.core.errors import InputError
+from svcctl.core.fast import points_inside_kernel
 from svcctl.core.robot_profile import RobotProfile
 
 FloatArray = NDArray[np.float64]
@@ -77,9 +78,9 @@ def segment_distances(points: FloatArray, a: FloatArray, b: FloatArray) -> Float
 def points_inside(points: FloatArray, capsules: Capsules, margin: float = 0.0) -> BoolArray:
     """Mask (N,) of the points (N, 3) [m] within ``radius_k + margin`` [m] of some segment k.
 
-    Points outside the capsules' joint bounding box (grown by margin) are rejected first; then,
-    capsule by capsule, only the points inside that capsule's own box and not yet claimed get
-    the exact point-to-segment distance (:func:`segment_distances`).
+    Points outside the capsules' joint bounding box (grown by margin) are rejected first; the
+    others get the exact point-to-segment distance of :func:`segment_distances`, compiled
+    (:func:`svcctl.core.fast.points_inside_kernel`).
     """
     p = np.asarray(points)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -91,17 +92,13 @@ def points_inside(points: FloatArray, capsules: Capsules, margin: float = 0.0) -
     near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
     if near.size == 0:
         return mask
-    pn = p[near].astype(np.float64)
+    pn = np.ascontiguousarray(p[near], dtype=np.float64)
     inside = np.zeros(near.size, dtype=bool)
-    lim = capsules.radius + margin
-    lo_k = np.minimum(capsules.a, capsules.b) - lim[:, None]
-    hi_k = np.maximum(capsules.a, capsules.b) + lim[:, None]
-    for k in range(len(capsules)):  # K ~ 13: a loop over capsules, vectorised over points
-        cand = np.flatnonzero(~inside & np.all((pn >= lo_k[k]) & (pn <= hi_k[k]), axis=1))
-        if cand.size == 0:
-            continue
-        d = segment_distances(pn[cand], capsules.a[k : k + 1], capsules.b[k : k + 1])[:, 0]
-        inside[cand[d <= lim[k]]] = True
+    lim = np.ascontiguousarray(capsules.radius + margin, dtype=np.float64)
+    # The exact point-to-segment test of segment_distances, compiled (svcctl.core.fast).
+    points_inside_kernel(
+        pn, np.ascontiguousarray(capsules.a), np.ascontiguousarray(capsules.b), lim, inside
+    )
     mask[near] = inside
     return mask
 
