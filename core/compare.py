@@ -32,7 +32,7 @@ from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ControllerConfig, ResolvedPipeline
 from svcctl.core.report import build_report, write_report
 from svcctl.core.serialize import to_jsonable
-from svcctl.core.simulation import REST_SPEED, RunResult, simulate, workspace_circle
+from svcctl.core.simulation import REST_SPEED, RunResult, nominal_reference, simulate
 
 #: The controller modes, in the order they are compared by default.
 MODES: tuple[str, ...] = ("adaptive", "zones", "iso-ssm")
@@ -151,8 +151,7 @@ def compare_modes(
     """
     modes = parse_modes(modes)
     base = with_mode(resolved, "adaptive")
-    nominal = simulate(base, with_person=False, circle=Circle((0.0, 0.0), 0.0))
-    circle = workspace_circle(base, nominal.q_samples)
+    nominal, circle = nominal_reference(base)
     runs: dict[str, ModeRun] = {}
     for mode in modes:
         r = with_mode(resolved, mode)

@@ -51,7 +51,7 @@ from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.scenario import ApproachScript
 from svcctl.core.sensor_profile import SensorProfile
-from svcctl.core.simulation import Event, Measurement, RunResult, simulate, workspace_circle
+from svcctl.core.simulation import Event, Measurement, RunResult, nominal_reference, simulate
 
 FloatArray = NDArray[np.float64]
 
@@ -396,10 +396,8 @@ class ReplayOutcome(NamedTuple):
 
 def _nominal_circle(resolved: ResolvedPipeline) -> tuple[Circle, float | None]:
     """The pipeline's workspace circle and nominal task time, as :func:`run_pipeline` has them."""
-    nominal = simulate(
-        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
-    )
-    return workspace_circle(resolved, nominal.q_samples), nominal.task_time_s
+    nominal, circle = nominal_reference(resolved)
+    return circle, nominal.task_time_s
 
 
 def replay_bags(

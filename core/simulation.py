@@ -430,6 +430,15 @@ def workspace_circle(resolved: ResolvedPipeline, q_samples: FloatArray) -> Circl
     return workspace_circle_auto(body, q_samples[::step])
 
 
+def nominal_reference(resolved: ResolvedPipeline) -> tuple[RunResult, Circle]:
+    """The pipeline's task with nobody around, until it is done, and the workspace circle from
+    its configurations: the reference every run (simulate, replay, compare) is measured to."""
+    nominal = simulate(
+        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
+    )
+    return nominal, workspace_circle(resolved, nominal.q_samples)
+
+
 @dataclass
 class SimulationOutcome:
     """The run with the person, the nominal run without, and the circle both used."""
@@ -446,9 +455,6 @@ def run_pipeline(
     should_stop: Callable[[], bool] | None = None,
 ) -> SimulationOutcome:
     """The nominal task (nobody around: nominal task time, workspace samples), then the run."""
-    nominal = simulate(
-        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
-    )
-    circle = workspace_circle(resolved, nominal.q_samples)
+    nominal, circle = nominal_reference(resolved)
     run = simulate(resolved, circle=circle, progress=progress, should_stop=should_stop)
     return SimulationOutcome(run, nominal, circle)
