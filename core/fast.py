@@ -461,3 +461,134 @@ def points_inside_kernel(p: FloatArray, a: FloatArray, b: FloatArray, lim: Float
                 hit = True
                 break
         out[n] = hit
+
+
+@_jit
+def ellipse_dual_kernel(
+    x: FloatArray, tol: float, max_iter: int, inner_tol: float, newton_tol: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`svcctl.core.perception.ellipse._dual_active_set`, compiled: the dual active-set
+    method for the minimum-area enclosing ellipse of x (n, 2). Returns (c (2,), A (2, 2))."""
+    n = x.shape[0]
+    Q = np.empty((n, 3))
+    for i in range(n):
+        Q[i, 0], Q[i, 1], Q[i, 2] = x[i, 0], x[i, 1], 1.0
+    _, V = np.linalg.eigh(x.T @ x)
+    along = x @ V[:, 1]
+    i0, i1 = int(np.argmin(along)), int(np.argmax(along))
+    e0, e1 = x[i1, 0] - x[i0, 0], x[i1, 1] - x[i0, 1]
+    side = e0 * (x[:, 1] - x[i0, 1]) - e1 * (x[:, 0] - x[i0, 0])
+    W = np.empty(n + 8, dtype=np.int64)
+    u = np.empty(n + 8)
+    W[0], W[1] = i0, i1
+    m = 2
+    for k in (int(np.argmax(side)), int(np.argmin(side))):
+        seen = False
+        for a in range(m):
+            if W[a] == k:
+                seen = True
+        if not seen and abs(side[k]) > 1e-9 * (e0 * e0 + e1 * e1):
+            W[m] = k
+            m += 1
+    for a in range(m):
+        u[a] = 1.0 / m
+    Minv = np.eye(3)
+    h_u = -math.inf
+    for _ in range(max_iter):
+        QW = Q[W[:m]]
+        uw = u[:m]
+        M = (QW * uw.reshape(-1, 1)).T @ QW
+        Minv = np.linalg.inv(M)  # type: ignore[assignment]  # stubs widen inv's dtype
+        G = QW @ Minv @ QW.T
+        g = np.diag(G).copy()
+        if g.max() - g.min() > 3.0 * inner_tol:
+            K = np.ones((m + 1, m + 1))
+            K[:m, :m] = -(G * G)
+            K[m, m] = 0.0
+            rhs = np.zeros(m + 1)
+            rhs[:m] = -g
+            D = np.linalg.lstsq(K, rhs)[0][:m]
+            slope = float(g @ D)
+            if slope > newton_tol:
+                alpha, block = 1.0, -1
+                if D.min() < 0.0:
+                    best = math.inf
+                    for a in range(m):
+                        if D[a] < 0.0:
+                            r = -uw[a] / D[a]
+                            if r < best:
+                                best, block = r, a
+                    if best < 1.0:
+                        alpha = best
+                    else:
+                        block = -1
+                if h_u > -math.inf:
+                    h0 = h_u
+                else:
+                    sgn, ld = np.linalg.slogdet(M)
+                    h0 = ld if sgn > 0 else -math.inf
+                un = uw.copy()
+                found = block >= 0 and alpha <= 1e-12
+                while not found and alpha > 1e-12:
+                    trial = uw + alpha * D
+                    sgn, ld = np.linalg.slogdet((QW * trial.reshape(-1, 1)).T @ QW)
+                    h_t = ld if sgn > 0 else -math.inf
+                    if h_t > h0 + 0.25 * alpha * slope:
+                        un, h_u, found = trial, h_t, True
+                    else:
+                        alpha *= 0.5
+                        block = -1
+                if found:
+                    un = np.maximum(un, 0.0)
+                    if block >= 0:
+                        un[block] = 0.0
+                    if un.min() <= 1e-14:
+                        mm = 0
+                        for a in range(m):
+                            if un[a] > 1e-14:
+                                W[mm] = W[a]
+                                un[mm] = un[a]
+                                mm += 1
+                        m = mm
+                        un = un[:m].copy()
+                        h_u = -math.inf
+                    s = un.sum()
+                    for a in range(m):
+                        u[a] = un[a] / s
+                    continue
+        g_all = ((Q @ Minv) * Q).sum(axis=1)
+        if g_all.max() <= 3.0 * (1.0 + tol):
+            break
+        viol = g_all > 3.0 * (1.0 + tol)
+        for a in range(m):
+            viol[W[a]] = False
+        if not viol.any():
+            break
+        local = np.zeros(n, dtype=np.bool_)
+        any_local = False
+        for i in range(n):
+            if viol[i] and g_all[i] >= g_all[i - 1] and g_all[i] >= g_all[(i + 1) % n]:
+                local[i] = True
+                any_local = True
+        enter = np.flatnonzero(local if any_local else viol)
+        if enter.size > 6:
+            enter = enter[np.argsort(-g_all[enter])[:6]]
+        ne = enter.size
+        for j in enter:
+            if m >= W.shape[0]:
+                break
+            k_j = g_all[j]
+            lam = (k_j - 3.0) / (3.0 * (k_j - 1.0)) / ne
+            for a in range(m):
+                u[a] *= 1.0 - lam
+            W[m] = j
+            u[m] = lam
+            m += 1
+        h_u = -math.inf
+    xw = x[W[:m]]
+    uw = u[:m]
+    c = uw @ xw
+    d = xw - c
+    S = (d * uw.reshape(-1, 1)).T @ d
+    A = np.linalg.inv(S) / 2.0
+    return c, A  # type: ignore[return-value]  # stubs widen inv's dtype

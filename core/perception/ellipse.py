@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from svcctl.core.fast import ellipse_dual_kernel
 from svcctl.core.perception.workspace import Circle
 
 FloatArray = NDArray[np.float64]
@@ -290,6 +291,19 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
     return c, A
 
 
+def _dual_active_set_fast(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`_dual_active_set` compiled (:func:`svcctl.core.fast.ellipse_dual_kernel`, the
+    same steps); the numpy reference decides whenever the compiled one cannot (singular
+    working set, non-finite result)."""
+    try:
+        c, A = ellipse_dual_kernel(x, tol, _MAX_ITERATIONS, _INNER_TOL, _NEWTON_DECREMENT_TOL)
+    except Exception:  # numba's LinAlgError is not numpy's: let the reference handle it
+        return _dual_active_set(x, tol)
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(A))):
+        return _dual_active_set(x, tol)
+    return np.asarray(c, dtype=np.float64), np.asarray(A, dtype=np.float64)
+
+
 def min_area_enclosing_ellipse(
     points: FloatArray,
     *,
@@ -326,7 +340,7 @@ def min_area_enclosing_ellipse(
     if width <= min_semi_axis_m or width <= 1e-9 * scale:
         return _fit_to(_thin_ellipse(p, min_semi_axis_m), p, min_semi_axis_m)
     try:
-        c, A = _dual_active_set(verts / scale, tol)
+        c, A = _dual_active_set_fast(verts / scale, tol)
     except np.linalg.LinAlgError:  # numerically singular working set: a safe, larger ellipse
         c, A = np.zeros(2), np.linalg.inv(np.cov(verts.T / scale))
     A = A / (scale * scale)

@@ -115,3 +115,26 @@ def test_rate_limit_kernel_enforces_jerk_acceleration_velocity() -> None:
     )
     np.testing.assert_allclose(qdd, LIM.qddd_max * DT)
     np.testing.assert_allclose(qd, LIM.qddd_max * DT * DT)
+
+
+def test_ellipse_kernel_matches_the_numpy_active_set() -> None:
+    from scipy.spatial import ConvexHull
+
+    from svcctl.core.fast import ellipse_dual_kernel
+    from svcctl.core.perception.ellipse import (
+        _INNER_TOL,
+        _MAX_ITERATIONS,
+        _NEWTON_DECREMENT_TOL,
+        _dual_active_set,
+    )
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        p = rng.normal(size=(int(rng.integers(5, 80)), 2)) * rng.uniform(0.1, 2.0, 2)
+        v = p[ConvexHull(p).vertices]
+        c_ref, A_ref = _dual_active_set(v, 1e-7)
+        c, A = ellipse_dual_kernel(v, 1e-7, _MAX_ITERATIONS, _INNER_TOL, _NEWTON_DECREMENT_TOL)
+        np.testing.assert_allclose(c, c_ref, atol=1e-6)
+        np.testing.assert_allclose(A, A_ref, atol=1e-6 * np.abs(A_ref).max())
+        # the area agrees to well within the 0.5% the acceptance allows
+        assert np.linalg.det(A) == pytest.approx(np.linalg.det(A_ref), rel=1e-5)
