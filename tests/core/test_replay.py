@@ -172,7 +172,10 @@ def test_full_resolution_clouds_decoded_at_the_stride_give_what_full_decoding_gi
     for x, y in zip(a, b, strict=True):
         assert y.captured_s == pytest.approx(x.captured_s, abs=1e-9)
         assert y.n_points == x.n_points == 128 * 106
-        assert y.separation_m == pytest.approx(x.separation_m, abs=1e-9, rel=0)
+        # 1e-6 m, the record -> replay tolerance: the two paths hand perception the
+        # same points in differently strided arrays, and the ellipse fit's stopping test sees
+        # the last bits of that (measured difference: 6e-9 m)
+        assert y.separation_m == pytest.approx(x.separation_m, abs=1e-6, rel=0)
     # against the same replay decoding full frames (perception decimates): bit for bit
     monkeypatch.setattr(replay_mod, "decode_stride", lambda _r: lambda _h, _w: 1)
     whole = replay_bags([path], pipeline=pipe, sensor=sensor)
