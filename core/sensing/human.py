@@ -348,7 +348,48 @@ def _root_transform(xy: FloatArray, heading: float, z: float) -> tuple[FloatArra
     return R, np.array([xy[0], xy[1], z])
 
 
-class CylinderHuman:
+class _ScriptedPerson:
+    """What every person model shares: the scripted path, and the footprint and floor
+    clearance derived from the model's own capsules (:meth:`capsules`,
+    :meth:`capsules_batch`)."""
+
+    spec: HumanSpec
+    _path: _Path
+
+    def capsules(self, t_s: float) -> CapsuleSet:
+        raise NotImplementedError
+
+    def capsules_batch(self, ts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        raise NotImplementedError
+
+    def footprint(self, t_s: float) -> Footprint:
+        """True footprint at ``t_s`` (module docstring: footprint rule)."""
+        return body_footprint(
+            human_xy(self.spec, t_s),
+            human_heading(self.spec, t_s),
+            self.spec.shoulder_width_m,
+            self.spec.body_depth_m,
+            self.capsules(t_s),
+        )
+
+    def footprints(self, ts: ArrayLike) -> FootprintTrack:
+        """:meth:`footprint` at many times (T,) at once (vectorised)."""
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        A, B, r = self.capsules_batch(t)
+        xy, heading = self._path.positions(t), self._path.headings(t)
+        sw, bd = self.spec.shoulder_width_m, self.spec.body_depth_m
+        semi, angle = body_footprints(xy, heading, sw, bd, A, B, r)
+        return FootprintTrack(t, xy, semi, angle)
+
+    def body_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
+        """Distance (T,) [m] on the floor from the body's XY projection to a disc, 0 if they
+        overlap: ``max(0, min_k (|c - seg_k| - r_k) - radius)`` over the capsules' projected
+        segments (a capsule projects to the stadium of its projected segment)."""
+        A, B, r = self.capsules_batch(ts)
+        return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
+
+
+class CylinderHuman(_ScriptedPerson):
     """The person as one vertical capsule from the floor to ``height_m``.
 
     Radius ``sqrt(shoulder_width_m / 2 * body_depth_m / 2)``: the circle with the area of
@@ -371,16 +412,6 @@ class CylinderHuman:
             ("body",),
         )
 
-    def footprint(self, t_s: float) -> Footprint:
-        """True footprint at ``t_s`` (module docstring: footprint rule)."""
-        return body_footprint(
-            human_xy(self.spec, t_s),
-            human_heading(self.spec, t_s),
-            self.spec.shoulder_width_m,
-            self.spec.body_depth_m,
-            self.capsules(t_s),
-        )
-
     def capsules_batch(self, ts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The capsule at many times: ``a`` (T, 1, 3), ``b`` (T, 1, 3) [m], ``radius`` (1,)."""
         t = np.asarray(ts, dtype=np.float64).reshape(-1)
@@ -389,20 +420,6 @@ class CylinderHuman:
         a = np.column_stack([xy, np.full(t.shape, r)])[:, None, :]
         b = np.column_stack([xy, np.full(t.shape, self.spec.height_m - r)])[:, None, :]
         return a, b, np.array([r])
-
-    def footprints(self, ts: ArrayLike) -> FootprintTrack:
-        """:meth:`footprint` at many times (T,) at once."""
-        t = np.asarray(ts, dtype=np.float64).reshape(-1)
-        A, B, r = self.capsules_batch(t)
-        xy, heading = self._path.positions(t), self._path.headings(t)
-        sw, bd = self.spec.shoulder_width_m, self.spec.body_depth_m
-        semi, angle = body_footprints(xy, heading, sw, bd, A, B, r)
-        return FootprintTrack(t, xy, semi, angle)
-
-    def body_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
-        """Distance (T,) [m] on the floor from the body to a disc (as :class:`UrdfHuman`)."""
-        A, B, r = self.capsules_batch(ts)
-        return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
 
 
 def human_urdf_path() -> Path:
@@ -449,7 +466,7 @@ def fit_capsule(
     return center + lo * axis, center + hi * axis, r
 
 
-class UrdfHuman:
+class UrdfHuman(_ScriptedPerson):
     """The example-robot-data human, posed by the script (module docstring).
 
     Built once per run (loading and fitting take ~0.5 s); :meth:`capsules` then costs one
@@ -621,16 +638,6 @@ class UrdfHuman:
         self._cache = (t_s, out)
         return out
 
-    def footprint(self, t_s: float) -> Footprint:
-        """True footprint at ``t_s`` (module docstring: footprint rule)."""
-        return body_footprint(
-            human_xy(self.spec, t_s),
-            human_heading(self.spec, t_s),
-            self.spec.shoulder_width_m,
-            self.spec.body_depth_m,
-            self.capsules(t_s),
-        )
-
     # -- many times at once -----------------------------------------------------------------
 
     def _build_joint_table(
@@ -714,22 +721,6 @@ class UrdfHuman:
         z0 = np.min(base[..., 2].min(axis=2) - rs[None, :], axis=1)  # lowest point, (T,)
         base[..., 2] -= z0[:, None, None]
         return base[:, :, 0], base[:, :, 1], rs
-
-    def footprints(self, ts: ArrayLike) -> FootprintTrack:
-        """:meth:`footprint` at many times (T,) at once (vectorised)."""
-        t = np.asarray(ts, dtype=np.float64).reshape(-1)
-        A, B, r = self.capsules_batch(t)
-        xy, heading = self._path.positions(t), self._path.headings(t)
-        sw, bd = self.spec.shoulder_width_m, self.spec.body_depth_m
-        semi, angle = body_footprints(xy, heading, sw, bd, A, B, r)
-        return FootprintTrack(t, xy, semi, angle)
-
-    def body_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
-        """Distance (T,) [m] on the floor from the body's XY projection to a disc, 0 if they
-        overlap: ``max(0, min_k (|c - seg_k| - r_k) - radius)`` over the capsules' projected
-        segments (a capsule projects to the stadium of its projected segment)."""
-        A, B, r = self.capsules_batch(ts)
-        return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
 
 
 def _matmul(A: FloatArray, B: FloatArray) -> FloatArray:
