@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from svcctl.core.braking import braking_velocity_limits
 from svcctl.core.controller import Controller
 from svcctl.core.kinematics import Kinematics, Pose, pose_error
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.perception.pipeline import Perception
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.robot_body import RobotBody
@@ -43,6 +43,7 @@ from svcctl.core.sensing.depth_camera import DepthCamera
 from svcctl.core.sensing.faults import drop_points
 from svcctl.core.sensing.human import CylinderHuman
 from svcctl.core.simulation import run_pipeline, simulate
+from svcctl.core.synthetic import perception_settings
 
 FloatArray = NDArray[np.float64]
 
@@ -164,16 +165,8 @@ def perception_timing(resolved: ResolvedPipeline, n: int) -> Timing:
     person = CylinderHuman(spec).capsules(4.0)
     cloud = camera.render_bodies(person, robot)
     cloud = drop_points(cloud, 0.3, np.random.default_rng(0))  # 30% NaN
-    p = resolved.config.perception
     perception = Perception(
-        PerceptionConfig(
-            decimation=p.decimation,
-            floor_height_m=p.floor_height_m,
-            floor_margin_m=p.floor_margin_m,
-            self_filter_margin_m=p.self_filter_margin_m,
-            cluster_tolerance_m=p.cluster_tolerance_m,
-            min_cluster_points=p.min_cluster_points,
-        ),
+        perception_settings(resolved, sensor, resolved.config.perception.decimation),
         sensor.extrinsic.matrix(),
         Circle((0.28, 0.0), 0.46),
         sensor.position_uncertainty_m,

@@ -52,6 +52,7 @@ from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.scenario import ApproachScript
 from svcctl.core.sensor_profile import SensorProfile
 from svcctl.core.simulation import Event, Measurement, RunResult, nominal_reference, simulate
+from svcctl.core.synthetic import perception_settings
 
 FloatArray = NDArray[np.float64]
 
@@ -98,22 +99,7 @@ def perception_config(
             "laser_scanner profile (its range limits, rate and t_acq)",
             field="sensor",
         )
-    p = resolved.config.perception
-    camera = sensor.camera
-    k = cloud_decimation(resolved, cloud_shape or ())
-    return PerceptionConfig(
-        roi_min_xyz_m=p.roi_min_xyz_m,
-        roi_max_xyz_m=p.roi_max_xyz_m,
-        floor_height_m=p.floor_height_m,
-        floor_margin_m=p.floor_margin_m,
-        range_min_m=spec.range_min_m,
-        range_max_m=spec.range_max_m,
-        self_filter_margin_m=p.self_filter_margin_m,
-        voxel_size_m=p.voxel_size_m,
-        cluster_tolerance_m=p.cluster_tolerance_m,
-        min_cluster_points=p.min_cluster_points if camera is not None else 3,
-        decimation=k,
-    )
+    return perception_settings(resolved, sensor, cloud_decimation(resolved, cloud_shape or ()))
 
 
 def cloud_decimation(resolved: ResolvedPipeline, cloud_shape: tuple[int, ...]) -> int:
@@ -394,12 +380,6 @@ class ReplayOutcome(NamedTuple):
     resolved: ResolvedPipeline
 
 
-def _nominal_circle(resolved: ResolvedPipeline) -> tuple[Circle, float | None]:
-    """The pipeline's workspace circle and nominal task time, as :func:`run_pipeline` has them."""
-    nominal, circle = nominal_reference(resolved)
-    return circle, nominal.task_time_s
-
-
 def replay_bags(
     paths: Sequence[Path],
     topic: str | None = None,
@@ -441,7 +421,8 @@ def replay_bags(
             bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, span.topic
         )
         placer.place(first.frame_id, clock_value(first.stamp_s, first.bag_time_s))  # fail early
-        circle, nominal_time = _nominal_circle(resolved)
+        nominal, circle = nominal_reference(resolved)
+        nominal_time = nominal.task_time_s
         stream = BagStream(
             bags.iter_clouds(span.topic, stride=decode_stride(resolved)),
             placer=placer,

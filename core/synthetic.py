@@ -26,6 +26,7 @@ from svcctl.core.sensing.depth_camera import DepthCamera
 from svcctl.core.sensing.faults import add_clutter, drop_points
 from svcctl.core.sensing.human import CylinderHuman, UrdfHuman
 from svcctl.core.sensing.laser_scanner import LaserScanner
+from svcctl.core.sensor_profile import SensorProfile
 
 FloatArray = NDArray[np.float64]
 
@@ -98,6 +99,31 @@ class IdealSource:
         return Reading(sep, {"raw_separation_m": d, "people": int(math.isfinite(d))})
 
 
+def perception_settings(
+    resolved: ResolvedPipeline, sensor: SensorProfile, decimation: int
+) -> PerceptionConfig:
+    """The pipeline's ``[perception]`` table for ``sensor`` (a depth camera or a scanner): its
+    range limits, and ``decimation`` k of organized clouds. A scan's few points per person keep
+    clusters of 3 points; a camera's use the pipeline's ``min_cluster_points``."""
+    spec = sensor.camera or sensor.scanner
+    if spec is None:
+        raise ValueError(f"sensor {sensor.name!r} is {sensor.kind}: it produces no points")
+    p = resolved.config.perception
+    return PerceptionConfig(
+        roi_min_xyz_m=p.roi_min_xyz_m,
+        roi_max_xyz_m=p.roi_max_xyz_m,
+        floor_height_m=p.floor_height_m,
+        floor_margin_m=p.floor_margin_m,
+        range_min_m=spec.range_min_m,
+        range_max_m=spec.range_max_m,
+        self_filter_margin_m=p.self_filter_margin_m,
+        voxel_size_m=p.voxel_size_m,
+        cluster_tolerance_m=p.cluster_tolerance_m,
+        min_cluster_points=p.min_cluster_points if sensor.camera is not None else 3,
+        decimation=decimation,
+    )
+
+
 class RenderedSource:
     """Render the person and the robot, then run the perception pipeline on the result."""
 
@@ -127,21 +153,7 @@ class RenderedSource:
             decimation = 1
         self.camera = DepthCamera(sensor, seed=seed) if sensor.kind == "depth_camera" else None
         self.scanner = LaserScanner(sensor, seed=seed) if sensor.kind == "laser_scanner" else None
-        spec_range = sensor.camera or sensor.scanner
-        assert spec_range is not None
-        config = PerceptionConfig(
-            roi_min_xyz_m=p.roi_min_xyz_m,
-            roi_max_xyz_m=p.roi_max_xyz_m,
-            floor_height_m=p.floor_height_m,
-            floor_margin_m=p.floor_margin_m,
-            range_min_m=spec_range.range_min_m,
-            range_max_m=spec_range.range_max_m,
-            self_filter_margin_m=p.self_filter_margin_m,
-            voxel_size_m=p.voxel_size_m,
-            cluster_tolerance_m=p.cluster_tolerance_m,
-            min_cluster_points=p.min_cluster_points if sensor.kind == "depth_camera" else 3,
-            decimation=decimation,
-        )
+        config = perception_settings(resolved, sensor, decimation)
         self.perception = Perception(
             config, extrinsic.matrix(), circle, sensor.position_uncertainty_m
         )
