@@ -6,11 +6,10 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.output import console, print_json
+from svcctl.cli.output import console, print_json, progress_bar
 
 _ROWS: tuple[tuple[str, str, str], ...] = (
     ("compliant", "compliant", ""),
@@ -74,13 +73,7 @@ def compare(
     if no_plots:
         overrides["report"] = {"plots": False}
     resolved = resolve_pipeline(pipeline, overrides)
-    with Progress(
-        TextColumn("[bold]compare[/] {task.description}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>3.0f}%"),
-        console=console,
-        transient=True,
-    ) as bar:
+    with progress_bar("compare") as bar:
         task = bar.add_task(resolved.config.name, total=float(len(mode_list)))
 
         def progress(mode: str, done: int, total: int) -> None:

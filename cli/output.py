@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
+from types import FrameType
 from typing import Any
 
 from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from svcctl.core.serialize import to_jsonable
 
@@ -18,3 +21,33 @@ def print_json(doc: Any) -> None:
     """Print exactly one JSON document on stdout (non-finite floats become null)."""
     sys.stdout.write(json.dumps(to_jsonable(doc), indent=2, allow_nan=False) + "\n")
     sys.stdout.flush()
+
+
+def progress_bar(label: str) -> Progress:
+    """The transient progress bar of long commands, on stderr: ``label`` then the task."""
+    return Progress(
+        TextColumn(f"[bold]{label}[/] {{task.description}}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    )
+
+
+class Interrupt:
+    """Ctrl-C sets a flag the run polls, so the partial report is still written."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def __enter__(self) -> Interrupt:
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGINT, self._previous)

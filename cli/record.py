@@ -7,11 +7,9 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn
 
 from svcctl.cli.app import app
-from svcctl.cli.output import console, print_json
-from svcctl.cli.simulate import _Interrupt
+from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 
 
 @app.command("record")
@@ -50,16 +48,7 @@ def record(
     from svcctl.core.record import RecordingInterrupted, record_script
 
     chosen: Any = fmt if fmt is not None else ("ros1" if out.suffix == ".bag" else "ros2-mcap")
-    with (
-        _Interrupt() as interrupt,
-        Progress(
-            TextColumn("[bold]record[/] {task.description}"),
-            BarColumn(),
-            TextColumn("{task.percentage:>3.0f}%"),
-            console=console,
-            transient=True,
-        ) as bar,
-    ):
+    with Interrupt() as interrupt, progress_bar("record") as bar:
         task = bar.add_task("simulate", total=1.0)
 
         def progress(phase: str, done: int, total: int) -> None:

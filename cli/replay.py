@@ -8,26 +8,14 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.output import console, print_json
-from svcctl.cli.simulate import _Interrupt, summary_table
+from svcctl.cli.output import Interrupt, console, print_json, progress_bar
+from svcctl.cli.simulate import summary_table
 
 #: The audit table lists at most this many violations (report.json has them all).
 SHOWN_VIOLATIONS = 20
-
-
-def _progress_bar(label: str) -> Progress:
-    return Progress(
-        TextColumn(f"[bold]{label}[/] {{task.description}}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>3.0f}%"),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-    )
 
 
 def _audit_table(report: dict[str, Any]) -> Table:
@@ -92,7 +80,7 @@ def replay(
 
     outcome: Any
     result: Any
-    with _Interrupt() as interrupt, _progress_bar("audit" if audit else "replay") as bar:
+    with Interrupt() as interrupt, progress_bar("audit" if audit else "replay") as bar:
         task = bar.add_task(", ".join(str(b) for b in bags), total=1.0)
 
         def progress(done: int, total: int) -> None:

@@ -2,35 +2,14 @@
 
 from __future__ import annotations
 
-import signal
 from pathlib import Path
-from types import FrameType
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.output import console, print_json
-
-
-class _Interrupt:
-    """Ctrl-C sets a flag the simulation loop polls, so the partial report is still written."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._previous: Any = None
-
-    def __enter__(self) -> _Interrupt:
-        self._previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
-
-    def __exit__(self, *exc: object) -> None:
-        signal.signal(signal.SIGINT, self._previous)
+from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 
 
 def summary_table(report: dict[str, Any], title: str) -> Table:
@@ -103,17 +82,7 @@ def simulate(
         overrides["report"] = {"plots": False}
     resolved = resolve_pipeline(pipeline, overrides)
 
-    with (
-        _Interrupt() as interrupt,
-        Progress(
-            TextColumn("[bold]simulate[/] {task.description}"),
-            BarColumn(),
-            TextColumn("{task.percentage:>3.0f}%"),
-            TimeRemainingColumn(),
-            console=console,
-            transient=True,
-        ) as bar,
-    ):
+    with Interrupt() as interrupt, progress_bar("simulate") as bar:
         task = bar.add_task(resolved.config.name, total=1.0)
 
         def progress(done: int, total: int) -> None:
