@@ -592,3 +592,57 @@ def ellipse_dual_kernel(
     S = (d * uw.reshape(-1, 1)).T @ d
     A = np.linalg.inv(S) / 2.0
     return c, A  # type: ignore[return-value]  # stubs widen inv's dtype
+
+
+@_jit
+def decode_xyz_kernel(view: Any, out: Any) -> None:
+    """:func:`svcctl.core.bags.pointcloud2.decode_xyz`'s packed float32 path in one pass:
+    copy the (strided) view (H, W, 3) into ``out`` (H, W, 3); a point without a return (a
+    coordinate NaN/Inf, or exactly (0, 0, 0)) becomes all-NaN."""
+    nan = np.float32(np.nan)
+    for i in range(view.shape[0]):
+        for j in range(view.shape[1]):
+            x, y, z = view[i, j, 0], view[i, j, 1], view[i, j, 2]
+            if (
+                math.isfinite(x)
+                and math.isfinite(y)
+                and math.isfinite(z)
+                and not (x == 0.0 and y == 0.0 and z == 0.0)
+            ):
+                out[i, j, 0], out[i, j, 1], out[i, j, 2] = x, y, z
+            else:
+                out[i, j, 0], out[i, j, 1], out[i, j, 2] = nan, nan, nan
+
+
+@_jit
+def crop_kernel(c: Any, zrow: Any, r2_lim: Any, z_lim: Any, R: FloatArray, t: FloatArray,
+                xy_lo: FloatArray, xy_hi: FloatArray, out: FloatArray) -> tuple[int, int]:  # fmt: skip
+    """:meth:`svcctl.core.perception.pipeline.Perception.filter_points`' steps before the
+    self-filter, fused: for each point p of c (H, W, 3) in the sensor frame, in c's precision,
+    ``valid = r2_lim[0] < |p|^2 < r2_lim[1]`` (NaN/Inf fail) and the base-frame height
+    ``z_b = zrow . p + zrow[3]`` in ``(z_lim[0], z_lim[1]]``; the survivors are mapped in float64
+    to ``R p + t`` and kept when x, y lie in ``[xy_lo, xy_hi]``. They fill ``out`` (H*W, 3) in
+    row-major order. Returns (number kept, number valid)."""
+    m = 0
+    n_valid = 0
+    r2min, r2max = r2_lim[0], r2_lim[1]
+    zlo, zhi = z_lim[0], z_lim[1]
+    for i in range(c.shape[0]):
+        for j in range(c.shape[1]):
+            x, y, z = c[i, j, 0], c[i, j, 1], c[i, j, 2]
+            r2 = x * x + y * y + z * z
+            if not (r2 < r2max and r2 > r2min):
+                continue
+            n_valid += 1
+            zb = x * zrow[0] + y * zrow[1] + z * zrow[2] + zrow[3]
+            if not (zb > zlo and zb <= zhi):
+                continue
+            xd, yd, zd = float(x), float(y), float(z)
+            bx = R[0, 0] * xd + R[0, 1] * yd + R[0, 2] * zd + t[0]
+            by = R[1, 0] * xd + R[1, 1] * yd + R[1, 2] * zd + t[1]
+            if not (xy_lo[0] <= bx <= xy_hi[0] and xy_lo[1] <= by <= xy_hi[1]):
+                continue
+            out[m, 0], out[m, 1] = bx, by
+            out[m, 2] = R[2, 0] * xd + R[2, 1] * yd + R[2, 2] * zd + t[2]
+            m += 1
+    return m, n_valid

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from svcctl.core.bags.messages import POINTCLOUD2, make_header
+from svcctl.core.fast import decode_xyz_kernel
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -190,7 +191,11 @@ def decode_xyz(msg: PointCloud2Like, stride: int = 1) -> Points:
             offset=offsets[0],
             strides=(*strides, 4),
         )
-        out = view.astype(np.float32)
+        out = np.empty((h_out, w_out, 3), dtype=np.float32)
+        if view.flags.aligned:  # copy and mark the no-return points in one compiled pass
+            decode_xyz_kernel(view, out)
+            return out.reshape(shape)
+        out[...] = view
     else:
         rec = np.ndarray(shape=(h_out, w_out), dtype=dtype, buffer=buf, offset=0, strides=strides)
         out = np.empty((h_out, w_out, 3), dtype=np.float32)

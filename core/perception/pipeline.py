@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from svcctl.core.fast import crop_kernel
 from svcctl.core.perception.clustering import cluster_xy
 from svcctl.core.perception.ellipse import (
     DEFAULT_MIN_SEMI_AXIS_M,
@@ -180,6 +181,7 @@ class Perception:
         R = self.base_T_sensor[:3, :3]
         t = self.base_T_sensor[:3, 3]
         self._RT64 = np.ascontiguousarray(R.T)
+        self._R64 = np.ascontiguousarray(R)
         self._t64 = t.copy()
         self._r2min = config.range_min_m**2
         self._r2max = config.range_max_m**2
@@ -187,6 +189,15 @@ class Perception:
         lo[2] = max(lo[2], config.floor_height_m + config.floor_margin_m)
         self._lo = lo
         self._hi = np.array(config.roi_max_xyz_m, dtype=np.float64)
+        # crop_kernel's thresholds in each cloud precision (the tests compare in that precision)
+        self._limits = {
+            f: (
+                np.array([*R[2], t[2]], dtype=f),
+                np.array([self._r2min, self._r2max], dtype=f),
+                np.array([lo[2], self._hi[2]], dtype=f),
+            )
+            for f in (np.float32, np.float64)
+        }
 
     def _grid(self, cloud: NDArray[np.floating]) -> tuple[NDArray[np.floating], int]:
         """Validate; decimate an organized cloud (a strided view, no copy). -> (cloud, n_input)."""
@@ -203,18 +214,25 @@ class Perception:
             return c, c.shape[0]
         raise ValueError(f"cloud must have shape (N, 3) or organized (H, W, 3), got {c.shape}")
 
-    def filter_points(
-        self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
-    ) -> tuple[FloatArray, int, int, int]:
-        """Steps 1-6: (points (M, 3) in the base frame [m], n_input, n_examined, n_valid).
+    def _crop(self, c: NDArray[np.floating]) -> tuple[FloatArray, int]:
+        """Steps 1-5 on the (possibly strided) grid, compiled
+        (:func:`svcctl.core.fast.crop_kernel`) -> (points (M, 3) in the base frame [m], n_valid).
 
-        Column-wise arithmetic on the (possibly strided) cloud: the range test and the base-frame
-        height ``z_b = R[2] . p + t_z`` (floor and crop-box height) are evaluated on every point
-        before any copy, so only the points above the floor are gathered and transformed.
-        """
-        c, n_input = self._grid(cloud)
+        The range test and the base-frame height ``z_b = R[2] . p + t_z`` (floor and crop-box
+        height) run in the cloud's precision before any copy, so only the points above the floor
+        are transformed. :meth:`_crop_reference` is the same in numpy."""
+        grid = c if c.ndim == 3 else c[None]
+        zrow, r2_lim, z_lim = self._limits[c.dtype.type]
+        out = np.empty((grid.shape[0] * grid.shape[1], 3))
+        m, n_valid = crop_kernel(
+            grid, zrow, r2_lim, z_lim, self._R64, self._t64,
+            self._lo[:2], self._hi[:2], out,
+        )  # fmt: skip
+        return out[:m], int(n_valid)
+
+    def _crop_reference(self, c: NDArray[np.floating]) -> tuple[FloatArray, int]:
+        """:meth:`_crop` written with numpy column arithmetic (the compiled kernel's reference)."""
         x, y, z = c[..., 0], c[..., 1], c[..., 2]
-        n_examined = int(x.size)
         f = x.dtype.type
         R, t = self.base_T_sensor[:3, :3], self.base_T_sensor[:3, 3]
         lo, hi = self._lo, self._hi
@@ -224,7 +242,7 @@ class Perception:
             r2 += z * z
             # NaN and +-Inf fail every comparison below; (0, 0, 0) fails r2 > r2min (or > 0)
             valid = r2 < f(self._r2max)
-            valid &= r2 > f(self._r2min) if self._r2min > 0.0 else r2 > 0
+            valid &= r2 > f(self._r2min)
             n_valid = int(np.count_nonzero(valid))
             zb = x * f(R[2, 0])
             zb += y * f(R[2, 1])
@@ -237,14 +255,21 @@ class Perception:
         pb += self._t64
         keep = (pb[:, 0] >= lo[0]) & (pb[:, 0] <= hi[0])
         keep &= (pb[:, 1] >= lo[1]) & (pb[:, 1] <= hi[1])
-        pb = pb[keep]
+        return pb[keep], n_valid
+
+    def filter_points(
+        self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
+    ) -> tuple[FloatArray, int, int, int]:
+        """Steps 1-6: (points (M, 3) in the base frame [m], n_input, n_examined, n_valid)."""
+        c, n_input = self._grid(cloud)
+        pb, n_valid = self._crop(c)
         if robot_capsules is not None and pb.shape[0] > 0:
             pb = pb[~points_inside(pb, robot_capsules, self.config.self_filter_margin_m)]
         if self.config.voxel_size_m is not None and pb.shape[0] > 0:
             keys = np.floor(pb / self.config.voxel_size_m).astype(np.int64)
             _, first = np.unique(keys, axis=0, return_index=True)
             pb = pb[np.sort(first)]
-        return pb, n_input, n_examined, n_valid
+        return pb, n_input, int(c[..., 0].size), n_valid
 
     def process(
         self, cloud: NDArray[np.floating], robot_capsules: Capsules | None

@@ -138,3 +138,62 @@ def test_ellipse_kernel_matches_the_numpy_active_set() -> None:
         np.testing.assert_allclose(A, A_ref, atol=1e-6 * np.abs(A_ref).max())
         # the area agrees to well within the 0.5% the acceptance allows
         assert np.linalg.det(A) == pytest.approx(np.linalg.det(A_ref), rel=1e-5)
+
+
+def random_cloud(rng: np.random.Generator, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    """Points in a few metres, with NaN, +-Inf and (0, 0, 0) no-returns mixed in."""
+    c = rng.uniform(-4.0, 4.0, (*shape, 3)).astype(dtype)
+    flat = c.reshape(-1, 3)
+    n = flat.shape[0]
+    for value in (np.nan, np.inf, -np.inf):
+        flat[rng.choice(n, n // 10, replace=False), rng.integers(0, 3)] = value
+    flat[rng.choice(n, n // 10, replace=False)] = 0.0
+    return c
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("decimation", [1, 3])
+def test_crop_kernel_matches_the_numpy_filter(dtype: type, decimation: int) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+    from svcctl.core.perception.workspace import Circle
+
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+        T[:3, 3] = rng.uniform(-1.0, 1.0, 3)
+        cfg = PerceptionConfig(
+            roi_min_xyz_m=(-2.0, -1.5, -0.5),
+            roi_max_xyz_m=(2.5, 1.0, 2.0),
+            floor_height_m=float(rng.uniform(-0.5, 0.5)),
+            range_min_m=0.5 if trial % 2 else 0.0,
+            range_max_m=4.5,
+            decimation=decimation,
+        )
+        perception = Perception(cfg, T, Circle((0.0, 0.0), 0.3), 0.0)
+        organized = trial % 3 != 0
+        cloud = random_cloud(rng, (48, 64) if organized else (2000,), dtype)
+        grid, _ = perception._grid(cloud)  # a strided view when decimated
+        got, n_valid = perception._crop(grid)
+        ref, n_valid_ref = perception._crop_reference(grid)
+        assert n_valid == n_valid_ref
+        assert got.shape == ref.shape
+        assert got.shape[0] > 0
+        np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-12)
+
+
+def test_decode_kernel_copies_and_marks_no_returns() -> None:
+    from svcctl.core.fast import decode_xyz_kernel
+
+    rng = np.random.default_rng(5)
+    c = random_cloud(rng, (30, 40), np.float32)
+    view = c[::2, 1::3]  # strided, as decode_xyz's view of a message buffer
+    out = np.empty(view.shape, dtype=np.float32)
+    decode_xyz_kernel(view, out)
+    no_return = ~np.isfinite(view).all(axis=-1) | (view == 0.0).all(axis=-1)
+    assert no_return.any()
+    assert (~no_return).any()
+    assert np.isnan(out[no_return]).all()
+    np.testing.assert_array_equal(out[~no_return], view[~no_return])
