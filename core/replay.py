@@ -257,6 +257,7 @@ class BagStream:
     ) -> None:
         self._frames = frames
         self._next: CloudFrame | None = None
+        self._next_value = self._next_cap = math.inf  # _next's clock value and capture [s]
         self.placer, self.resolved, self.circle, self.body = placer, resolved, circle, body
         self.z_d, self.t_acq, self.clock = z_d_m, t_acq_s, clock
         self._perception: dict[tuple[bytes, tuple[int, ...], int], Perception] = {}
@@ -284,11 +285,11 @@ class BagStream:
                 self._next = next(self._frames, None)
                 if self._next is None:
                     return out
-            f = self._next
-            value = clock_value(f.stamp_s, f.bag_time_s)
-            t_cap = self.clock.run_time(value)
-            if t_cap > t_s + 1e-12:
+                self._next_value = clock_value(self._next.stamp_s, self._next.bag_time_s)
+                self._next_cap = self.clock.run_time(self._next_value)
+            if self._next_cap > t_s + 1e-12:
                 return out
+            f, value, t_cap = self._next, self._next_value, self._next_cap
             self._next = None
             if f.stamp_s <= 0.0:
                 self.stats.zero_stamps += 1

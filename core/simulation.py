@@ -174,6 +174,13 @@ def _start_configuration(
     return kin.inverse(Pose(traj.R, p0), q0, lim.q_min, lim.q_max)
 
 
+#: The timeseries' last columns, written by offset from ``tracking_error_m`` each period.
+TAIL_COLUMNS = [
+    "tracking_error_m", "time_scale", "v_des_m_s", "task_progress", "measurement_age_s",
+    "people", "closest_x_m", "closest_y_m",
+]  # fmt: skip
+
+
 def simulate(
     resolved: ResolvedPipeline,
     *,
@@ -236,8 +243,7 @@ def simulate(
     names += [f"qd_brake_{i + 1}" for i in range(n)]
     names += [f"qd_cmd_{i + 1}" for i in range(n)]
     names += [f"q_{i + 1}" for i in range(n)]
-    names += ["tracking_error_m", "time_scale", "v_des_m_s", "task_progress", "measurement_age_s"]
-    names += ["people", "closest_x_m", "closest_y_m"]
+    names += TAIL_COLUMNS
     col = {k: i for i, k in enumerate(names)}
     data = np.full((n_cycles, len(names)), np.nan)
     i_qd, i_qdd, i_brake, i_cmd, i_q = (
@@ -247,6 +253,7 @@ def simulate(
         col["qd_cmd_1"],
         col["q_1"],
     )
+    i_err = col["tracking_error_m"]  # TAIL_COLUMNS follow it in order
 
     period = sensor.period_s
     t_acq = sensor.t_acq_s
@@ -312,13 +319,14 @@ def simulate(
         elif braking and t - last_bind_t >= RELEASE_HOLD_S:
             braking = False
             events.append(Event(t, "braking_released", {"t_col_s": round(out.t_col_s, 4)}))
-        speed = float(np.max(np.abs(qd)))
-        if braking and speed < REST_SPEED and not stopped and out.time_scale == 0.0:
-            stopped = True
-            events.append(Event(t, "stopped"))
-        elif stopped and speed > RESUME_SPEED:  # hysteresis: noise near rest is not a restart
-            stopped = False
-            events.append(Event(t, "resumed"))
+        if braking or stopped:  # rest and restart only matter while braking or stopped
+            speed = max(-float(qd.min()), float(qd.max()))
+            if braking and speed < REST_SPEED and not stopped and out.time_scale == 0.0:
+                stopped = True
+                events.append(Event(t, "stopped"))
+            elif stopped and speed > RESUME_SPEED:  # hysteresis: noise near rest is no restart
+                stopped = False
+                events.append(Event(t, "resumed"))
 
         row = data[k]
         row[0] = t
@@ -330,14 +338,15 @@ def simulate(
         row[i_brake : i_brake + n] = out.qd_brake
         row[i_cmd : i_cmd + n] = out.command
         row[i_q : i_q + n] = q
-        row[col["tracking_error_m"]] = out.tracking_error_m
-        row[col["time_scale"]] = out.time_scale
-        row[col["v_des_m_s"]] = out.v_des_m_s
-        row[col["task_progress"]] = controller.tau / traj.duration_s
-        row[col["measurement_age_s"]] = age
-        row[col["people"]] = last_extra.get("people", math.nan)
-        row[col["closest_x_m"]] = last_extra.get("closest_x_m", math.nan)
-        row[col["closest_y_m"]] = last_extra.get("closest_y_m", math.nan)
+        row[i_err] = out.tracking_error_m
+        row[i_err + 1] = out.time_scale
+        row[i_err + 2] = out.v_des_m_s
+        row[i_err + 3] = controller.tau / traj.duration_s
+        row[i_err + 4] = age
+        if last_extra:
+            row[i_err + 5] = last_extra.get("people", math.nan)
+            row[i_err + 6] = last_extra.get("closest_x_m", math.nan)
+            row[i_err + 7] = last_extra.get("closest_y_m", math.nan)
         if task_time is None and controller.tau >= traj.duration_s:
             task_time = t + dt
             events.append(Event(t + dt, "task_done"))
