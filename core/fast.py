@@ -646,3 +646,130 @@ def crop_kernel(c: Any, zrow: Any, r2_lim: Any, z_lim: Any, R: FloatArray, t: Fl
             out[m, 2] = R[2, 0] * xd + R[2, 1] * yd + R[2, 2] * zd + t[2]
             m += 1
     return m, n_valid
+
+
+@_jit
+def max_level_kernel(x: FloatArray, c: FloatArray, A: FloatArray) -> float:
+    """``max_i (x_i - c)^T A (x_i - c)`` over x (N, 2), in the order of
+    :meth:`svcctl.core.perception.ellipse.Ellipse.level` (so the same rounding) [-]."""
+    best = -math.inf
+    for i in range(x.shape[0]):
+        d0, d1 = x[i, 0] - c[0], x[i, 1] - c[1]
+        v: float = A[0, 0] * d0**2 + 2.0 * A[0, 1] * d0 * d1 + A[1, 1] * d1**2
+        if v > best or v != v:  # NaN propagates, as np.max would
+            best = v
+            if v != v:
+                return v
+    return best
+
+
+@_jit
+def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """z of (a - o) x (b - o): > 0 when b is left of the directed line o -> a."""
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@_jit
+def _chain(x: FloatArray, order: Any, sign: float) -> Any:
+    """Andrew's monotone chain over x[order] (sorted by x, then y): the lower hull for
+    ``sign = 1``, the upper hull for ``sign = -1``, both left to right (indices into x)."""
+    out = np.empty(order.shape[0], dtype=np.int64)
+    m = 0
+    for i in order:
+        while m >= 2:
+            o, a = out[m - 2], out[m - 1]
+            if sign * _cross(x[o, 0], x[o, 1], x[a, 0], x[a, 1], x[i, 0], x[i, 1]) > 0.0:
+                break
+            m -= 1
+        out[m] = i
+        m += 1
+    return out[:m]
+
+
+@_jit
+def _chain_at(x: FloatArray, chain: Any, xb: FloatArray, worst: float) -> FloatArray:
+    """The chain's height at each of the sorted abscissae xb [m]; NaN outside its x-range. At a
+    vertical edge the ``worst`` (+1: higher, -1: lower) end counts."""
+    out = np.full(xb.shape[0], np.nan)
+    m = chain.shape[0]
+    j = 0
+    for b in range(xb.shape[0]):
+        v = xb[b]
+        if m < 2 or v < x[chain[0], 0] or v > x[chain[m - 1], 0]:
+            continue
+        while j < m - 2 and x[chain[j + 1], 0] < v:
+            j += 1
+        ax, ay, bx, by = x[chain[j], 0], x[chain[j], 1], x[chain[j + 1], 0], x[chain[j + 1], 1]
+        if bx > ax:
+            out[b] = ay + (by - ay) * ((v - ax) / (bx - ax))
+        else:
+            out[b] = max(worst * ay, worst * by) * worst
+    return out
+
+
+@_jit
+def hull_prefilter_kernel(x: FloatArray, n_columns: int, keep: BoolArray) -> int:
+    """A subset of x (N, 2) with the same convex hull, marked in ``keep`` (N,); returns its size.
+
+    K = the lowest and the highest point of each of ``n_columns`` equal x-columns: hull(K) lies
+    inside hull(x), so a point strictly inside hull(K) is no vertex of hull(x) and can go. Per
+    column, the heights of hull(K)'s lower chain L and upper chain U at the column's two edges
+    bound an interval ``max(L) + eps < y < min(U) - eps`` (L convex, U concave: the extremes
+    over the column are at its edges) whose points are strictly inside and are dropped;
+    ``eps = 1e-12`` of the extent [m]. K and every other point stay.
+    """
+    N: int = x.shape[0]
+    keep[:] = True
+    if N < 4:
+        return N
+    x0, x1, y0, y1 = x[0, 0], x[0, 0], x[0, 1], x[0, 1]
+    for i in range(N):
+        x0, x1 = min(x0, x[i, 0]), max(x1, x[i, 0])
+        y0, y1 = min(y0, x[i, 1]), max(y1, x[i, 1])
+    width = x1 - x0
+    extent = max(width, y1 - y0)
+    if not (width > 0.0 and extent < math.inf):
+        return N
+    column = np.empty(N, dtype=np.int64)
+    low = np.full(n_columns, -1, dtype=np.int64)
+    high = np.full(n_columns, -1, dtype=np.int64)
+    for i in range(N):
+        k = min(int((x[i, 0] - x0) / width * n_columns), n_columns - 1)
+        column[i] = k
+        if low[k] < 0 or x[i, 1] < x[low[k], 1]:
+            low[k] = i
+        if high[k] < 0 or x[i, 1] > x[high[k], 1]:
+            high[k] = i
+    cand = np.empty(2 * n_columns, dtype=np.int64)
+    m = 0
+    for k in range(n_columns):
+        if low[k] >= 0:
+            cand[m] = low[k]
+            m += 1
+            if high[k] != low[k]:
+                cand[m] = high[k]
+                m += 1
+    cand = cand[:m]
+    by_y = cand[np.argsort(x[cand, 1], kind="mergesort")]
+    order = by_y[np.argsort(x[by_y, 0], kind="mergesort")]  # by x, then y
+    edges = np.empty(n_columns + 1)
+    for k in range(n_columns + 1):
+        edges[k] = x0 + width * (k / n_columns)
+    lower = _chain_at(x, _chain(x, order, 1.0), edges, 1.0)
+    upper = _chain_at(x, _chain(x, order, -1.0), edges, -1.0)
+    eps = 1e-12 * extent
+    y_lo = np.empty(n_columns)
+    y_hi = np.empty(n_columns)
+    for k in range(n_columns):
+        a, b, c, d = lower[k], lower[k + 1], upper[k], upper[k + 1]
+        if a == a and b == b and c == c and d == d:
+            y_lo[k], y_hi[k] = max(a, b) + eps, min(c, d) - eps
+        else:  # a column edge outside hull(K)'s x-range: drop nothing there
+            y_lo[k], y_hi[k] = math.inf, -math.inf
+    n_keep: int = N
+    for i in range(N):
+        k = column[i]
+        if y_lo[k] < x[i, 1] < y_hi[k]:
+            keep[i] = False
+            n_keep -= 1
+    return n_keep

@@ -34,17 +34,19 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from svcctl.core.fast import ellipse_dual_kernel
+from svcctl.core.fast import ellipse_dual_kernel, hull_prefilter_kernel, max_level_kernel
 from svcctl.core.perception.workspace import Circle
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
 DEFAULT_MIN_SEMI_AXIS_M = 1e-3
 DEFAULT_TOLERANCE = 1e-8
 _MAX_ITERATIONS = 2_000
 _INNER_TOL = 1e-11
 _NEWTON_DECREMENT_TOL = 1e-14  # [-] log det gap at which a face counts as solved
+_PREFILTER_MIN_POINTS = 200  # below this, qhull on every point is as fast
 
 
 @dataclass(frozen=True)
@@ -155,7 +157,7 @@ def _wrap_half_turn(angle: float) -> float:
 
 
 def _as_points(points: FloatArray, name: str = "points") -> FloatArray:
-    p = np.asarray(points, dtype=np.float64)
+    p = np.ascontiguousarray(points, dtype=np.float64)  # the kernels and reductions want rows
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
         raise ValueError(f"{name} must have shape (N, 2) with N >= 1, got {p.shape}")
     if not np.all(np.isfinite(p)):
@@ -329,7 +331,7 @@ def min_area_enclosing_ellipse(
         disc = Ellipse.from_axes(origin, np.array([min_semi_axis_m, min_semi_axis_m]), 0.0)
         return _fit_to(disc, p, min_semi_axis_m)
     try:
-        verts = x[ConvexHull(x).vertices]
+        verts = x[_hull_vertices(x)]
     except QhullError:  # fewer than 3 points, or all collinear
         return _fit_to(_thin_ellipse(p, min_semi_axis_m), p, min_semi_axis_m)
     # Width across the principal axis: a set thinner than the semi-axis floor (or than
@@ -349,16 +351,42 @@ def min_area_enclosing_ellipse(
     return _fit_to(Ellipse.from_shape(c * scale + origin, A), p, min_semi_axis_m)
 
 
+def _hull_vertices(x: FloatArray) -> IntArray:
+    """Indices of the convex hull's vertices of x (N, 2), counter-clockwise (qhull).
+
+    Above ``_PREFILTER_MIN_POINTS`` points, qhull sees only the subset with the same hull that
+    :func:`svcctl.core.fast.hull_prefilter_kernel` keeps (about 4% of a person's footprint,
+    ~sqrt(N) columns): the result is the same, at a fraction of the cost.
+
+    Raises:
+        QhullError: fewer than 3 points, or all collinear.
+    """
+    n = x.shape[0]
+    if n < _PREFILTER_MIN_POINTS:
+        out: IntArray = ConvexHull(x).vertices.astype(np.int64)
+        return out
+    keep = np.empty(n, dtype=np.bool_)
+    hull_prefilter_kernel(x, min(128, max(8, math.isqrt(n))), keep)
+    idx: IntArray = np.flatnonzero(keep)
+    vertices: IntArray = idx[ConvexHull(x[idx]).vertices]
+    return vertices
+
+
+def _max_level(ell: Ellipse, p: FloatArray) -> float:
+    """``max(ell.level(p))`` for points p (N, 2), compiled (same rounding) [-]."""
+    return float(max_level_kernel(p, ell.center, ell.shape))
+
+
 def _fit_to(ell: Ellipse, p: FloatArray, floor: float) -> Ellipse:
     """Scale ``ell`` about its center so the farthest point of p is on its boundary, then floor
     the semi-axes at ``floor`` [m]. Every point ends with ``level <= 1`` (a 4-ulp margin)."""
-    s = float(np.max(ell.level(p)))
+    s = _max_level(ell, p)
     if s > 0.0:
         ell = Ellipse.from_shape(ell.center, ell.shape / (s * (1.0 + 1e-15)))
     if ell.semi_axes[1] < floor or ell.semi_axes[0] < floor:
         ell = Ellipse.from_axes(ell.center, np.maximum(ell.semi_axes, floor), ell.angle_rad)
     # from_axes/from_shape round-trips can lose a few ulps: restore containment strictly.
-    s = float(np.max(ell.level(p)))
+    s = _max_level(ell, p)
     if s > 1.0:
         ell = Ellipse.from_shape(ell.center, ell.shape / (s * (1.0 + 1e-15)))
     return ell

@@ -197,3 +197,14 @@ def test_decode_kernel_copies_and_marks_no_returns() -> None:
     assert (~no_return).any()
     assert np.isnan(out[no_return]).all()
     np.testing.assert_array_equal(out[~no_return], view[~no_return])
+
+
+def test_max_level_kernel_matches_the_ellipse_level() -> None:
+    from svcctl.core.fast import max_level_kernel
+    from svcctl.core.perception.ellipse import Ellipse
+
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        ell = Ellipse.from_axes(rng.normal(size=2), rng.uniform(0.05, 2.0, 2), rng.uniform(-3, 3))
+        p = rng.normal(size=(int(rng.integers(1, 500)), 2)) * 2.0
+        assert max_level_kernel(p, ell.center, ell.shape) == float(np.max(ell.level(p)))

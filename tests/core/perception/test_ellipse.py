@@ -254,3 +254,44 @@ def test_overlap_is_zero() -> None:
     assert ellipse_circle_distance(e, Circle((2.0, 0.0), 1.5)).distance_m == 0.0
     assert ellipse_circle_distance(e, Circle((2.0, 0.0), 0.5)).distance_m == pytest.approx(0.5)
     assert ellipse_circle_distance(e, Circle((0.1, 0.1), 0.0)).distance_m == 0.0
+
+
+def footprint_families(rng: np.random.Generator, n: int) -> list[FloatArray]:
+    """Large point sets like those perception fits: a torso's arc seen from one side, a filled
+    blob, a quantized (depth-image-like) set with many collinear points, and duplicates."""
+    t = rng.uniform(-1.2, 1.2, n)
+    r = 0.2 + rng.uniform(0.0, 0.05, n)
+    arc = np.stack([2.0 + r * np.cos(t), 0.4 + r * np.sin(t)], axis=1)
+    blob = rng.normal(size=(n, 2)) * rng.uniform(0.05, 0.5, 2) + rng.uniform(-3, 3, 2)
+    grid = np.round(rng.uniform(-0.3, 0.3, (n, 2)) / 0.01) * 0.01
+    dup = np.repeat(rng.uniform(-1, 1, (n // 4, 2)), 4, axis=0)
+    return [arc, blob, grid, dup]
+
+
+@pytest.mark.parametrize("n", [200, 1500, 9000])
+def test_hull_prefilter_gives_qhulls_vertices(n: int) -> None:
+    from scipy.spatial import ConvexHull
+
+    from svcctl.core.perception.ellipse import _hull_vertices
+
+    rng = np.random.default_rng(n)
+    for _ in range(10):
+        for p in footprint_families(rng, n):
+            x = p - p.mean(axis=0)
+            got = x[_hull_vertices(x)]
+            want = x[ConvexHull(x).vertices]
+            assert {tuple(v) for v in got} == {tuple(v) for v in want}
+            # counter-clockwise, as the dual active set expects of qhull's order
+            area2 = np.sum(got[:, 0] * np.roll(got[:, 1], -1) - np.roll(got[:, 0], -1) * got[:, 1])
+            assert area2 > 0.0
+
+
+def test_large_footprints_are_fitted_to_the_optimum() -> None:
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(8)
+    for p in footprint_families(rng, 4000):
+        ell = min_area_enclosing_ellipse(p, tol=1e-8, min_semi_axis_m=1e-3)
+        assert np.all(ell.level(p) <= 1.0)
+        v = p[ConvexHull(p).vertices]  # the optimum of the hull is that of every point
+        assert ell.area_m2 == pytest.approx(oracle_area(v), rel=5e-3)
