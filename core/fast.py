@@ -773,3 +773,45 @@ def hull_prefilter_kernel(x: FloatArray, n_columns: int, keep: BoolArray) -> int
             keep[i] = False
             n_keep -= 1
     return n_keep
+
+
+@_jit
+def _root(parent: Any, a: int) -> int:
+    """Union-find root of a, halving the path on the way."""
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@_jit
+def cell_components_kernel(cells: Any, span: int, comp: Any) -> int:
+    """Connected components of occupied grid cells under the 8-neighbourhood.
+
+    ``cells`` (M,) sorted unique keys ``i * span + j`` (:mod:`svcctl.core.perception.clustering`);
+    neighbours are found by binary search and joined by union-find. ``comp`` (M,) gets labels
+    0..n-1 numbered in order of each component's first cell (as scipy's
+    ``connected_components`` numbers them); returns n.
+    """
+    m = cells.shape[0]
+    parent = np.arange(m)
+    for c in range(m):
+        i = cells[c] // span
+        j = cells[c] - i * span
+        for d in range(4):  # half of the 8-neighbourhood: each pair once
+            di, dj = (1, 0) if d == 0 else (0, 1) if d == 1 else (1, 1) if d == 2 else (1, -1)
+            key = (i + di) * span + (j + dj)
+            pos = np.searchsorted(cells, key)
+            if pos < m and cells[pos] == key:
+                ra, rb = _root(parent, c), _root(parent, pos)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    n = 0
+    label = np.full(m, -1, dtype=np.int64)
+    for c in range(m):
+        r = _root(parent, c)
+        if label[r] < 0:
+            label[r] = n
+            n += 1
+        comp[c] = label[r]
+    return n

@@ -7,9 +7,9 @@ split; two points up to ``2 sqrt(2) tolerance_m`` apart may be joined. Joining t
 enlarges their ellipse (a conservative separation), so the grid's coarseness errs on the safe
 side. Clusters with fewer than ``min_points`` points are dropped as noise.
 
-Vectorised: cell keys are packed into int64, ``np.unique`` lists the occupied cells, neighbour
-lookups are ``np.searchsorted`` on the sorted keys, and
-``scipy.sparse.csgraph.connected_components`` labels the cell graph. Cost O(N log N).
+Cell keys are packed into int64, ``np.unique`` lists the occupied cells, and a compiled
+union-find over the sorted keys (neighbours by binary search,
+:func:`svcctl.core.fast.cell_components_kernel`) labels the cell graph. Cost O(N log N).
 """
 
 from __future__ import annotations
@@ -18,13 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+
+from svcctl.core.fast import cell_components_kernel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-_OFFSETS = ((1, 0), (0, 1), (1, 1), (1, -1))  # half of the 8-neighbourhood: each edge once
 _SPAN = np.int64(1 << 31)
 
 
@@ -68,21 +67,8 @@ def cluster_xy(points: FloatArray, tolerance_m: float, min_points: int = 1) -> C
     cells, inverse = np.unique(keys, return_inverse=True)
     inverse = inverse.reshape(-1)
     m = cells.shape[0]
-    ci = cells // _SPAN
-    cj = cells - ci * _SPAN
-    rows: list[IntArray] = []
-    cols: list[IntArray] = []
-    for di, dj in _OFFSETS:
-        nk = (ci + di) * _SPAN + (cj + dj)
-        pos = np.searchsorted(cells, nk)
-        pos_c = np.minimum(pos, m - 1)
-        hit = cells[pos_c] == nk
-        rows.append(np.flatnonzero(hit))
-        cols.append(pos_c[hit])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    graph = coo_matrix((np.ones(r.shape[0], dtype=np.int8), (r, c)), shape=(m, m)).tocsr()
-    n_comp, comp = connected_components(graph, directed=False)
+    comp = np.empty(m, dtype=np.int64)
+    n_comp = cell_components_kernel(cells, int(_SPAN), comp)
     point_comp = comp[inverse]
     counts = np.bincount(point_comp, minlength=n_comp)
     order = np.argsort(-counts, kind="stable")

@@ -62,3 +62,25 @@ def test_empty_and_errors() -> None:
         cluster_xy(np.zeros((3, 3)), 0.1, min_points=0)
     with pytest.raises(ValueError, match=r"shape \(N, 2\) or \(N, 3\)"):
         cluster_xy(np.zeros(3), 0.1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(-6, 6), st.integers(-6, 6)), min_size=1, max_size=80, unique=True
+    )
+)
+def test_cell_components_match_scipy(ij: list[tuple[int, int]]) -> None:
+    from svcctl.core.fast import cell_components_kernel
+
+    span = 1 << 31
+    pairs = np.array(sorted(ij), dtype=np.int64)  # sorted (i, j): the order of their keys
+    cells = pairs[:, 0] * span + pairs[:, 1]
+    assert np.all(np.diff(cells) > 0)
+    comp = np.empty(cells.shape[0], dtype=np.int64)
+    n = cell_components_kernel(cells, span, comp)
+    ci, cj = pairs[:, 0], pairs[:, 1]
+    touching = (np.abs(ci[:, None] - ci[None, :]) <= 1) & (np.abs(cj[:, None] - cj[None, :]) <= 1)
+    n_ref, ref = connected_components(touching, directed=False)
+    assert n == n_ref
+    np.testing.assert_array_equal(comp, ref)  # numbered alike: by each component's first cell
