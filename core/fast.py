@@ -442,24 +442,26 @@ def polish_kernel(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, 
 
 @_jit
 def points_inside_kernel(p: FloatArray, a: FloatArray, b: FloatArray, lim: FloatArray,
-                         out: BoolArray) -> None:  # fmt: skip
+                         lo: FloatArray, hi: FloatArray, out: BoolArray) -> None:  # fmt: skip
     """:func:`svcctl.core.robot_body.points_inside`: ``out[n]`` = point n within ``lim[k]`` of
-    segment ``[a_k, b_k]`` for some k (``t = clip((p-a).(b-a)/|b-a|^2, 0, 1)``)."""
+    segment ``[a_k, b_k]`` for some k (``t = clip((p-a).(b-a)/|b-a|^2, 0, 1)``). Points outside
+    the box [lo, hi] (which holds every grown capsule) are outside without a distance."""
     K = a.shape[0]
     for n in range(p.shape[0]):
         px, py, pz = p[n, 0], p[n, 1], p[n, 2]
         hit = False
-        for k in range(K):
-            abx, aby, abz = b[k, 0] - a[k, 0], b[k, 1] - a[k, 1], b[k, 2] - a[k, 2]
-            apx, apy, apz = px - a[k, 0], py - a[k, 1], pz - a[k, 2]
-            L2 = abx * abx + aby * aby + abz * abz
-            t = 0.0
-            if L2 > 0.0:
-                t = min(max((apx * abx + apy * aby + apz * abz) / L2, 0.0), 1.0)
-            dx, dy, dz = apx - t * abx, apy - t * aby, apz - t * abz
-            if dx * dx + dy * dy + dz * dz <= lim[k] * lim[k]:
-                hit = True
-                break
+        if lo[0] <= px <= hi[0] and lo[1] <= py <= hi[1] and lo[2] <= pz <= hi[2]:
+            for k in range(K):
+                abx, aby, abz = b[k, 0] - a[k, 0], b[k, 1] - a[k, 1], b[k, 2] - a[k, 2]
+                apx, apy, apz = px - a[k, 0], py - a[k, 1], pz - a[k, 2]
+                L2 = abx * abx + aby * aby + abz * abz
+                t = 0.0
+                if L2 > 0.0:
+                    t = min(max((apx * abx + apy * aby + apz * abz) / L2, 0.0), 1.0)
+                dx, dy, dz = apx - t * abx, apy - t * aby, apz - t * abz
+                if dx * dx + dy * dy + dz * dz <= lim[k] * lim[k]:
+                    hit = True
+                    break
         out[n] = hit
 
 

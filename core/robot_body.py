@@ -88,18 +88,15 @@ def points_inside(points: FloatArray, capsules: Capsules, margin: float = 0.0) -
     mask = np.zeros(p.shape[0], dtype=bool)
     if len(capsules) == 0 or p.shape[0] == 0:
         return mask
-    lo, hi = capsules.bounds(margin)
-    near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
-    if near.size == 0:
-        return mask
-    pn = np.ascontiguousarray(p[near], dtype=np.float64)
-    inside = np.zeros(near.size, dtype=bool)
     lim = np.ascontiguousarray(capsules.radius + margin, dtype=np.float64)
+    lo, hi = capsules.bounds(margin)
     # The exact point-to-segment test of segment_distances, compiled (svcctl.core.fast).
     points_inside_kernel(
-        pn, np.ascontiguousarray(capsules.a), np.ascontiguousarray(capsules.b), lim, inside
-    )
-    mask[near] = inside
+        np.ascontiguousarray(p, dtype=np.float64),
+        np.ascontiguousarray(capsules.a),
+        np.ascontiguousarray(capsules.b),
+        lim, lo, hi, mask,
+    )  # fmt: skip
     return mask
 
 
