@@ -189,7 +189,8 @@ def replay_rtf(resolved: ResolvedPipeline, duration_s: float) -> float | None:
 
     The recording is a full-resolution Kinect v2 bag (512 x 424 organized clouds at 30 Hz, as
     a real driver publishes; :func:`svcctl.core.record.bench_recording`) of ``duration_s``;
-    the wall time is the whole :func:`svcctl.core.replay.replay_bags`, nominal run included.
+    the wall time is the whole :func:`svcctl.core.replay.replay_bags`, nominal run included,
+    after a warm-up replay of a 0.5 s recording (numba compiles or loads its kernels then).
     """
     try:
         from svcctl.core import record as record_mod
@@ -200,6 +201,9 @@ def replay_rtf(resolved: ResolvedPipeline, duration_s: float) -> float | None:
         path = Path(tmp) / "bench.bag"
         rec: Any = record_mod
         rep: Any = replay_mod
+        warm = Path(tmp) / "warm-up.bag"
+        rec.bench_recording(resolved, warm, 0.5)
+        rep.bench_replay(resolved, warm)
         rec.bench_recording(resolved, path, duration_s)
         t0 = time.perf_counter()
         run = rep.bench_replay(resolved, path)
