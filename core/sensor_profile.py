@@ -9,13 +9,14 @@ person's footprint itself, for analysis). Every sensor has a rate [Hz], an acqui
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, overload
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from svcctl.core.config_loading import read_toml, resolve_path, validate
+from svcctl.core.errors import InputError
 
 FloatArray = NDArray[np.float64]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -136,6 +137,38 @@ class SensorProfile(_Strict):
     @property
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
+
+    @overload
+    def require_synthetic(
+        self, table: Literal["camera"], what: str
+    ) -> tuple[CameraSpec, Extrinsic]: ...
+    @overload
+    def require_synthetic(
+        self, table: Literal["scanner"], what: str
+    ) -> tuple[ScannerSpec, Extrinsic]: ...
+    def require_synthetic(
+        self, table: Literal["camera", "scanner"], what: str
+    ) -> tuple[CameraSpec | ScannerSpec, Extrinsic]:
+        """The ``[table]`` and ``[extrinsic]`` (the pose in the robot base frame) a synthetic
+        ``what`` ("depth camera", "laser scanner") needs from this profile.
+
+        Raises:
+            InputError: either is missing (named as ``field``).
+        """
+        spec: CameraSpec | ScannerSpec | None = self.camera if table == "camera" else self.scanner
+        if spec is None:
+            raise InputError(
+                f"sensor profile {self.name!r} is a {self.kind}, not a {what}: "
+                f"it has no [{table}] table",
+                field=table,
+            )
+        if self.extrinsic is None:
+            raise InputError(
+                f"sensor profile {self.name!r} has no [extrinsic]: a synthetic {what} needs "
+                "its pose in the robot base frame",
+                field="extrinsic",
+            )
+        return spec, self.extrinsic
 
 
 def parse_sensor_profile(data: dict[str, Any], file: str | Path | None = None) -> SensorProfile:

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from svcctl.core.errors import InputError
 from svcctl.core.sensing.capsules import CapsuleLike, as_capsule_arrays
 from svcctl.core.sensing.noise import NormalSource
 from svcctl.core.sensor_profile import CameraSpec, SensorProfile
@@ -81,20 +80,9 @@ class DepthCamera:
     """
 
     def __init__(self, sensor: SensorProfile, seed: int = 0) -> None:
-        if sensor.camera is None:
-            raise InputError(
-                f"sensor profile {sensor.name!r} is a {sensor.kind}, not a depth camera: "
-                "it has no [camera] table",
-                field="camera",
-            )
-        if sensor.extrinsic is None:
-            raise InputError(
-                f"sensor profile {sensor.name!r} has no [extrinsic]: a synthetic camera needs "
-                "its pose in the robot base frame",
-                field="extrinsic",
-            )
+        self.spec: CameraSpec
+        self.spec, extrinsic = sensor.require_synthetic("camera", "depth camera")
         self.sensor = sensor
-        self.spec: CameraSpec = sensor.camera
         cam = self.spec
         self.width = cam.width_px
         self.height = cam.height_px
@@ -102,7 +90,7 @@ class DepthCamera:
         self.fy = (cam.height_px / 2.0) / np.tan(np.radians(cam.fov_vertical_deg) / 2.0)
         self.cx = (cam.width_px - 1) / 2.0
         self.cy = (cam.height_px - 1) / 2.0
-        self.base_T_sensor: FloatArray = sensor.extrinsic.matrix()
+        self.base_T_sensor: FloatArray = extrinsic.matrix()
         self._R = self.base_T_sensor[:3, :3].copy()
         self._t = self.base_T_sensor[:3, 3].copy()
         H, W = self.height, self.width

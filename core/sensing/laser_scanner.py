@@ -15,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from svcctl.core.errors import InputError
 from svcctl.core.sensing.capsules import as_capsule_arrays
 from svcctl.core.sensor_profile import ScannerSpec, SensorProfile
 
@@ -26,20 +25,9 @@ class LaserScanner:
     """Scans capsule bodies (base frame) from the pose in ``sensor.extrinsic``; seeded noise."""
 
     def __init__(self, sensor: SensorProfile, seed: int = 0) -> None:
-        if sensor.scanner is None:
-            raise InputError(
-                f"sensor profile {sensor.name!r} is a {sensor.kind}, not a laser scanner: "
-                "it has no [scanner] table",
-                field="scanner",
-            )
-        if sensor.extrinsic is None:
-            raise InputError(
-                f"sensor profile {sensor.name!r} has no [extrinsic]: a synthetic scanner needs "
-                "its pose in the robot base frame",
-                field="extrinsic",
-            )
+        self.spec: ScannerSpec
+        self.spec, extrinsic = sensor.require_synthetic("scanner", "laser scanner")
         self.sensor = sensor
-        self.spec: ScannerSpec = sensor.scanner
         sp = self.spec
         self.angles: FloatArray = np.radians(
             sp.angle_min_deg + sp.angle_increment_deg * np.arange(sp.n_beams)
@@ -47,7 +35,7 @@ class LaserScanner:
         self.directions: FloatArray = np.stack(
             [np.cos(self.angles), np.sin(self.angles), np.zeros_like(self.angles)], axis=1
         )
-        self.base_T_sensor: FloatArray = sensor.extrinsic.matrix()
+        self.base_T_sensor: FloatArray = extrinsic.matrix()
         self._R = self.base_T_sensor[:3, :3].copy()
         self._t = self.base_T_sensor[:3, 3].copy()
         n = self._R[2, :]  # the base z axis in the sensor frame
