@@ -817,3 +817,36 @@ def cell_components_kernel(cells: Any, span: int, comp: Any) -> int:
             n += 1
         comp[c] = label[r]
     return n
+
+
+@_jit
+def decode_xyz_bytes_kernel(buf: Any, offset: int, row_stride: int, point_stride: int,
+                            out: Any) -> None:  # fmt: skip
+    """:func:`decode_xyz_kernel` reading little-endian float32 x, y, z straight from the message
+    bytes ``buf`` (uint8): point (i, j) starts at ``offset + i * row_stride + j * point_stride``.
+    Each coordinate is assembled from its four bytes, so the buffer may have any alignment (ROS 1
+    messages place ``data`` at arbitrary offsets). For little-endian machines."""
+    word = np.empty(3, dtype=np.uint32)
+    xyz = word.view(np.float32)
+    nan = np.float32(np.nan)
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            o = offset + i * row_stride + j * point_stride
+            for c in range(3):
+                b = o + 4 * c
+                word[c] = (
+                    np.uint32(buf[b])
+                    | (np.uint32(buf[b + 1]) << np.uint32(8))
+                    | (np.uint32(buf[b + 2]) << np.uint32(16))
+                    | (np.uint32(buf[b + 3]) << np.uint32(24))
+                )
+            x, y, z = xyz[0], xyz[1], xyz[2]
+            if (
+                math.isfinite(x)
+                and math.isfinite(y)
+                and math.isfinite(z)
+                and not (x == 0.0 and y == 0.0 and z == 0.0)
+            ):
+                out[i, j, 0], out[i, j, 1], out[i, j, 2] = x, y, z
+            else:
+                out[i, j, 0], out[i, j, 1], out[i, j, 2] = nan, nan, nan

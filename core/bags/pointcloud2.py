@@ -14,6 +14,7 @@ organized cloud (``height > 1``) keeps its ``(H, W, 3)`` shape so pixel neighbou
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any, Protocol
@@ -22,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from svcctl.core.bags.messages import POINTCLOUD2, make_header
-from svcctl.core.fast import decode_xyz_kernel
+from svcctl.core.fast import decode_xyz_bytes_kernel, decode_xyz_kernel
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -192,8 +193,12 @@ def decode_xyz(msg: PointCloud2Like, stride: int = 1) -> Points:
             strides=(*strides, 4),
         )
         out = np.empty((h_out, w_out, 3), dtype=np.float32)
-        if view.flags.aligned:  # copy and mark the no-return points in one compiled pass
+        # copy and mark the no-return points in one compiled pass
+        if view.flags.aligned:
             decode_xyz_kernel(view, out)
+            return out.reshape(shape)
+        if sys.byteorder == "little":  # e.g. ROS 1, whose data sits at any offset
+            decode_xyz_bytes_kernel(buf, offsets[0], strides[0], strides[1], out)
             return out.reshape(shape)
         out[...] = view
     else:

@@ -208,3 +208,24 @@ def test_max_level_kernel_matches_the_ellipse_level() -> None:
         ell = Ellipse.from_axes(rng.normal(size=2), rng.uniform(0.05, 2.0, 2), rng.uniform(-3, 3))
         p = rng.normal(size=(int(rng.integers(1, 500)), 2)) * 2.0
         assert max_level_kernel(p, ell.center, ell.shape) == float(np.max(ell.level(p)))
+
+
+@pytest.mark.parametrize("shift", [0, 1, 3])
+@pytest.mark.parametrize("point_step", [12, 15, 16])
+def test_decode_bytes_kernel_reads_any_alignment(shift: int, point_step: int) -> None:
+    from svcctl.core.fast import decode_xyz_bytes_kernel, decode_xyz_kernel
+
+    rng = np.random.default_rng(point_step + shift)
+    h, w = 9, 14
+    pts = random_cloud(rng, (h, w), np.float32)
+    records = np.zeros((h * w, point_step), dtype=np.uint8)
+    records[:, :12] = pts.reshape(-1, 3).astype("<f4").view(np.uint8).reshape(-1, 12)
+    raw = np.zeros(records.size + shift, dtype=np.uint8)
+    raw[shift:] = records.reshape(-1)
+    buf = raw[shift:]  # message data at an arbitrary address, as rosbags hands ROS 1 data over
+    k = 2
+    out = np.empty((-(-h // k), -(-w // k), 3), dtype=np.float32)
+    decode_xyz_bytes_kernel(buf, 0, k * w * point_step, k * point_step, out)
+    want = np.empty_like(out)
+    decode_xyz_kernel(np.ascontiguousarray(pts[::k, ::k]), want)
+    np.testing.assert_array_equal(out, want)
