@@ -46,7 +46,7 @@ SpeedOverride = Callable[[float, FloatArray], float]
 TIME_SCALE_RISE_S = 0.2
 
 
-@dataclass
+@dataclass(slots=True)
 class StepResult:
     """What one controller period produced (arrays are owned by the caller)."""
 
@@ -90,6 +90,7 @@ class Controller:
         n = self.lim.n
         self._qp = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
         self._v_traj = np.zeros(6)
+        self._p_traj, self._v_lin = np.zeros(3), self._v_traj[:3]  # the task at tau (views)
         self._lo, self._hi = np.zeros(n), np.zeros(n)
         self._safe_lo, self._safe_hi = np.zeros(n), np.zeros(n)
         self._pinned = np.zeros(n, dtype=np.bool_)
@@ -109,8 +110,8 @@ class Controller:
         """One period (module docstring). The arrays of the result are reused next period."""
         cfg, lim, dt = self.cfg, self.lim, self.dt
         R, p, J = self.kin.update_pose_jacobian(q)
-        p_traj, v_lin, _ = self.traj.sample(self.tau)
-        self._v_traj[:3] = v_lin
+        p_traj = self._p_traj
+        self.traj.sample_into(self.tau, p_traj, self._v_lin)
         # Eq. 4 (t_acq is already in the aged separation); NaN fails closed to 0.
         t_col = separation_m / cfg.v_h_m_s if separation_m == separation_m else 0.0
         t_avail = max(0.0, t_col - dt)

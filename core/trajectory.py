@@ -77,16 +77,29 @@ class Trajectory:
         self._len_starts = np.cumsum([0.0] + [s.length_m for s in segments])
         self._start_list = [float(x) for x in self._starts]
         self._len_list = [float(x) for x in self._len_starts]
+        #: per segment, (start_i, direction_i) for i = x, y, z as Python floats
+        self._lines = [
+            [(float(a), float(u)) for a, u in zip(s.start, s.direction, strict=True)]
+            for s in segments
+        ]
 
     def sample(self, tau: float) -> tuple[FloatArray, FloatArray, float]:
         """Position (3,) [m], linear velocity (3,) [m/s] and path covered [m] at clock ``tau``."""
+        p, v = np.empty(3), np.empty(3)
+        return p, v, self.sample_into(tau, p, v)
+
+    def sample_into(self, tau: float, p_out: FloatArray, v_out: FloatArray) -> float:
+        """:meth:`sample` writing position [m] and velocity [m/s] into ``p_out``, ``v_out`` (3,)
+        (the controller's per-period call: no arrays created); returns the path covered [m]."""
         tau = min(max(tau, 0.0), self.duration_s)
         k = bisect.bisect_right(self._start_list, tau) - 1
         k = min(max(k, 0), len(self.segments) - 1)
         seg = self.segments[k]
         s, v = seg.arc(tau - self._start_list[k])
-        u = seg.direction
-        return seg.start + s * u, v * u, self._len_list[k] + s
+        for i, (a, u) in enumerate(self._lines[k]):  # p = start + s u, v = v u
+            p_out[i] = a + s * u
+            v_out[i] = v * u
+        return self._len_list[k] + s
 
     def completion(self, tau: float) -> float:
         """Fraction of the path covered at clock ``tau``, in [0, 1]."""
