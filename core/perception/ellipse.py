@@ -379,16 +379,19 @@ def _max_level(ell: Ellipse, p: FloatArray) -> float:
 
 def _fit_to(ell: Ellipse, p: FloatArray, floor: float) -> Ellipse:
     """Scale ``ell`` about its center so the farthest point of p is on its boundary, then floor
-    the semi-axes at ``floor`` [m]. Every point ends with ``level <= 1`` (a 4-ulp margin)."""
+    the semi-axes at ``floor`` [m]. Every point ends with ``level <= 1`` as :meth:`Ellipse.level`
+    computes it."""
     s = _max_level(ell, p)
     if s > 0.0:
         ell = Ellipse.from_shape(ell.center, ell.shape / (s * (1.0 + 1e-15)))
     if ell.semi_axes[1] < floor or ell.semi_axes[0] < floor:
         ell = Ellipse.from_axes(ell.center, np.maximum(ell.semi_axes, floor), ell.angle_rad)
-    # from_axes/from_shape round-trips can lose a few ulps: restore containment strictly.
-    s = _max_level(ell, p)
-    if s > 1.0:
-        ell = Ellipse.from_shape(ell.center, ell.shape / (s * (1.0 + 1e-15)))
+    # The round-trips lose a few ulps, and for a thin ellipse (A ~ 1/floor^2) the level itself
+    # rounds by up to ~1e-10: shrink A until every point is inside, with a growing margin.
+    s, margin = _max_level(ell, p), 1e-15
+    while s > 1.0:
+        ell = Ellipse.from_shape(ell.center, ell.shape / (s * (1.0 + margin)))
+        s, margin = _max_level(ell, p), margin * 1e3
     return ell
 
 

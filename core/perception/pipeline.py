@@ -220,7 +220,9 @@ class Perception:
 
         The range test and the base-frame height ``z_b = R[2] . p + t_z`` (floor and crop-box
         height) run in the cloud's precision before any copy, so only the points above the floor
-        are transformed. :meth:`_crop_reference` is the same in numpy."""
+        are transformed. :meth:`_crop_reference` is the same in numpy, up to the last bit of
+        ``R p + t`` (a sum here, a matrix product there): a point exactly on a crop-box face
+        (metres from the workspace) may fall on either side."""
         grid = c if c.ndim == 3 else c[None]
         zrow, r2_lim, z_lim = self._limits[c.dtype.type]
         out = np.empty((grid.shape[0] * grid.shape[1], 3))

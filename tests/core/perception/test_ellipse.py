@@ -295,3 +295,14 @@ def test_large_footprints_are_fitted_to_the_optimum() -> None:
         assert np.all(ell.level(p) <= 1.0)
         v = p[ConvexHull(p).vertices]  # the optimum of the hull is that of every point
         assert ell.area_m2 == pytest.approx(oracle_area(v), rel=5e-3)
+
+
+def test_nearly_collinear_sets_are_contained_exactly() -> None:
+    # points on y = 2x with one nudged by 1 mm: a thin ellipse whose level rounds by ~1e-10
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        t = rng.uniform(0.0, 1.0, int(rng.integers(5, 4000)))
+        p = np.c_[t, 2.0 * t]
+        p[0] += [0.0, 1e-3]
+        ell = min_area_enclosing_ellipse(p)
+        assert float(np.max(ell.level(p))) <= 1.0
