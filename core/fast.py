@@ -597,23 +597,30 @@ def ellipse_dual_kernel(
 
 
 @_jit
+def _store_point(out: Any, i: int, j: int, x: float, y: float, z: float) -> None:
+    """``out[i, j] = (x, y, z)``, or all-NaN for a point without a return (a coordinate
+    NaN/Inf, or exactly (0, 0, 0)), as :func:`svcctl.core.bags.pointcloud2.decode_xyz` marks it."""
+    if (
+        math.isfinite(x)
+        and math.isfinite(y)
+        and math.isfinite(z)
+        and not (x == 0.0 and y == 0.0 and z == 0.0)
+    ):
+        out[i, j, 0], out[i, j, 1], out[i, j, 2] = x, y, z
+    else:
+        nan = np.float32(np.nan)
+        out[i, j, 0], out[i, j, 1], out[i, j, 2] = nan, nan, nan
+
+
+@_jit
 def decode_xyz_kernel(view: Any, out: Any) -> None:
     """:func:`svcctl.core.bags.pointcloud2.decode_xyz`'s packed float32 path in one pass:
-    copy the (strided) view (H, W, 3) into ``out`` (H, W, 3); a point without a return (a
-    coordinate NaN/Inf, or exactly (0, 0, 0)) becomes all-NaN."""
-    nan = np.float32(np.nan)
+    copy the (strided) view (H, W, 3) into ``out`` (H, W, 3), no-return points all-NaN
+    (:func:`_store_point`)."""
     for i in range(view.shape[0]):
         for j in range(view.shape[1]):
             x, y, z = view[i, j, 0], view[i, j, 1], view[i, j, 2]
-            if (
-                math.isfinite(x)
-                and math.isfinite(y)
-                and math.isfinite(z)
-                and not (x == 0.0 and y == 0.0 and z == 0.0)
-            ):
-                out[i, j, 0], out[i, j, 1], out[i, j, 2] = x, y, z
-            else:
-                out[i, j, 0], out[i, j, 1], out[i, j, 2] = nan, nan, nan
+            _store_point(out, i, j, x, y, z)
 
 
 @_jit
@@ -828,7 +835,6 @@ def decode_xyz_bytes_kernel(buf: Any, offset: int, row_stride: int, point_stride
     messages place ``data`` at arbitrary offsets). For little-endian machines."""
     word = np.empty(3, dtype=np.uint32)
     xyz = word.view(np.float32)
-    nan = np.float32(np.nan)
     for i in range(out.shape[0]):
         for j in range(out.shape[1]):
             o = offset + i * row_stride + j * point_stride
@@ -841,12 +847,4 @@ def decode_xyz_bytes_kernel(buf: Any, offset: int, row_stride: int, point_stride
                     | (np.uint32(buf[b + 3]) << np.uint32(24))
                 )
             x, y, z = xyz[0], xyz[1], xyz[2]
-            if (
-                math.isfinite(x)
-                and math.isfinite(y)
-                and math.isfinite(z)
-                and not (x == 0.0 and y == 0.0 and z == 0.0)
-            ):
-                out[i, j, 0], out[i, j, 1], out[i, j, 2] = x, y, z
-            else:
-                out[i, j, 0], out[i, j, 1], out[i, j, 2] = nan, nan, nan
+            _store_point(out, i, j, x, y, z)
