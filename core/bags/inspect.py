@@ -14,11 +14,10 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from svcctl.core.bags.failures import bag_error, describe
 from svcctl.core.bags.laserscan import scan_valid_mask
 from svcctl.core.bags.messages import CLOUD_TYPES, POINTCLOUD2, TF_TYPES
-from svcctl.core.bags.pointcloud2 import CloudLayoutError, count_valid, decode_xyz
-from svcctl.core.bags.reader import BagMessage, open_bags
+from svcctl.core.bags.pointcloud2 import count_valid, decode_xyz
+from svcctl.core.bags.reader import BagMessage, decode_message, open_bags
 
 
 class PointStats(BaseModel):
@@ -76,20 +75,18 @@ class _Tally:
     valids: list[int] = field(default_factory=list)
 
 
+def _cloud_counts(msg: Any) -> tuple[int, int]:
+    return int(msg.height) * int(msg.width), count_valid(decode_xyz(msg))
+
+
+def _scan_counts(msg: Any) -> tuple[int, int]:
+    mask = scan_valid_mask(msg)
+    return int(mask.size), int(mask.sum())
+
+
 def _points_in(m: BagMessage) -> tuple[int, int]:
     """(points, real returns) of one PointCloud2 or LaserScan message."""
-    try:
-        if m.msgtype == POINTCLOUD2:
-            xyz = decode_xyz(m.msg)
-            return int(m.msg.height) * int(m.msg.width), count_valid(xyz)
-        mask = scan_valid_mask(m.msg)
-        return int(mask.size), int(mask.sum())
-    except (ValueError, TypeError) as exc:
-        why = str(exc) if isinstance(exc, CloudLayoutError) else describe(exc)
-        raise bag_error(
-            m.file,
-            f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {why}",
-        ) from exc
+    return decode_message(m, _cloud_counts if m.msgtype == POINTCLOUD2 else _scan_counts)
 
 
 def _frames_of(m: BagMessage) -> set[str]:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Literal, Self
+from typing import TYPE_CHECKING, Any, Literal, Self, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -171,6 +171,21 @@ def _open_reader(path: Path) -> AnyReader:
 
 
 _Raw = tuple[int, int, "Connection", bytes]
+
+
+T = TypeVar("T")
+
+
+def decode_message(m: BagMessage, decode: Callable[[Any], T]) -> T:
+    """``decode(m.msg)``; a malformed message becomes a BagError naming file and topic."""
+    try:
+        return decode(m.msg)
+    except (ValueError, TypeError) as exc:
+        why = str(exc) if isinstance(exc, CloudLayoutError) else describe(exc)
+        raise bag_error(
+            m.file,
+            f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {why}",
+        ) from exc
 
 
 class BagSet:
@@ -348,19 +363,6 @@ class BagSet:
         raws.sort(key=lambda item: (item[0], item[1]))
         return [self._deserialize(*item) for item in raws]
 
-    def _decoded(
-        self, m: BagMessage, decode: Callable[[Any], npt.NDArray[np.float32]]
-    ) -> npt.NDArray[np.float32]:
-        """``decode(m.msg)``; a malformed message becomes a BagError naming file and topic."""
-        try:
-            return decode(m.msg)
-        except (ValueError, TypeError) as exc:
-            why = str(exc) if isinstance(exc, CloudLayoutError) else describe(exc)
-            raise bag_error(
-                m.file,
-                f"topic {m.topic}: malformed {m.msgtype} at bag time {m.bag_time_s:.6f} s: {why}",
-            ) from exc
-
     def iter_clouds(
         self, topic: str | None = None, stride: Callable[[int, int], int] | None = None
     ) -> Iterator[CloudFrame]:
@@ -382,7 +384,7 @@ class BagSet:
                 k = max(1, stride(h, w)) if stride is not None and h > 1 else 1
                 n_recorded = h * w
                 decode = partial(decode_xyz, stride=k)
-            points = self._decoded(m, decode)
+            points = decode_message(m, decode)
             yield CloudFrame(
                 topic=m.topic,
                 stamp_s=stamp_seconds(m.msg.header.stamp),
