@@ -28,19 +28,17 @@ from svcctl.core.simulation import (
     REST_SPEED,
     RunResult,
     build_trajectory,
+    nominal_reference,
     simulate,
-    workspace_circle,
 )
 
 N = 7
 
 
 @functools.cache
-def _circle(duration_s: float) -> Circle:
-    """The workspace circle run_pipeline would use for a script of this length."""
-    r = resolve_pipeline(None, {"sensor": "ideal"})
-    nominal = simulate(r, with_person=False, circle=Circle((0.0, 0.0), 0.0), duration_s=duration_s)
-    return workspace_circle(r, nominal.q_samples)
+def _circle() -> Circle:
+    """The workspace circle run_pipeline uses: the nominal task's (the same for every script)."""
+    return nominal_reference(resolve_pipeline(None, {"sensor": "ideal"}))[1]
 
 
 def _resolve(scenario: str, sensor: str, **controller: Any) -> ResolvedPipeline:
@@ -53,7 +51,7 @@ def _resolve(scenario: str, sensor: str, **controller: Any) -> ResolvedPipeline:
 @functools.cache
 def _run(scenario: str, sensor: str) -> tuple[ResolvedPipeline, RunResult]:
     r = _resolve(scenario, sensor)
-    return r, simulate(r, circle=_circle(r.scenario.duration_s))
+    return r, simulate(r, circle=_circle())
 
 
 def _qd(run: RunResult) -> np.ndarray:
@@ -236,7 +234,7 @@ def test_a_run_whose_solver_always_fails_brakes_reports_it_and_stays_compliant(
 
     monkeypatch.setattr(controller_module, "make_solver", failing)
     r = _resolve("fault-vh-straight-in", "ideal")
-    run = simulate(r, circle=_circle(r.scenario.duration_s))
+    run = simulate(r, circle=_circle())
     assert solvers
     assert solvers[0].calls > 0
     assert run.fallbacks >= solvers[0].calls

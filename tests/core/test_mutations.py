@@ -32,17 +32,15 @@ import pytest
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.report import build_report
-from svcctl.core.simulation import RunResult, simulate, workspace_circle
+from svcctl.core.simulation import RunResult, nominal_reference, simulate
 
 N = 7
 
 
 @functools.cache
-def _circle(duration_s: float) -> Circle:
-    """The workspace circle run_pipeline would use for a script of this length."""
-    r = resolve_pipeline(None, {"sensor": "ideal"})
-    nominal = simulate(r, with_person=False, circle=Circle((0.0, 0.0), 0.0), duration_s=duration_s)
-    return workspace_circle(r, nominal.q_samples)
+def _circle() -> Circle:
+    """The workspace circle run_pipeline uses: the nominal task's (the same for every script)."""
+    return nominal_reference(resolve_pipeline(None, {"sensor": "ideal"}))[1]
 
 
 @functools.cache
@@ -53,7 +51,7 @@ def _run(scenario: str, sensor: str, sabotage: str) -> tuple[ResolvedPipeline, R
         "controller": {"sabotage": sabotage},
     }
     r = resolve_pipeline(None, over)
-    return r, simulate(r, circle=_circle(r.scenario.duration_s))
+    return r, simulate(r, circle=_circle())
 
 
 def _compliant(r: ResolvedPipeline, run: RunResult) -> bool:
