@@ -11,10 +11,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from support import BUNDLED_PANDA as BUNDLED
+from support import sheet
 
 from svcctl.cli.main import main
-
-BUNDLED = Path(__file__).parents[2] / "profiles" / "franka-panda.toml"
 
 
 def svcctl_script() -> str:
@@ -23,16 +23,6 @@ def svcctl_script() -> str:
     found = str(beside) if beside.is_file() else shutil.which("svcctl")
     assert found, "the svcctl console script is not installed beside the test interpreter"
     return found
-
-
-def sheet(tmp_path: Path, *edits: tuple[str, str], name: str = "robot.toml") -> Path:
-    text = BUNDLED.read_text()
-    for old, new in edits:
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    f = tmp_path / name
-    f.write_text(text)
-    return f
 
 
 def several_mistakes(tmp_path: Path) -> Path:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from support import ruckig_stop
 
 from svcctl.core.braking import (
     ConstantLimitsBraking,
@@ -28,27 +28,6 @@ from svcctl.core.robot_profile import JointArrays, RobotProfile, load_robot_prof
 
 N_RANDOM = 3000  # seeded numpy states per oracle test, on top of hypothesis' examples
 # Hypothesis runs with database=None: no example database written into the repository.
-
-
-def ruckig_stop(qd: float, qdd: float, a_max: float, j_max: float) -> tuple[float, float]:
-    """Ruckig's time-optimal stop of one joint from (qd, qdd): (duration [s], travel [rad])."""
-    otg = Ruckig(1)
-    inp = InputParameter(1)
-    inp.control_interface = ControlInterface.Velocity
-    inp.current_position = [0.0]
-    inp.current_velocity = [qd]
-    inp.current_acceleration = [qdd]
-    inp.target_velocity = [0.0]
-    inp.target_acceleration = [0.0]
-    inp.max_velocity = [abs(qd) + 10.0]  # not binding in the velocity interface
-    inp.max_acceleration = [a_max]
-    inp.max_jerk = [j_max]
-    traj = Trajectory(1)
-    assert otg.calculate(inp, traj) == Result.Working
-    pos, vel, acc = traj.at_time(traj.duration)
-    assert abs(vel[0]) < 1e-9
-    assert abs(acc[0]) < 1e-6
-    return float(traj.duration), float(pos[0])
 
 
 def one_joint(a: float, j: float, qd_max: float = 1e6) -> JointArrays:

@@ -5,25 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from support import sheet
 
 from svcctl.core.braking import worst_case_rollout
 from svcctl.core.errors import InputError
 from svcctl.core.limit_check import LimitReport, check_robot_sheet
 from svcctl.core.robot_profile import load_robot_profile
 
-BUNDLED = Path(__file__).parents[2] / "profiles" / "franka-panda.toml"
 SENSORS: list[str | Path] = ["kinect-v2", "laser-scanner", "ideal"]
-
-
-def sheet(tmp_path: Path, *edits: tuple[str, str], name: str = "robot.toml") -> Path:
-    """The bundled Panda sheet with each (old, new) replaced once, written to tmp_path."""
-    text = BUNDLED.read_text()
-    for old, new in edits:
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    f = tmp_path / name
-    f.write_text(text)
-    return f
 
 
 def found(report: LimitReport) -> set[tuple[str | None, str | None]]:

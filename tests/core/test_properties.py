@@ -14,7 +14,7 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from support import ruckig_stop
 
 from svcctl.core.braking import available_stop_time, braking_rollout, braking_velocity_limits
 from svcctl.core.controller import Controller
@@ -222,26 +222,6 @@ def test_the_controller_command_is_inside_its_box_or_a_reported_fallback(
 # --- The monitor against an explicit roll-out --------------------------------------------------
 
 
-def ruckig_stop_s(qd: float, qdd: float, a_max: float, j_max: float) -> float:
-    """Ruckig's time-optimal stop of one joint from (qd, qdd) [s] (velocity interface)."""
-    if qd == 0.0 and qdd == 0.0:
-        return 0.0
-    otg = Ruckig(1)
-    inp = InputParameter(1)
-    inp.control_interface = ControlInterface.Velocity
-    inp.current_position = [0.0]
-    inp.current_velocity = [qd]
-    inp.current_acceleration = [qdd]
-    inp.target_velocity = [0.0]
-    inp.target_acceleration = [0.0]
-    inp.max_velocity = [abs(qd) + 10.0]
-    inp.max_acceleration = [a_max]
-    inp.max_jerk = [j_max]
-    traj = Trajectory(1)
-    assert otg.calculate(inp, traj) == Result.Working
-    return float(traj.duration)
-
-
 @settings(max_examples=EXAMPLES, deadline=None)
 @given(
     rows=st.integers(1, 12),
@@ -266,7 +246,7 @@ def test_the_monitor_never_passes_a_state_that_cannot_stop_in_time(
         d = 0.0 if math.isnan(sep[k]) else sep[k]
         t_col = d / v_h
         stops = [
-            ruckig_stop_s(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i]) for i in range(N)
+            ruckig_stop(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i])[0] for i in range(N)
         ]
         rollouts = [
             braking_rollout(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i]).duration_s

@@ -1,0 +1,45 @@
+"""Helpers that several test modules share (on the test path via pytest's ``pythonpath``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+
+#: The bundled Franka Panda limit sheet.
+BUNDLED_PANDA = Path(__file__).parents[1] / "profiles" / "franka-panda.toml"
+
+
+def ruckig_stop(qd: float, qdd: float, a_max: float, j_max: float) -> tuple[float, float]:
+    """Ruckig's time-optimal stop of one joint from (qd, qdd): (duration [s], travel [rad]),
+    velocity interface; (0, 0) from rest."""
+    if qd == 0.0 and qdd == 0.0:
+        return 0.0, 0.0
+    otg = Ruckig(1)
+    inp = InputParameter(1)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position = [0.0]
+    inp.current_velocity = [qd]
+    inp.current_acceleration = [qdd]
+    inp.target_velocity = [0.0]
+    inp.target_acceleration = [0.0]
+    inp.max_velocity = [abs(qd) + 10.0]  # not binding in the velocity interface
+    inp.max_acceleration = [a_max]
+    inp.max_jerk = [j_max]
+    traj = Trajectory(1)
+    assert otg.calculate(inp, traj) == Result.Working
+    pos, vel, acc = traj.at_time(traj.duration)
+    assert abs(vel[0]) < 1e-9
+    assert abs(acc[0]) < 1e-6
+    return float(traj.duration), float(pos[0])
+
+
+def sheet(tmp_path: Path, *edits: tuple[str, str], name: str = "robot.toml") -> Path:
+    """The bundled Panda sheet with each (old, new) replaced once, written to tmp_path."""
+    text = BUNDLED_PANDA.read_text()
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    f = tmp_path / name
+    f.write_text(text)
+    return f
