@@ -43,3 +43,14 @@ def sheet(tmp_path: Path, *edits: tuple[str, str], name: str = "robot.toml") -> 
     f = tmp_path / name
     f.write_text(text)
     return f
+
+
+def cylinder_script(
+    name: str, duration_s: float, waypoints: list[tuple[float, tuple[float, float]]]
+) -> str:
+    """An approach script (TOML text) of a cylinder person through (t [s], (x, y) [m])
+    waypoints in the robot base frame."""
+    lines = [f'name = "{name}"', f"duration_s = {duration_s!r}", "[human]", 'model = "cylinder"']
+    for t, (x, y) in waypoints:
+        lines += ["[[human.waypoints]]", f"t = {t!r}", f"xy = [{x!r}, {y!r}]"]
+    return "\n".join(lines) + "\n"

@@ -8,25 +8,14 @@ import json
 from pathlib import Path
 
 import pytest
+from support import cylinder_script
 
 from svcctl.cli.main import main
 
 # A short walk-in that stops 0.3 m from the circle (the baselines' protective stop holds).
-SHORT_SCRIPT = """
-name = "short-walk-in"
-duration_s = 6.0
-[human]
-model = "cylinder"
-[[human.waypoints]]
-t = 0.0
-xy = [3.0, 0.3]
-[[human.waypoints]]
-t = 1.0
-xy = [3.0, 0.3]
-[[human.waypoints]]
-t = 3.0
-xy = [1.2, 0.2]
-"""
+SHORT_SCRIPT = cylinder_script(
+    "short-walk-in", 6.0, [(0.0, (3.0, 0.3)), (1.0, (3.0, 0.3)), (3.0, (1.2, 0.2))]
+)
 
 
 def _pipeline(tmp_path: Path) -> Path:

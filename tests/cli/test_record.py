@@ -6,18 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
+from support import cylinder_script
 
 from svcctl.cli.main import main
 
-SCRIPT = """
-name = "walk"
-duration_s = 0.5
-[human]
-model = "cylinder"
-[[human.waypoints]]
-t = 0.0
-xy = [2.0, 0.3]
-"""
+SCRIPT = cylinder_script("walk", 0.5, [(0.0, (2.0, 0.3))])
 
 
 def _inputs(tmp_path: Path) -> tuple[Path, Path]:

@@ -6,24 +6,13 @@ import json
 from pathlib import Path
 
 import pytest
+from support import cylinder_script
 
 from svcctl.cli.main import main
 
-SHORT_SCRIPT = """
-name = "short-walk-in"
-duration_s = 7.0
-[human]
-model = "cylinder"
-[[human.waypoints]]
-t = 0.0
-xy = [3.0, 0.3]
-[[human.waypoints]]
-t = 2.0
-xy = [3.0, 0.3]
-[[human.waypoints]]
-t = 4.5
-xy = [0.8, 0.2]
-"""
+SHORT_SCRIPT = cylinder_script(
+    "short-walk-in", 7.0, [(0.0, (3.0, 0.3)), (2.0, (3.0, 0.3)), (4.5, (0.8, 0.2))]
+)
 
 
 def _pipeline(tmp_path: Path, extra: str = "") -> Path:

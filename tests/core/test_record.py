@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import cylinder_script
 
 from svcctl.core.bags.reader import open_bags
 from svcctl.core.errors import BagError, InputError
@@ -15,18 +16,7 @@ from svcctl.core.pipeline import resolve_pipeline
 from svcctl.core.record import CLOCK_OFFSET_S, RecordingInterrupted, record_script
 from svcctl.core.scenario import human_xy
 
-SCRIPT = """
-name = "walk"
-duration_s = 1.0
-[human]
-model = "cylinder"
-[[human.waypoints]]
-t = 0.0
-xy = [2.0, 0.3]
-[[human.waypoints]]
-t = 1.0
-xy = [1.5, 0.3]
-"""
+SCRIPT = cylinder_script("walk", 1.0, [(0.0, (2.0, 0.3)), (1.0, (1.5, 0.3))])
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import cylinder_script
 
 from svcctl.core import replay as replay_mod
 from svcctl.core.bags.messages import BagFormat
@@ -51,21 +52,9 @@ from svcctl.core.simulation import simulate, workspace_circle
 
 REALBAGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "realbags"
 
-SCRIPT = """
-name = "short-walk-in"
-duration_s = 4.0
-[human]
-model = "cylinder"
-[[human.waypoints]]
-t = 0.0
-xy = [2.4, 0.3]
-[[human.waypoints]]
-t = 0.5
-xy = [2.4, 0.3]
-[[human.waypoints]]
-t = 2.5
-xy = [0.85, 0.2]
-"""
+SCRIPT = cylinder_script(
+    "short-walk-in", 4.0, [(0.0, (2.4, 0.3)), (0.5, (2.4, 0.3)), (2.5, (0.85, 0.2))]
+)
 
 
 def small_kinect(kinect_toml: str) -> str:
