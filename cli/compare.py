@@ -9,6 +9,7 @@ import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
+from svcctl.cli.options import NoPlots, PipelineArgument, Scenario
 from svcctl.cli.output import console, print_json, progress_bar
 
 _ROWS: tuple[tuple[str, str, str], ...] = (
@@ -49,10 +50,8 @@ def compare_table(doc: dict[str, Any], title: str) -> Table:
 
 @app.command()
 def compare(
-    pipeline: Annotated[
-        str | None, typer.Argument(help="pipeline TOML, or a bundled name (default: the paper's)")
-    ] = None,
-    scenario: Annotated[str | None, typer.Option(help="approach script (name or path)")] = None,
+    pipeline: PipelineArgument = None,
+    scenario: Scenario = None,
     modes: Annotated[
         str, typer.Option(help="comma-separated controller modes")
     ] = "adaptive,zones,iso-ssm",
@@ -60,7 +59,7 @@ def compare(
     json_out: Annotated[
         bool, typer.Option("--json", help="print the comparison on stdout")
     ] = False,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")] = False,
+    no_plots: NoPlots = False,
 ) -> None:
     """Run the same scenario under several controller modes and report them side by side."""
     from svcctl.core.compare import compare_modes, parse_modes, write_comparison

@@ -9,6 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from svcctl.cli.app import app
+from svcctl.cli.options import PipelineOption
 from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 
 
@@ -29,9 +30,7 @@ def record(
         bool, typer.Option("--with-robot", help="also record the simulated /joint_states")
     ] = False,
     force: Annotated[bool, typer.Option("--force", help="replace an existing bag")] = False,
-    pipeline: Annotated[
-        str | None, typer.Option(help="pipeline TOML or bundled name (default: the paper's)")
-    ] = None,
+    pipeline: PipelineOption = None,
     duration: Annotated[
         float | None, typer.Option(help="end of the run [s] (default: the script's)")
     ] = None,

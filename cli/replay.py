@@ -11,6 +11,7 @@ import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
+from svcctl.cli.options import NoPlots, PipelineOption, ReportJson
 from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 from svcctl.cli.simulate import summary_table
 
@@ -57,15 +58,13 @@ def replay(
     topic: Annotated[
         str | None, typer.Option(help="cloud topic (default: the bag's only cloud topic)")
     ] = None,
-    pipeline: Annotated[
-        str | None, typer.Option(help="pipeline TOML or bundled name (default: the paper's)")
-    ] = None,
+    pipeline: PipelineOption = None,
     sensor: Annotated[
         str | None, typer.Option(help="sensor profile: rate, t_acq, range, extrinsic")
     ] = None,
     out: Annotated[Path, typer.Option(help="output folder for the report")] = Path("svcctl-replay"),
-    json_out: Annotated[bool, typer.Option("--json", help="print report.json on stdout")] = False,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")] = False,
+    json_out: ReportJson = False,
+    no_plots: NoPlots = False,
     audit: Annotated[
         bool,
         typer.Option("--audit", help="no simulation: check the recorded joint states instead"),

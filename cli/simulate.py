@@ -9,6 +9,7 @@ import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
+from svcctl.cli.options import NoPlots, PipelineArgument, ReportJson, Scenario
 from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 
 
@@ -51,19 +52,17 @@ def summary_table(report: dict[str, Any], title: str) -> Table:
 
 @app.command()
 def simulate(
-    pipeline: Annotated[
-        str | None, typer.Argument(help="pipeline TOML, or a bundled name (default: the paper's)")
-    ] = None,
+    pipeline: PipelineArgument = None,
     robot: Annotated[str | None, typer.Option(help="robot profile (name or path)")] = None,
     sensor: Annotated[str | None, typer.Option(help="sensor profile (name or path)")] = None,
-    scenario: Annotated[str | None, typer.Option(help="approach script (name or path)")] = None,
+    scenario: Scenario = None,
     solver: Annotated[str | None, typer.Option(help="QP solver (qpsolvers backend name)")] = None,
     mode: Annotated[
         str | None, typer.Option(help="controller mode: adaptive, zones, iso-ssm")
     ] = None,
     out: Annotated[Path, typer.Option(help="output folder for the report")] = Path("svcctl-report"),
-    json_out: Annotated[bool, typer.Option("--json", help="print report.json on stdout")] = False,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")] = False,
+    json_out: ReportJson = False,
+    no_plots: NoPlots = False,
 ) -> None:
     """Simulate a kinematic robot tracking its task while a scripted person approaches."""
     from svcctl.core.pipeline import resolve_pipeline
