@@ -180,7 +180,6 @@ class Perception:
         self.position_uncertainty_m = float(position_uncertainty_m)
         R = self.base_T_sensor[:3, :3]
         t = self.base_T_sensor[:3, 3]
-        self._RT64 = np.ascontiguousarray(R.T)
         self._R64 = np.ascontiguousarray(R)
         self._t64 = t.copy()
         self._r2min = config.range_min_m**2
@@ -253,7 +252,7 @@ class Perception:
             valid &= zb > f(lo[2])
             valid &= zb <= f(hi[2])
         pts = c[valid]  # (M, 3), sensor frame, above the floor
-        pb = np.asarray(pts, dtype=np.float64) @ self._RT64
+        pb = np.asarray(pts, dtype=np.float64) @ self._R64.T
         pb += self._t64
         keep = (pb[:, 0] >= lo[0]) & (pb[:, 0] <= hi[0])
         keep &= (pb[:, 1] >= lo[1]) & (pb[:, 1] <= hi[1])
@@ -271,7 +270,7 @@ class Perception:
             keys = np.floor(pb / self.config.voxel_size_m).astype(np.int64)
             _, first = np.unique(keys, axis=0, return_index=True)
             pb = pb[np.sort(first)]
-        return pb, n_input, int(c[..., 0].size), n_valid
+        return pb, n_input, c.size // 3, n_valid
 
     def process(
         self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
