@@ -4,7 +4,7 @@ Run it (not collected by pytest)::
 
     python tests/fuzz_campaign.py --cases 10000 [--seed 0] [--timeout 10]
 
-Each case takes one real input (a rosbag from ``../shared/data/realbags`` or a bundled TOML
+Each case takes one real input (a rosbag from ``tests/data/realbags`` or a bundled TOML
 profile: robot, sensor, pipeline, approach script), damages a copy in a temporary folder
 (truncation, bit flips, random bytes over a span, bytes inserted or deleted, a wholly random
 file; for TOML also a value replaced by an odd token, a line deleted or duplicated) and reads
@@ -48,7 +48,7 @@ from types import FrameType
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
-REALBAGS = REPO.parent / "shared" / "data" / "realbags"
+REALBAGS = REPO / "tests" / "data" / "realbags"
 
 #: Real bags small enough to damage thousands of times (files, or ROS 2 bag folders).
 SMALL_BAGS = (

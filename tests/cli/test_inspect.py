@@ -9,7 +9,7 @@ import pytest
 
 from svcctl.cli.main import main
 
-REALBAGS = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "realbags").resolve()
+REALBAGS = (Path(__file__).resolve().parents[1] / "data" / "realbags").resolve()
 KEYS = ["name", "msgtype", "count", "frame_ids", "start_s", "end_s"]
 
 

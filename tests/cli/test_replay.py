@@ -13,7 +13,7 @@ import pytest
 from svcctl.cli.main import main
 from svcctl.core.bags.writer import BagItem, joint_state_message, pointcloud2_message, write_bag
 
-REALBAGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "realbags"
+REALBAGS = Path(__file__).resolve().parents[1] / "data" / "realbags"
 NAMES = [f"panda_joint{i}" for i in range(1, 8)]
 Q0 = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
 

@@ -50,7 +50,7 @@ from svcctl.core.replay import (
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.simulation import simulate, workspace_circle
 
-REALBAGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "realbags"
+REALBAGS = Path(__file__).resolve().parents[1] / "data" / "realbags"
 
 SCRIPT = cylinder_script(
     "short-walk-in", 4.0, [(0.0, (2.4, 0.3)), (0.5, (2.4, 0.3)), (2.5, (0.85, 0.2))]

@@ -1,4 +1,4 @@
-"""Shared paths of the real third-party bags (see shared/data/realbags/README.md)."""
+"""The real third-party bags the tests read (see tests/data/realbags/README.md)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-#: The repository root's parent holds ``shared/`` (here and in CI).
-REALBAGS = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "realbags"
+#: Copied into the repository with their provenance and checksums: a clone is all a test needs.
+REALBAGS = Path(__file__).resolve().parents[2] / "data" / "realbags"
 
 
 @pytest.fixture(scope="session")
