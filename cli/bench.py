@@ -20,9 +20,14 @@ def bench_table(doc: dict[str, Any]) -> Table:
     t.add_row(f"controller step [us] ({c['solver']})", f"{c['median']:.1f}", f"{c['p99']:.1f}")
     for name, v in doc["solvers"].items():
         t.add_row(f"  QP solved every period: {name} [us]", f"{v['median']:.1f}", f"{v['p99']:.1f}")
-    n = doc["naive_step_us"]
-    t.add_row("naive step (numpy + solve_qp) [us]", f"{n['median']:.1f}", f"{n['p99']:.1f}")
-    t.add_row("speed-up vs naive", f"{doc['speedup_vs_naive']:.1f}x", "")
+    n = doc["plain_step_us"]
+    t.add_row("plain step (pinocchio + numpy + piqp) [us]", f"{n['median']:.1f}", f"{n['p99']:.1f}")
+    n = doc["minimal_step_us"]
+    t.add_row("minimal step (kinematics + solve_qp) [us]", f"{n['median']:.1f}", f"{n['p99']:.1f}")
+    t.add_row("speed-up vs plain", f"{doc['speedup_vs_plain']:.1f}x", "")
+    lp = doc["loop_period_us"]
+    t.add_row("simulate loop period, ideal [us]", f"{lp['median']:.1f}", f"{lp['p99']:.1f}")
+    t.add_row("one case, ideal [s]", f"{doc['case_s']:.3f}", "")
     p = doc["perception_ms"]
     t.add_row("perception 512x424, 30% NaN [ms]", f"{p['median']:.2f}", f"{p['p99']:.2f}")
     for k, v in doc["simulate_realtime_factor"].items():

@@ -4,8 +4,17 @@
   QP build and solve, time scaling) on states recorded from the default scenario (person
   approaching, bounds active and inactive), with the default solver; ``solvers``: the same
   with the box QP solved every period, for every installed qpsolvers backend;
-- ``naive_step_us``: the same period written the way most users would: numpy everywhere,
-  fresh matrices, ``qpsolvers.solve_qp`` every call;
+- ``plain_step_us``, the baseline the speed-up is stated against: the same period written
+  plainly and competently (:func:`plain_step`): pinocchio forward kinematics and Jacobian,
+  Eq. 4-5 and the executable braking bounds in numpy, Eq. 10 solved every period by piqp's
+  dense solver with its workspace reused; ``minimal_step_us`` beside it (:func:`minimal_step`):
+  kinematics and ``qpsolvers.solve_qp`` with no bounds at all, the floor of any implementation
+  that solves a QP each period; ``speedup_vs_plain`` = plain / controller step (medians);
+- ``loop_period_us``: one whole simulated period of ``svcctl simulate`` with the ideal sensor
+  (sensor schedule, separation, controller, kinematic robot, events, logging), timed period by
+  period over the default run;
+- ``case_s``: one default-scenario case with the ideal sensor in a warm process: the nominal
+  reference run, the run and its report document (no plots, no CSV, nothing written);
 - ``perception_ms``: a 512x424 organized Kinect v2 cloud with 30% NaN (person, robot, floor)
   to separation, with the default pipeline's perception settings;
 - ``simulate_realtime_factor``: simulated seconds per wall second of the default pipeline with
@@ -18,6 +27,7 @@ Medians and 99th percentiles over many repetitions after a warm-up; timing uses
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import tempfile
@@ -115,40 +125,140 @@ def controller_timing(
     return _time(one, n, warmup=min(200, n), scale=1e6)
 
 
-def naive_timing(resolved: ResolvedPipeline, states: RecordedStates, n: int) -> Timing:
-    """The same period as most users would write it (numpy, fresh matrices, solve_qp)."""
-    import qpsolvers
+class PlainStep:
+    """The plain, competent controller period: the baseline ``speedup_vs_plain`` is measured to.
 
-    from svcctl.core.simulation import build_trajectory
+    What a careful engineer writes first, without numba: pinocchio's forward kinematics and
+    frame Jacobian, the pose error on SE(3), Eq. 7 and Eq. 9, Eq. 4 and Eq. 5's band, the
+    executable braking bounds (:func:`svcctl.core.safe_bounds.command_bounds`, numpy), the
+    Hessian and gradient of Eq. 10, and piqp's dense solver set up once and updated in place
+    every period. It solves the QP every period (it does not know when the box is inactive)
+    and applies no time scaling, so it does slightly less than :class:`Controller` does.
+    """
 
-    cfg = resolved.config.controller
-    lim = resolved.robot.arrays()
-    kin = Kinematics(resolved.robot)
-    traj = build_trajectory(resolved.config.trajectory)
-    k_p = np.array(cfg.k_p)
-    m = len(states.separation_m)
+    def __init__(self, resolved: ResolvedPipeline) -> None:
+        import piqp
 
-    def one(k: int) -> None:
-        i = k % m
-        q, qd, qdd = states.q[i], states.qd[i], states.qdd[i]
-        kin.update(q)
-        J = kin.jacobian()
-        p_t, v_lin, _ = traj.sample(float(states.tau[i]) * traj.duration_s)
-        e = pose_error(Pose(traj.R, p_t), kin.pose())
-        v_des = k_p * e + np.concatenate([v_lin, np.zeros(3)])
-        t_col = float(states.separation_m[i]) / cfg.v_h_m_s
-        t_avail = max(0.0, t_col - cfg.dt_s)
-        braking_velocity_limits(t_avail, lim)
+        from svcctl.core.simulation import build_trajectory
+
+        self.cfg = resolved.config.controller
+        self.lim = resolved.robot.arrays()
+        self.kin = Kinematics(resolved.robot)
+        self.traj = build_trajectory(resolved.config.trajectory)
+        self.k_p = np.array(self.cfg.k_p)
+        self.q_reg = 0.5 * (self.lim.q_min + self.lim.q_max)  # Eq. 9 (erratum corrected)
+        self.solver = piqp.DenseSolver()
+        self.solver.settings.verbose = False
+        self.solver.settings.eps_abs = 1e-10  # the controller's accuracy: a fair comparison
+        self.solver.settings.eps_rel = 1e-10
+        self.ready = False
+
+    def step(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, d_m: float, tau: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """One period from the state and the separation ``d_m`` [m] at trajectory phase ``tau``
+        in [0, 1]; returns the QP (P, c, lower, upper) and piqp's solution [rad/s]."""
+        cfg, lim = self.cfg, self.lim
+        self.kin.update(q)
+        J = self.kin.jacobian()  # (6, n)
+        p_t, v_lin, _ = self.traj.sample(tau * self.traj.duration_s)
+        e = pose_error(Pose(self.traj.R, p_t), self.kin.pose())
+        v_des = self.k_p * e + np.concatenate([v_lin, np.zeros(3)])  # Eq. 7
+        t_avail = max(0.0, d_m / cfg.v_h_m_s - cfg.dt_s)  # Eq. 4 (t_acq aged into d_m)
+        braking_velocity_limits(t_avail, lim)  # Eq. 5's band
         b = command_bounds(
             qd, qdd, t_avail, lim.qdd_max, lim.qddd_max, lim.qd_max, cfg.dt_s,
             q=q, q_min=lim.q_min, q_max=lim.q_max,
         )  # fmt: skip
-        qd_reg = cfg.k_p_reg * (0.5 * (lim.q_min + lim.q_max) - q)
-        P = 2.0 * (J.T @ J + cfg.w_reg * np.eye(lim.n))
-        g = -2.0 * (J.T @ v_des + cfg.w_reg * qd_reg)
-        qpsolvers.solve_qp(P, g, lb=b.lower, ub=np.maximum(b.upper, b.lower), solver="piqp")
+        qd_reg = cfg.k_p_reg * (self.q_reg - q)  # Eq. 9
+        P = 2.0 * (J.T @ J + cfg.w_reg * np.eye(lim.n))  # Eq. 10, (n, n)
+        c = -2.0 * (J.T @ v_des + cfg.w_reg * qd_reg)  # (n,)
+        ub = np.maximum(b.upper, b.lower)
+        if not self.ready:
+            self.solver.setup(P=P, c=c, x_l=b.lower, x_u=ub)
+            self.ready = True
+        else:
+            self.solver.update(P=P, c=c, x_l=b.lower, x_u=ub)
+        self.solver.solve()
+        return P, c, b.lower, ub, np.asarray(self.solver.result.x, dtype=np.float64)
 
-    return _time(one, n, warmup=min(100, n), scale=1e6)
+
+def plain_timing(resolved: ResolvedPipeline, states: RecordedStates, n: int) -> Timing:
+    """:class:`PlainStep` fed the same recorded periods as the controller, in order."""
+    plain = PlainStep(resolved)
+    m = len(states.separation_m)
+
+    def one(k: int) -> None:
+        i = k % m
+        plain.step(
+            states.q[i], states.qd[i], states.qdd[i], float(states.separation_m[i]),
+            float(states.tau[i]),
+        )  # fmt: skip
+
+    return _time(one, n, warmup=min(200, n), scale=1e6)
+
+
+def minimal_timing(resolved: ResolvedPipeline, states: RecordedStates, n: int) -> Timing:
+    """The floor: kinematics, Jacobian and ``qpsolvers.solve_qp`` with no bounds and nothing
+    else (no braking math, no pose error): any controller that solves a QP costs at least this.
+    """
+    import qpsolvers
+
+    cfg = resolved.config.controller
+    kin = Kinematics(resolved.robot)
+    n_q = resolved.robot.n
+    v_des = np.zeros(6)
+    m = len(states.separation_m)
+
+    def one(k: int) -> None:
+        kin.update(states.q[k % m])
+        J = kin.jacobian()
+        P = 2.0 * (J.T @ J + cfg.w_reg * np.eye(n_q))
+        qpsolvers.solve_qp(P, -2.0 * (J.T @ v_des), solver="piqp")
+
+    return _time(one, n, warmup=min(200, n), scale=1e6)
+
+
+def loop_timing(resolved: ResolvedPipeline, duration_s: float | None) -> Timing:
+    """One whole simulated period with the ideal sensor, period by period.
+
+    ``simulate`` asks ``should_stop`` once at the start of every period; the time between two
+    calls is one period (sensor schedule, separation, controller, robot, events, logging).
+    """
+    r = resolve_pipeline(resolved.source, {"sensor": "ideal"})
+    circle = Circle((0.28, 0.0), 0.46)
+    simulate(r, circle=circle, with_person=False, duration_s=1.0)  # compile and warm up
+    stamps: list[float] = []
+    clock = time.perf_counter
+
+    def tick() -> bool:
+        stamps.append(clock())
+        return False
+
+    simulate(r, circle=circle, duration_s=duration_s, should_stop=tick)
+    periods = np.diff(np.array(stamps)) * 1e6
+    return Timing(float(np.median(periods)), float(np.percentile(periods, 99)))
+
+
+def case_seconds(resolved: ResolvedPipeline, repeat: int) -> float:
+    """Wall time of one default-scenario case with the ideal sensor in a warm process: the
+    nominal reference, the run, the report document (no plots, no CSV); the fastest of
+    ``repeat`` after one warm-up case."""
+    from svcctl.core.report import build_report
+
+    r = resolve_pipeline(resolved.source, {"sensor": "ideal"})
+
+    def case() -> None:
+        out = run_pipeline(r)
+        build_report(r, out.run, out.nominal.task_time_s)
+
+    case()
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        case()
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def perception_timing(resolved: ResolvedPipeline, n: int) -> Timing:
@@ -259,11 +369,17 @@ def run_bench(
     for name in names:
         say(f"controller step, QP solved every period with {name}")
         per_solver[name] = controller_timing(resolved, states, name, True, n // 4).as_dict()
-    say("naive step")
-    naive = naive_timing(resolved, states, max(200, n // 10))
+    say("plain competent step (pinocchio + numpy + piqp workspace)")
+    plain = plain_timing(resolved, states, max(300, n // 4))
+    say("minimal step (kinematics + solve_qp)")
+    minimal = minimal_timing(resolved, states, max(300, n // 4))
     say("perception")
     perc = perception_timing(resolved, 30 if quick else 300)
     dur = 3.0 if quick else None
+    say("simulate loop period (ideal)")
+    loop = loop_timing(resolved, dur)
+    say("one case (ideal, nominal reference and report)")
+    case = case_seconds(resolved, 1 if quick else 3)
     say("simulate (ideal)")
     rtf_ideal = simulate_rtf(resolved, "ideal", dur)
     say("simulate (kinect-v2)")
@@ -273,8 +389,11 @@ def run_bench(
     return {
         "controller_step_us": {**step.as_dict(), "solver": default},
         "solvers": per_solver,
-        "naive_step_us": naive.as_dict(),
-        "speedup_vs_naive": round(naive.median / step.median, 2),
+        "plain_step_us": plain.as_dict(),
+        "minimal_step_us": minimal.as_dict(),
+        "speedup_vs_plain": round(plain.median / step.median, 2),
+        "loop_period_us": loop.as_dict(),
+        "case_s": round(case, 3),
         "perception_ms": perc.as_dict(),
         "simulate_realtime_factor": {
             "ideal": round(rtf_ideal, 2),
