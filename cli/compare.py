@@ -9,8 +9,19 @@ import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.options import NoPlots, PipelineArgument, Scenario
+from svcctl.cli.options import (
+    JsonOut,
+    NoPlots,
+    PipelineArgument,
+    Robot,
+    Scenario,
+    Sensor,
+    Sets,
+    Solver,
+    pipeline_overrides,
+)
 from svcctl.cli.output import console, print_json, progress_bar
+from svcctl.core.pipeline import CONTROLLER_MODES
 
 _ROWS: tuple[tuple[str, str, str], ...] = (
     ("compliant", "compliant", ""),
@@ -51,14 +62,22 @@ def compare_table(doc: dict[str, Any], title: str) -> Table:
 @app.command()
 def compare(
     pipeline: PipelineArgument = None,
+    robot: Robot = None,
+    sensor: Sensor = None,
     scenario: Scenario = None,
+    solver: Solver = None,
+    sets: Sets = None,
     modes: Annotated[
-        str, typer.Option(help="comma-separated controller modes")
+        str,
+        typer.Option(
+            metavar="MODE,...",
+            help=f"comma-separated controller modes, of: {', '.join(CONTROLLER_MODES)}",
+        ),
     ] = "adaptive,zones,iso-ssm",
-    out: Annotated[Path, typer.Option(help="output folder")] = Path("svcctl-compare"),
-    json_out: Annotated[
-        bool, typer.Option("--json", help="print the comparison on stdout")
-    ] = False,
+    out: Annotated[Path, typer.Option(metavar="DIR", help="output folder")] = Path(
+        "svcctl-compare"
+    ),
+    json_out: JsonOut = False,
     no_plots: NoPlots = False,
 ) -> None:
     """Run the same scenario under several controller modes and report them side by side."""
@@ -66,11 +85,10 @@ def compare(
     from svcctl.core.pipeline import resolve_pipeline
 
     mode_list = parse_modes(modes)
-    overrides: dict[str, Any] = {}
-    if scenario is not None:
-        overrides["scenario"] = scenario
-    if no_plots:
-        overrides["report"] = {"plots": False}
+    overrides = pipeline_overrides(
+        robot=robot, sensor=sensor, scenario=scenario, solver=solver, sets=sets,
+        no_plots=no_plots,
+    )  # fmt: skip
     resolved = resolve_pipeline(pipeline, overrides)
     with progress_bar("compare") as bar:
         task = bar.add_task(resolved.config.name, total=float(len(mode_list)))

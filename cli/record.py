@@ -9,44 +9,65 @@ from typing import Annotated, Any
 import typer
 
 from svcctl.cli.app import app
-from svcctl.cli.options import PipelineOption
+from svcctl.cli.options import (
+    BagFormatOption,
+    Compression,
+    CompressionChoice,
+    JsonOut,
+    PipelineOption,
+    Robot,
+    Sets,
+    choice,
+    pipeline_overrides,
+)
 from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 
 
 @app.command("record")
 def record(
-    script: Annotated[str, typer.Argument(help="approach script TOML, or a bundled name")],
-    out: Annotated[Path, typer.Option(help="the bag: a .bag file (ros1) or a ROS 2 bag folder")],
-    fmt: Annotated[
-        str | None,
-        typer.Option(
-            "--format", help="ros1 | ros2-sqlite3 | ros2-mcap (default: ros1 for *.bag, else mcap)"
-        ),
-    ] = None,
+    script: Annotated[
+        str,
+        typer.Argument(metavar="SCRIPT", help="approach script: bundled name or TOML path"),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option(metavar="PATH", help="the bag: a .bag file (ros1) or a ROS 2 bag folder"),
+    ],
+    fmt: BagFormatOption = None,
+    compression: Compression = CompressionChoice.none,
     sensor: Annotated[
-        str | None, typer.Option(help="sensor profile (default: the pipeline's)")
+        str | None,
+        typer.Option(metavar="NAME|FILE", help="sensor profile (default: the pipeline's)"),
     ] = None,
     with_robot: Annotated[
         bool, typer.Option("--with-robot", help="also record the simulated /joint_states")
     ] = False,
     force: Annotated[bool, typer.Option("--force", help="replace an existing bag")] = False,
     pipeline: PipelineOption = None,
+    robot: Robot = None,
+    sets: Sets = None,
     duration: Annotated[
-        float | None, typer.Option(help="end of the run [s] (default: the script's)")
+        float | None,
+        typer.Option(metavar="SECONDS", help="end of the run [s] (default: the script's)"),
     ] = None,
-    start: Annotated[float, typer.Option(help="write only messages from this time [s]")] = 0.0,
+    start: Annotated[
+        float, typer.Option(metavar="SECONDS", help="write only messages from this time [s]")
+    ] = 0.0,
     decimate: Annotated[
-        int, typer.Option(help="depth camera: keep every k-th row and column in the bag")
+        int,
+        typer.Option(metavar="K", help="depth camera: keep every k-th row and column in the bag"),
     ] = 1,
     joint_state_rate: Annotated[
-        float, typer.Option(help="--with-robot: joint state rate [Hz]")
+        float, typer.Option(metavar="HZ", help="--with-robot: joint state rate [Hz]")
     ] = 100.0,
-    json_out: Annotated[bool, typer.Option("--json", help="one JSON document on stdout")] = False,
+    json_out: JsonOut = False,
 ) -> None:
     """Render a scripted approach with a synthetic sensor into a rosbag (atomically)."""
+    from svcctl.core.bags.reader import bag_size_bytes
     from svcctl.core.record import RecordingInterrupted, record_script
 
-    chosen: Any = fmt if fmt is not None else ("ros1" if out.suffix == ".bag" else "ros2-mcap")
+    chosen: Any = choice(fmt) or ("ros1" if out.suffix == ".bag" else "ros2-mcap")
+    compression_name = choice(compression) or "none"
     with Interrupt() as interrupt, progress_bar("record") as bar:
         task = bar.add_task("simulate", total=1.0)
 
@@ -57,7 +78,8 @@ def record(
             result = record_script(
                 script, out, chosen, sensor, with_robot, force, pipeline,
                 duration_s=duration, start_s=start, decimation=decimate,
-                joint_state_rate_hz=joint_state_rate, progress=progress,
+                joint_state_rate_hz=joint_state_rate, compression=compression_name,
+                overrides=pipeline_overrides(robot=robot, sets=sets), progress=progress,
                 should_stop=lambda: interrupt.requested,
             )  # fmt: skip
         except RecordingInterrupted as exc:
@@ -67,6 +89,8 @@ def record(
     doc = {
         "bag": str(bag.path),
         "format": bag.fmt,
+        "compression": compression_name,
+        "size_bytes": bag_size_bytes(bag.path),
         "messages": bag.message_count,
         "topics": bag.topics,
         "cloud_topic": result.topic,
@@ -78,7 +102,8 @@ def record(
         },
     }
     console.print(
-        f"wrote {bag.path} ({bag.fmt}): {bag.message_count} messages, "
+        f"wrote {bag.path} ({bag.fmt}, compression {compression_name}, "
+        f"{doc['size_bytes'] / 1e6:.1f} MB): {bag.message_count} messages, "
         + ", ".join(f"{k} x{v}" for k, v in sorted(bag.topics.items()))
     )
     if json_out:

@@ -11,7 +11,17 @@ import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.options import NoPlots, PipelineOption, ReportJson
+from svcctl.cli.options import (
+    Mode,
+    NoPlots,
+    Out,
+    PipelineOption,
+    ReportJson,
+    Robot,
+    Sets,
+    Solver,
+    pipeline_overrides,
+)
 from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 from svcctl.cli.simulate import summary_table
 
@@ -56,13 +66,22 @@ def replay(
         typer.Argument(metavar="BAG...", help="ROS 1 .bag files or ROS 2 bag folders"),
     ],
     topic: Annotated[
-        str | None, typer.Option(help="cloud topic (default: the bag's only cloud topic)")
+        str | None,
+        typer.Option(metavar="TOPIC", help="cloud topic (default: the bag's only cloud topic)"),
     ] = None,
     pipeline: PipelineOption = None,
+    robot: Robot = None,
     sensor: Annotated[
-        str | None, typer.Option(help="sensor profile: rate, t_acq, range, extrinsic")
+        str | None,
+        typer.Option(
+            metavar="NAME|FILE",
+            help="sensor profile (bundled name or TOML path): rate, t_acq, range, extrinsic",
+        ),
     ] = None,
-    out: Annotated[Path, typer.Option(help="output folder for the report")] = Path("svcctl-replay"),
+    solver: Solver = None,
+    mode: Mode = None,
+    sets: Sets = None,
+    out: Out = Path("svcctl-replay"),
     json_out: ReportJson = False,
     no_plots: NoPlots = False,
     audit: Annotated[
@@ -71,7 +90,10 @@ def replay(
     ] = False,
     joint_states_topic: Annotated[
         str | None,
-        typer.Option(help="--audit: JointState topic (default: the only one, e.g. /joint_states)"),
+        typer.Option(
+            metavar="TOPIC",
+            help="--audit: JointState topic (default: the only one, e.g. /joint_states)",
+        ),
     ] = None,
 ) -> None:
     """Replay recorded clouds through the pipeline; exit 1 when the run is not compliant."""
@@ -86,11 +108,14 @@ def replay(
             bar.update(task, completed=done / max(total, 1))
 
         stop = lambda: interrupt.requested  # noqa: E731
+        overrides = pipeline_overrides(
+            robot=robot, sensor=sensor, solver=solver, mode=mode, sets=sets, no_plots=no_plots
+        )
         if audit:
             from svcctl.core.audit import audit_bags
 
             outcome = audit_bags(
-                bags, topic, joint_states_topic, pipeline, sensor=sensor,
+                bags, topic, joint_states_topic, pipeline, overrides=overrides,
                 progress=progress, should_stop=stop,
             )  # fmt: skip
             report = outcome.report
@@ -99,8 +124,8 @@ def replay(
             from svcctl.core.replay import replay_bags
 
             result = replay_bags(
-                bags, topic, pipeline, sensor=sensor, progress=progress, should_stop=stop,
-                overrides={"report": {"plots": False}} if no_plots else None,
+                bags, topic, pipeline, progress=progress, should_stop=stop,
+                overrides=overrides,
             )  # fmt: skip
             report = result.report
             complete = result.run.complete

@@ -3,13 +3,25 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.options import NoPlots, PipelineArgument, ReportJson, Scenario
+from svcctl.cli.options import (
+    Mode,
+    NoPlots,
+    Out,
+    PipelineArgument,
+    ReportJson,
+    Robot,
+    Scenario,
+    Sensor,
+    Sets,
+    Solver,
+    pipeline_overrides,
+)
 from svcctl.cli.output import Interrupt, console, print_json, progress_bar
 
 
@@ -53,14 +65,13 @@ def summary_table(report: dict[str, Any], title: str) -> Table:
 @app.command()
 def simulate(
     pipeline: PipelineArgument = None,
-    robot: Annotated[str | None, typer.Option(help="robot profile (name or path)")] = None,
-    sensor: Annotated[str | None, typer.Option(help="sensor profile (name or path)")] = None,
+    robot: Robot = None,
+    sensor: Sensor = None,
     scenario: Scenario = None,
-    solver: Annotated[str | None, typer.Option(help="QP solver (qpsolvers backend name)")] = None,
-    mode: Annotated[
-        str | None, typer.Option(help="controller mode: adaptive, zones, iso-ssm")
-    ] = None,
-    out: Annotated[Path, typer.Option(help="output folder for the report")] = Path("svcctl-report"),
+    solver: Solver = None,
+    mode: Mode = None,
+    sets: Sets = None,
+    out: Out = Path("svcctl-report"),
     json_out: ReportJson = False,
     no_plots: NoPlots = False,
 ) -> None:
@@ -69,16 +80,10 @@ def simulate(
     from svcctl.core.report import build_report, write_report
     from svcctl.core.simulation import run_pipeline
 
-    overrides: dict[str, Any] = {}
-    for key, value in (("robot", robot), ("sensor", sensor), ("scenario", scenario)):
-        if value is not None:
-            overrides[key] = value
-    if solver is not None:
-        overrides.setdefault("controller", {})["solver"] = solver
-    if mode is not None:
-        overrides.setdefault("controller", {})["mode"] = mode
-    if no_plots:
-        overrides["report"] = {"plots": False}
+    overrides = pipeline_overrides(
+        robot=robot, sensor=sensor, scenario=scenario, solver=solver, mode=mode, sets=sets,
+        no_plots=no_plots,
+    )  # fmt: skip
     resolved = resolve_pipeline(pipeline, overrides)
 
     with Interrupt() as interrupt, progress_bar("simulate") as bar:

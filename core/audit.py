@@ -42,7 +42,7 @@ from svcctl.core.bags.reader import BagSet, JointStateFrame, open_bags
 from svcctl.core.braking import braking_velocity_limits, stopping_times
 from svcctl.core.perception.pipeline import Perception
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from svcctl.core.replay import (
     MAX_ORDER_EVENTS,
     CaptureClock,
@@ -191,6 +191,7 @@ def audit_bags(
     pipeline: str | Path | None = None,
     *,
     sensor: str | Path | None = None,
+    overrides: PipelineOverrides | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> AuditOutcome:
@@ -201,7 +202,10 @@ def audit_bags(
             topic, joint states without the robot's joints, or a cloud frame that cannot be
             placed in the base frame.
     """
-    resolved = resolve_pipeline(pipeline, {"sensor": str(sensor)} if sensor is not None else {})
+    over = overrides or PipelineOverrides()
+    if sensor is not None:
+        over = PipelineOverrides({**over.values, "sensor": str(sensor)}, dict(over.sources))
+    resolved = resolve_pipeline(pipeline, over)
     perception_config(resolved)  # an ideal sensor fails before the bag is read
     ccfg = resolved.config.controller
     lim = resolved.robot.arrays()

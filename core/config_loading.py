@@ -6,6 +6,7 @@ and :func:`validate`, so all of them report errors the same way: file, field, jo
 
 from __future__ import annotations
 
+import os
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -24,19 +25,42 @@ def bundled_names(package: str, suffix: str = ".toml") -> list[str]:
     return sorted(p.name.removesuffix(suffix) for p in root.iterdir() if p.name.endswith(suffix))
 
 
+def looks_like_path(value: str | Path) -> bool:
+    """Whether a profile reference is a file path rather than a bundled name.
+
+    A :class:`~pathlib.Path`, a ``.toml`` suffix or a path separator make it a path; anything
+    else is a bundled name, even when a file or folder of that name exists in the working
+    directory (e.g. the output folder of an earlier ``--out kinect-v2``).
+    """
+    if isinstance(value, Path):
+        return True
+    seps = {"/", os.sep} | ({os.altsep} if os.altsep else set())
+    return value.endswith(".toml") or any(sep in value for sep in seps)
+
+
 def resolve_path(path_or_name: str | Path, package: str, what: str) -> Path:
-    """A path as given, or the bundled file ``<package>/<name>.toml`` when given a bare name."""
-    p = Path(path_or_name)
-    if p.suffix == ".toml" or p.exists() or len(p.parts) > 1:
+    """The bundled file ``<package>/<name>.toml`` for a bare name, or the file a path names.
+
+    A value is read as a path only when :func:`looks_like_path` says so; the error says which
+    of the two was tried and how to ask for the other.
+    """
+    known = ", ".join(bundled_names(package)) or "none"
+    if looks_like_path(path_or_name):
+        p = Path(path_or_name)
         if not p.is_file():
-            raise InputError(f"{what} file not found", file=p)
+            kind = "is a folder, not a file" if p.is_dir() else "not found"
+            raise InputError(
+                f"{what} file {kind} (read as a path; bundled names: {known})", file=p
+            )
         return p
-    candidate = resources.files(package) / f"{p.name}.toml"
+    name = str(path_or_name)
+    candidate = resources.files(package) / f"{name}.toml"
     if candidate.is_file():
         return Path(str(candidate))
-    known = ", ".join(bundled_names(package)) or "none"
     raise InputError(
-        f"no bundled {what} named {p.name!r} and no such file (bundled: {known})", file=p
+        f"no bundled {what} named {name!r} (bundled: {known}); a file is read only when the "
+        f"value ends in .toml or contains a path separator, e.g. ./{name}.toml",
+        file=name,
     )
 
 

@@ -8,14 +8,16 @@ sweeps can later be farmed out to Dask or Ray. CLI options override parts of the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.config_loading import read_toml, resolve_path, validate
-from svcctl.core.errors import InputError
+from svcctl.core.config_loading import looks_like_path, read_toml, resolve_path, validate
+from svcctl.core.errors import InputError, Problem, ProfileInvalid
 from svcctl.core.robot_profile import RobotProfile, load_robot_profile
 from svcctl.core.scenario import ApproachScript, load_approach_script
 from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
@@ -32,8 +34,13 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+ControllerMode = Literal["adaptive", "zones", "iso-ssm"]
+#: The controller modes, in the order ``--help`` lists them.
+CONTROLLER_MODES: tuple[str, ...] = get_args(ControllerMode)
+
+
 class ControllerConfig(_Strict):
-    mode: Literal["adaptive", "zones", "iso-ssm"] = Field(
+    mode: ControllerMode = Field(
         "adaptive", description="adaptive: the paper's controller; zones / iso-ssm: baselines"
     )
     dt_s: PositiveFloat = Field(0.001, description="control period Delta t [s]")
@@ -171,35 +178,183 @@ def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 def _relative(ref: str, base: Path | None) -> str:
     """A profile reference, made relative to the pipeline file when it is a path."""
     p = Path(ref)
-    if base is not None and (p.suffix == ".toml" or len(p.parts) > 1) and not p.is_absolute():
+    if base is not None and looks_like_path(ref) and not p.is_absolute():
         return str(base / p)
     return ref
 
 
+#: Where each named override goes in the pipeline file.
+OVERRIDE_FIELDS: dict[str, str] = {
+    "robot": "robot",
+    "sensor": "sensor",
+    "scenario": "scenario",
+    "solver": "controller.solver",
+    "mode": "controller.mode",
+}
+
+
+@dataclass(frozen=True)
+class PipelineOverrides:
+    """Changes to a pipeline file, in the file's (nested) shape, and where each came from.
+
+    ``sources`` maps a dotted field (``controller.mode``) to the option that set it
+    (``--mode adaptiv``, ``--set controller.mode=adaptiv``, ``mode='adaptiv'``), so a value
+    the pipeline rejects is reported against what the user typed.
+    """
+
+    values: dict[str, Any] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
+
+
+def _put(values: dict[str, Any], dotted: str, value: Any) -> None:
+    *parents, leaf = dotted.split(".")
+    node = values
+    for key in parents:
+        child = node.get(key)
+        if not isinstance(child, dict):
+            child = node[key] = {}
+        node = child
+    node[leaf] = value
+
+
+def parse_set_value(text: str) -> Any:
+    """A ``--set`` value: a TOML value (``2.0``, ``true``, ``[1, 2]``, ``"x"``); anything
+    that is not one (``piqp``, ``kinect-v2``) is the string as typed."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def build_overrides(
+    named: Mapping[str, Any] | None = None,
+    sets: Sequence[str] | Mapping[str, Any] = (),
+    *,
+    plots: bool | None = None,
+    label: str = "--{name} {value}",
+    set_label: str = "--set {key}={value}",
+) -> PipelineOverrides:
+    """Overrides from named options (``robot``, ``sensor``, ``scenario``, ``solver``,
+    ``mode``, or ``--robot`` etc.) and ``KEY=VALUE`` settings with dotted keys.
+
+    ``sets`` is a list of ``"controller.v_h_m_s=2.0"`` strings (the CLI's ``--set``) or a
+    mapping ``{"controller.v_h_m_s": 2.0}`` (the Python API). ``label`` and ``set_label``
+    say how the source of each value is named in errors.
+
+    Raises:
+        InputError: a setting without ``=`` or with an empty key, or an unknown option name.
+    """
+    out = PipelineOverrides()
+    for name, value in (named or {}).items():
+        key = name.removeprefix("--")
+        if key not in OVERRIDE_FIELDS:
+            raise InputError(
+                f"unknown pipeline option {name!r}; known: {', '.join(OVERRIDE_FIELDS)}"
+            )
+        dotted = OVERRIDE_FIELDS[key]
+        _put(out.values, dotted, value)
+        out.sources[dotted] = label.format(name=key, value=value)
+    items: list[tuple[str, Any, str]] = []
+    if isinstance(sets, Mapping):
+        items = [(str(k), v, set_label.format(key=k, value=v)) for k, v in sets.items()]
+    else:
+        for text in sets:
+            key, eq, raw = text.partition("=")
+            if not eq or not key.strip():
+                raise InputError(
+                    f"expected KEY=VALUE with a dotted KEY, e.g. controller.v_h_m_s=2.0; "
+                    f"found {text!r}",
+                    field="--set",
+                )
+            items.append((key.strip(), parse_set_value(raw.strip()), f"--set {text}"))
+    for key, value, source in items:
+        if any(not part for part in key.split(".")):
+            raise InputError(f"empty field name in {key!r}", field=source)
+        _put(out.values, key, value)
+        out.sources[key] = source
+    if plots is not None:
+        _put(out.values, "report.plots", plots)
+    return out
+
+
+def _source_of(field_path: str | None, sources: Mapping[str, str]) -> str | None:
+    """The override that set ``field_path`` or one of its parents (longest match)."""
+    if not field_path:
+        return None
+    best = None
+    for key, source in sources.items():
+        if (field_path == key or field_path.startswith(key + ".")) and (
+            best is None or len(key) > len(best[0])
+        ):
+            best = (key, source)
+    return None if best is None else best[1]
+
+
+def _blame_overrides(exc: InputError, sources: Mapping[str, str]) -> InputError:
+    """``exc`` with every problem in an overridden field reported against its option."""
+    changed = False
+    problems: list[Problem] = []
+    for p in exc.problems:
+        source = _source_of(p.field, sources)
+        if source is not None:
+            problems.append(Problem(p.message, source, p.field, p.joint))
+            changed = True
+        else:
+            problems.append(p)
+    if not changed:
+        return exc
+    return ProfileInvalid(exc.file, problems)
+
+
+def _load_part(
+    loader: Any, ref: str, field_name: str, sources: Mapping[str, str]
+) -> Any:
+    """Load a robot / sensor / scenario; a missing name given by an option names the option."""
+    try:
+        return loader(ref)
+    except InputError as exc:
+        source = sources.get(field_name)
+        if source is None or not any(p.file == ref for p in exc.problems):
+            raise
+        problems = [
+            Problem(p.message, source if p.file == ref else p.file, p.field, p.joint)
+            for p in exc.problems
+        ]
+        raise InputError(exc.problems[0].message, problems=problems) from exc
+
+
 def resolve_pipeline(
-    path_or_name: str | Path | None = None, overrides: dict[str, Any] | None = None
+    path_or_name: str | Path | None = None,
+    overrides: dict[str, Any] | PipelineOverrides | None = None,
 ) -> ResolvedPipeline:
     """Load a pipeline (bundled default when None), apply CLI overrides, load its parts.
 
-    ``overrides`` is a nested dict in the file's shape, e.g. ``{"sensor": "ideal"}``. Paths in
+    ``overrides`` is a nested dict in the file's shape, e.g. ``{"sensor": "ideal"}``, or a
+    :class:`PipelineOverrides` (then problems in overridden fields name the option). Paths in
     the file are relative to it; paths in overrides are relative to the working directory.
     """
+    if not isinstance(overrides, PipelineOverrides):
+        overrides = PipelineOverrides(dict(overrides or {}), {})
     path = resolve_path(path_or_name or DEFAULT_PIPELINE, "svcctl.profiles.pipelines", "pipeline")
     raw = read_toml(path)
     base = path.resolve().parent
     for key in ("robot", "sensor", "scenario"):
         if isinstance(raw.get(key), str):
             raw[key] = _relative(raw[key], base)
-    data = _deep_merge(raw, overrides or {})
-    cfg = validate(PipelineFile, data, path)
-    robot = load_robot_profile(cfg.robot)
-    sensor = load_sensor_profile(cfg.sensor)
-    scenario = load_approach_script(cfg.scenario)
+    data = _deep_merge(raw, overrides.values)
+    try:
+        cfg = validate(PipelineFile, data, path)
+    except ProfileInvalid as exc:
+        raise _blame_overrides(exc, overrides.sources) from None
+    src = overrides.sources
+    robot = _load_part(load_robot_profile, cfg.robot, "robot", src)
+    sensor = _load_part(load_sensor_profile, cfg.sensor, "sensor", src)
+    scenario = _load_part(load_approach_script, cfg.scenario, "scenario", src)
     if len(cfg.trajectory.q_init_rad or []) not in (0, robot.n):
         raise InputError(
             f"q_init_rad has {len(cfg.trajectory.q_init_rad or [])} values, the robot has "
             f"{robot.n} joints",
-            file=path,
+            file=src.get("trajectory.q_init_rad", path),
             field="trajectory.q_init_rad",
         )
     return ResolvedPipeline(cfg, robot, sensor, scenario, str(path))

@@ -42,6 +42,7 @@ from svcctl.core.bags.writer import (
     FrameTransform,
     WrittenBag,
     _check_target,
+    check_compression,
     joint_state_message,
     pointcloud2_message,
     pose_stamped_message,
@@ -51,7 +52,7 @@ from svcctl.core.bags.writer import (
 from svcctl.core.errors import InputError
 from svcctl.core.perception.pipeline import Perception, PerceptionResult
 from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from svcctl.core.replay import base_frame
 from svcctl.core.robot_body import Capsules
 from svcctl.core.scenario import human_heading, human_xy
@@ -254,6 +255,8 @@ def record_script(
     start_s: float = 0.0,
     decimation: int = 1,
     joint_state_rate_hz: float = 100.0,
+    compression: str = "none",
+    overrides: PipelineOverrides | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> RecordResult:
@@ -262,7 +265,8 @@ def record_script(
     ``duration_s`` cuts the run short (default: the script's); only clouds and poses captured
     from ``start_s - t_acq`` on (so the first arrives at ``start_s``) and joint states from
     ``start_s`` on are written; ``decimation`` keeps every k-th row and column of a
-    depth camera's cloud (smaller bags; then not the cloud simulate saw). ``progress`` gets
+    depth camera's cloud (smaller bags; then not the cloud simulate saw); ``compression``
+    (``lz4`` / ``bz2`` for ROS 1, ``zstd`` for ROS 2) keeps the clouds exact. ``progress`` gets
     (phase, done, total) with phase ``"simulate"`` or ``"write"``.
 
     Raises:
@@ -286,10 +290,14 @@ def record_script(
         raise InputError(f"start must be >= 0 s, not {start_s}", field="start")
     out = Path(out)
     _check_target(out, fmt, force)  # fail before the run, not after it
-    overrides: dict[str, Any] = {"scenario": str(script)}
+    check_compression(out, fmt, compression)
+    over = overrides or PipelineOverrides()
+    extra: dict[str, Any] = {"scenario": str(script)}
     if sensor is not None:
-        overrides["sensor"] = str(sensor)
-    resolved = resolve_pipeline(pipeline, overrides)
+        extra["sensor"] = str(sensor)
+    resolved = resolve_pipeline(
+        pipeline, PipelineOverrides({**over.values, **extra}, dict(over.sources))
+    )
     _check_sensor(resolved)
     duration = duration_s if duration_s is not None else resolved.scenario.duration_s
     if start_s >= duration:
@@ -324,7 +332,7 @@ def record_script(
         captures=captures,
         progress=(lambda d, t: progress("write", d, t)) if progress else None,
     )
-    bag = write_bag(out, fmt, _stoppable(items, should_stop), force=force)
+    bag = write_bag(out, fmt, _stoppable(items, should_stop), force=force, compression=compression)
     dt = resolved.config.controller.dt_s
     return RecordResult(
         bag, run, circle, captures, cloud_topic(resolved.sensor.name), run.cycles * dt

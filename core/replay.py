@@ -46,7 +46,7 @@ from svcctl.core.bags.tf import TfTree
 from svcctl.core.errors import BagError, InputError
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
 from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.scenario import ApproachScript
@@ -387,7 +387,7 @@ def replay_bags(
     pipeline: str | Path | None = None,
     *,
     sensor: str | Path | None = None,
-    overrides: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | PipelineOverrides | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> ReplayOutcome:
@@ -469,10 +469,16 @@ def replay_bags(
     return ReplayOutcome(report, run, stats, resolved)
 
 
-def _overrides(overrides: dict[str, Any] | None, sensor: str | Path | None) -> dict[str, Any]:
-    out = dict(overrides or {})
+def _overrides(
+    overrides: dict[str, Any] | PipelineOverrides | None, sensor: str | Path | None
+) -> PipelineOverrides:
+    out = (
+        overrides
+        if isinstance(overrides, PipelineOverrides)
+        else PipelineOverrides(dict(overrides or {}), {})
+    )
     if sensor is not None:
-        out["sensor"] = str(sensor)
+        out = PipelineOverrides({**out.values, "sensor": str(sensor)}, dict(out.sources))
     return out
 
 

@@ -188,13 +188,70 @@ def decode_message(m: BagMessage, decode: Callable[[Any], T]) -> T:
         ) from exc
 
 
+def bag_size_bytes(path: Path) -> int:
+    """Bytes on disk of a bag: the file, or every file in a ROS 2 bag folder."""
+    path = Path(path)
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size if path.exists() else 0
+
+
+@dataclass(frozen=True)
+class StorageInfo:
+    """How one bag is stored, as ``ros2 bag info`` shows it."""
+
+    storage: str  # "rosbag1", "sqlite3" or "mcap"
+    compression: str  # "none", or e.g. "lz4", "bz2", "zstd (message)", "zstd (chunks)"
+    size_bytes: int
+
+
+def _ros1_chunk_compressions(reader: Any) -> set[str]:
+    """The compression names in a ROS 1 bag's chunk records (read from their headers)."""
+    from rosbags.rosbag1.reader import Header, RecordType
+
+    out: set[str] = set()
+    bio = reader.bio
+    if bio is None:
+        return out
+    here = bio.tell()
+    try:
+        for info in reader.chunk_infos:
+            bio.seek(info.pos)
+            out.add(Header.read(bio, RecordType.CHUNK).get_string("compression"))
+    finally:
+        bio.seek(here)
+    return out
+
+
+def storage_info(file: Path, reader: AnyReader) -> StorageInfo:
+    """Storage plugin and compression of the one bag ``reader`` has open (read from its
+    headers, not guessed from the name)."""
+    size = bag_size_bytes(file)
+    inner: Any = reader.readers[0]
+    if not reader.is2:
+        names = _ros1_chunk_compressions(inner) - {"none"}
+        return StorageInfo("rosbag1", ", ".join(sorted(names)) or "none", size)
+    parts = [inner.storage, *getattr(inner.storage, "storages", [])]
+    kind = "mcap" if any("mcap" in type(p).__name__.lower() for p in parts) else "sqlite3"
+    mode, fmt = inner.compression_mode, inner.compression_format
+    if mode:
+        return StorageInfo(kind, f"{fmt} ({mode})", size)
+    chunks = {
+        c.compression
+        for s in getattr(inner.storage, "storages", [])
+        for c in getattr(s, "chunks", [])
+        if c.compression
+    }
+    return StorageInfo(kind, ", ".join(f"{c} (chunks)" for c in sorted(chunks)) or "none", size)
+
+
 class BagSet:
     """Several open bags read as one, messages merged by receive time. Use as a context manager.
 
     ``files`` are the paths as given (used in error messages); every method streams.
     """
 
-    def __init__(self, paths: Sequence[Path]) -> None:
+    def __init__(self, paths: Sequence[Path], *, allow_empty: bool = False) -> None:
         if not paths:
             raise bag_error(None, "no bag given")
         self.files: tuple[Path, ...] = tuple(Path(p) for p in paths)
@@ -203,11 +260,15 @@ class BagSet:
             for file in self.files:
                 reader = _open_reader(resolve_bag_path(file))
                 self._readers.append(reader)
-                if reader.message_count == 0:
+                if reader.message_count == 0 and not allow_empty:
                     raise bag_error(file, "bag contains no messages")
         except BaseException:
             self.close()
             raise
+
+    def storage(self) -> list[StorageInfo]:
+        """Storage and compression of each bag, in the order of ``files``."""
+        return [storage_info(f, r) for f, r in zip(self.files, self._readers, strict=True)]
 
     @property
     def source(self) -> str:
@@ -440,13 +501,14 @@ class BagSet:
         return tree
 
 
-def open_bags(paths: Sequence[Path]) -> BagSet:
+def open_bags(paths: Sequence[Path], *, allow_empty: bool = False) -> BagSet:
     """Open ``paths`` (ROS 1 / ROS 2, any mix) as one :class:`BagSet`; use it in ``with``.
 
     Raises:
-        BagError: a path that does not exist, cannot be opened, or holds no messages.
+        BagError: a path that does not exist, cannot be opened, or (unless ``allow_empty``)
+            holds no messages.
     """
-    return BagSet(paths)
+    return BagSet(paths, allow_empty=allow_empty)
 
 
 __all__ = [
@@ -456,7 +518,9 @@ __all__ = [
     "BagSet",
     "CloudFrame",
     "JointStateFrame",
+    "StorageInfo",
     "TopicInfo",
+    "bag_size_bytes",
     "open_bags",
     "resolve_bag_path",
 ]

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 from rosbags.rosbag1 import Writer as Rosbag1Writer
 from rosbags.rosbag1 import WriterError as Rosbag1WriterError
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Rosbag2Writer
 from rosbags.rosbag2 import WriterError as Rosbag2WriterError
 from rosbags.serde import SerdeError
@@ -69,6 +69,26 @@ class WrittenBag:
     topics: dict[str, int]
 
 
+#: Compression each format accepts: chunk-level bz2 or lz4 in ROS 1; zstd in ROS 2 (MCAP: its
+#: own zstd-compressed chunks, which every MCAP reader and Foxglove open; sqlite3: each message).
+COMPRESSIONS: dict[str, tuple[str, ...]] = {
+    "ros1": ("none", "lz4", "bz2"),
+    "ros2-sqlite3": ("none", "zstd"),
+    "ros2-mcap": ("none", "zstd"),
+}
+
+
+def check_compression(path: Path, fmt: str, compression: str) -> None:
+    """Raise the one-line error for a compression the format does not have."""
+    allowed = COMPRESSIONS.get(fmt)
+    if allowed is not None and compression not in allowed:
+        raise bag_error(
+            path,
+            f"compression {compression!r} is not available for {fmt} bags; "
+            f"expected one of {', '.join(allowed)}",
+        )
+
+
 def _check_target(path: Path, fmt: str, force: bool) -> None:
     if fmt not in BAG_FORMATS:
         raise bag_error(
@@ -81,13 +101,13 @@ def _check_target(path: Path, fmt: str, force: bool) -> None:
             path, "a ROS 2 bag folder must not be named *.bag (readers take it for ROS 1)"
         )
     if (path.exists() or path.is_symlink()) and not force:
-        raise bag_error(path, "exists already; not overwriting (use force to replace it)")
+        raise bag_error(path, "exists already; not overwriting (use --force to replace it)")
     if not path.parent.is_dir():
         raise bag_error(path, f"folder {path.parent} does not exist")
 
 
 def _write_items(
-    staged: Path, target: Path, fmt: BagFormat, messages: Iterable[BagItem]
+    staged: Path, target: Path, fmt: BagFormat, messages: Iterable[BagItem], compression: str
 ) -> dict[str, int]:
     """Write every item into a new bag at ``staged``; per-topic message counts.
 
@@ -97,9 +117,14 @@ def _write_items(
     writer: Rosbag1Writer | Rosbag2Writer
     if fmt == "ros1":
         writer = Rosbag1Writer(staged)
+        if compression != "none":
+            writer.set_compression(Rosbag1Writer.CompressionFormat[compression.upper()])
     else:
         plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
         writer = Rosbag2Writer(staged, version=Rosbag2Writer.VERSION_LATEST, storage_plugin=plugin)
+        if compression == "zstd":
+            mode = CompressionMode.STORAGE if fmt == "ros2-mcap" else CompressionMode.MESSAGE
+            writer.set_compression(mode, CompressionFormat.ZSTD)
     connections: dict[tuple[str, str], Connection] = {}
     counts: dict[str, int] = {}
     with writer:
@@ -134,20 +159,26 @@ def _write_items(
 
 
 def write_bag(
-    path: Path, fmt: BagFormat, messages: Iterable[BagItem], force: bool = False
+    path: Path,
+    fmt: BagFormat,
+    messages: Iterable[BagItem],
+    force: bool = False,
+    compression: str = "none",
 ) -> WrittenBag:
     """Write ``messages`` to a new bag at ``path``: a ``.bag`` file, or a ROS 2 bag folder.
 
     The bag is written into a hidden temporary folder beside ``path`` and renamed into place
     once complete (an existing bag is replaced only with ``force``, and only then); on any
-    error the partial bag is removed and ``path`` is left as it was.
+    error the partial bag is removed and ``path`` is left as it was. ``compression`` is one of
+    :data:`COMPRESSIONS` for the format.
 
     Raises:
-        BagError: unknown format, wrong name for the format, ``path`` exists and not
+        BagError: unknown format or compression, wrong name for the format, ``path`` exists and not
             ``force``, a message of another type or typestore, or a write that fails.
     """
     path = Path(path)
     _check_target(path, fmt, force)
+    check_compression(path, fmt, compression)
     try:
         stage = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
     except OSError as exc:
@@ -155,12 +186,12 @@ def write_bag(
     try:
         staged = stage / path.name
         try:
-            counts = _write_items(staged, path, fmt, messages)
+            counts = _write_items(staged, path, fmt, messages, compression)
         except _WRITER_ERRORS as exc:
             raise bag_error(path, f"cannot write bag: {describe(exc)}") from exc
         if path.exists() or path.is_symlink():
             if not force:  # appeared while we were writing
-                raise bag_error(path, "exists already; not overwriting (use force to replace it)")
+                raise bag_error(path, "exists already; not overwriting (use --force to replace it)")
             os.replace(path, stage / "replaced")
         try:
             os.replace(staged, path)

@@ -36,7 +36,7 @@ def test_record_writes_the_bag_and_refuses_to_overwrite_it(
     assert bag.is_file()
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"error: {bag}: exists already; not overwriting (use force to replace it)"]
+    assert err == [f"error: {bag}: exists already; not overwriting (use --force to replace it)"]
     assert main([*args, "--force"]) == 0
 
 

@@ -7,7 +7,13 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel, ConfigDict, Field
 
-from svcctl.core.config_loading import bundled_names, read_toml, resolve_path, validate
+from svcctl.core.config_loading import (
+    bundled_names,
+    looks_like_path,
+    read_toml,
+    resolve_path,
+    validate,
+)
 from svcctl.core.errors import InputError, Problem, ProfileInvalid, SvcctlError
 
 
@@ -48,7 +54,9 @@ def test_resolve_path_missing_file_names_it(tmp_path: Path) -> None:
         resolve_path(missing, "svcctl.profiles", "robot profile")
     assert exc.value.file == str(missing)
     assert exc.value.exit_code == 2
-    assert exc.value.lines() == [f"{missing}: robot profile file not found"]
+    assert exc.value.lines()[0].startswith(
+        f"{missing}: robot profile file not found (read as a path; bundled names: "
+    )
 
 
 def test_resolve_path_missing_file_in_a_folder(tmp_path: Path) -> None:
@@ -59,10 +67,48 @@ def test_resolve_path_missing_file_in_a_folder(tmp_path: Path) -> None:
 def test_resolve_path_unknown_name_lists_the_bundled_ones() -> None:
     with pytest.raises(
         InputError,
-        match=r"no bundled robot profile named 'franka-pandas' and no such file "
-        r"\(bundled: .*franka-panda.*\)",
+        match=r"no bundled robot profile named 'franka-pandas' \(bundled: .*franka-panda.*\); "
+        r"a file is read only when the value ends in \.toml or contains a path separator",
     ):
         resolve_path("franka-pandas", "svcctl.profiles", "robot profile")
+
+
+def test_a_bundled_name_wins_over_a_folder_of_that_name(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`--sensor kinect-v2` after an earlier `--out kinect-v2`: the bundled profile."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "kinect-v2").mkdir()
+    (tmp_path / "franka-panda").write_text("not a profile")
+    assert resolve_path("kinect-v2", "svcctl.profiles", "sensor profile").name == "kinect-v2.toml"
+    p = resolve_path("franka-panda", "svcctl.profiles", "robot profile")
+    assert p.name == "franka-panda.toml"
+    assert p.parent != tmp_path
+
+
+def test_a_bare_name_is_never_read_as_a_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine").write_text('name = "x"\n')
+    with pytest.raises(InputError, match=r"no bundled sensor profile named 'mine'.*\./mine\.toml"):
+        resolve_path("mine", "svcctl.profiles", "sensor profile")
+    (tmp_path / "mine.toml").write_text('name = "x"\n')
+    assert resolve_path("mine.toml", "svcctl.profiles", "sensor profile") == Path("mine.toml")
+    assert resolve_path("./mine", "svcctl.profiles", "sensor profile") == Path("mine")
+
+
+def test_a_folder_given_as_a_path_is_named_as_such(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"sensor profile file is a folder, not a file"):
+        resolve_path(str(tmp_path) + "/", "svcctl.profiles", "sensor profile")
+
+
+def test_looks_like_path() -> None:
+    assert not looks_like_path("kinect-v2")
+    assert not looks_like_path("paper-walk-in")
+    assert looks_like_path("cam.toml")
+    assert looks_like_path("profiles/cam")
+    assert looks_like_path(Path("cam"))
 
 
 def test_read_toml_parses(tmp_path: Path) -> None:
