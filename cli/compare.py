@@ -32,7 +32,7 @@ _ROWS: tuple[tuple[str, str, str], ...] = (
     ("mean_speed", "mean task progress rate", " m/s"),
     ("min_separation_m", "min separation (true)", " m"),
     ("max_tracking_error_m", "max tracking error", " m"),
-    ("task_completion", "task completion", ""),
+    ("task_completion", "task completion (fraction)", ""),
 )
 
 

@@ -91,7 +91,7 @@ def inspect(
     bags: Annotated[
         list[Path],
         typer.Argument(
-            metavar="BAG...",
+            metavar="BAG",
             show_default=False,
             help="ROS 1 .bag files, ROS 2 bag folders, or bare .db3 / .mcap files",
         ),

@@ -15,6 +15,7 @@ import typer
 from svcctl.cli import bench as _bench  # noqa: F401
 from svcctl.cli import compare as _compare  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
+from svcctl.cli import profiles as _profiles  # noqa: F401
 from svcctl.cli import record as _record  # noqa: F401
 from svcctl.cli import replay as _replay  # noqa: F401
 from svcctl.cli import simulate as _simulate  # noqa: F401
@@ -34,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Exit as exc:
         return int(exc.exit_code)
     except typer.TyperException as exc:  # usage errors: bad option, missing argument
+        message = getattr(exc, "message", None)
+        if isinstance(message, str):  # typer's choice check speaks pydantic: drop its prefix
+            exc.message = message.replace("Value error, ", "")
         show = getattr(exc, "show", None)
         if callable(show):
             show()

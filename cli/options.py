@@ -32,17 +32,22 @@ CompressionChoice = Enum(  # type: ignore[misc]
 )
 
 
+#: The default of ``--compression``.
+NO_COMPRESSION = CompressionChoice("none")
+
+
 def choice(value: Enum | str | None) -> str | None:
     """The string of a choice option (typer hands over the Enum member)."""
     if value is None:
         return None
     return str(value.value) if isinstance(value, Enum) else value
 
+
 #: The pipeline as the command's argument (simulate, compare).
 PipelineArgument = Annotated[
     str | None,
     typer.Argument(
-        metavar="[PIPELINE]",
+        metavar="PIPELINE",
         help="pipeline: a bundled name (svcctl profiles) or a TOML path (default: the paper's)",
         show_default=False,
     ),

@@ -10,9 +10,9 @@ import typer
 
 from svcctl.cli.app import app
 from svcctl.cli.options import (
+    NO_COMPRESSION,
     BagFormatOption,
     Compression,
-    CompressionChoice,
     JsonOut,
     PipelineOption,
     Robot,
@@ -34,7 +34,7 @@ def record(
         typer.Option(metavar="PATH", help="the bag: a .bag file (ros1) or a ROS 2 bag folder"),
     ],
     fmt: BagFormatOption = None,
-    compression: Compression = CompressionChoice.none,
+    compression: Compression = NO_COMPRESSION,
     sensor: Annotated[
         str | None,
         typer.Option(metavar="NAME|FILE", help="sensor profile (default: the pipeline's)"),
@@ -86,11 +86,12 @@ def record(
             console.print(f"interrupted: {exc}")
             raise typer.Exit(130) from exc
     bag = result.bag
+    size_bytes = bag_size_bytes(bag.path)
     doc = {
         "bag": str(bag.path),
         "format": bag.fmt,
         "compression": compression_name,
-        "size_bytes": bag_size_bytes(bag.path),
+        "size_bytes": size_bytes,
         "messages": bag.message_count,
         "topics": bag.topics,
         "cloud_topic": result.topic,
@@ -103,7 +104,7 @@ def record(
     }
     console.print(
         f"wrote {bag.path} ({bag.fmt}, compression {compression_name}, "
-        f"{doc['size_bytes'] / 1e6:.1f} MB): {bag.message_count} messages, "
+        f"{size_bytes / 1e6:.1f} MB): {bag.message_count} messages, "
         + ", ".join(f"{k} x{v}" for k, v in sorted(bag.topics.items()))
     )
     if json_out:

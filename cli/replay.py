@@ -63,7 +63,7 @@ def _audit_table(report: dict[str, Any]) -> Table:
 def replay(
     bags: Annotated[
         list[Path],
-        typer.Argument(metavar="BAG...", help="ROS 1 .bag files or ROS 2 bag folders"),
+        typer.Argument(metavar="BAG", help="ROS 1 .bag files or ROS 2 bag folders"),
     ],
     topic: Annotated[
         str | None,

@@ -48,11 +48,11 @@ def summary_table(report: dict[str, Any], title: str) -> Table:
         ("min separation (true)", fmt(s["min_separation_m"], " m")),
         ("min time to collision", fmt(s["min_time_to_collision_s"], " s")),
         ("max stop time (Eq. 3)", fmt(s["max_stop_time_s"], " s")),
-        ("task completion", fmt(s["task_completion"])),
+        ("task completion (fraction)", fmt(s["task_completion"])),
         ("task time", fmt(s["task_time_s"], " s")),
         ("nominal task time", fmt(s["nominal_task_time_s"], " s")),
         ("max tracking error", fmt(s["max_tracking_error_m"], " m")),
-        ("rate-limiter clipped cycles", fmt(s["rate_limiter_clipped_cycles"])),
+        ("rate-limiter clipped cycles (periods)", fmt(s["rate_limiter_clipped_cycles"])),
         ("braking fallbacks", fmt(s["braking_fallbacks"])),
     ]
     for k, v in rows:

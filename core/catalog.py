@@ -56,11 +56,13 @@ def _entries(package: str) -> list[tuple[str, str, dict[str, Any]]]:
     return out
 
 
-def _summary(data: dict[str, Any]) -> str:
+def _summary(data: dict[str, Any], width: int = 90) -> str:
+    """The file's ``description`` (or ``source``): its first sentence, at most ``width`` chars."""
     for key in ("description", "source"):
         v = data.get(key)
         if isinstance(v, str) and v:
-            return v
+            first = v.split(". ")[0].strip()
+            return first if len(first) <= width else first[: width - 3].rstrip() + "..."
     return ""
 
 

@@ -49,9 +49,7 @@ def resolve_path(path_or_name: str | Path, package: str, what: str) -> Path:
         p = Path(path_or_name)
         if not p.is_file():
             kind = "is a folder, not a file" if p.is_dir() else "not found"
-            raise InputError(
-                f"{what} file {kind} (read as a path; bundled names: {known})", file=p
-            )
+            raise InputError(f"{what} file {kind} (read as a path; bundled names: {known})", file=p)
         return p
     name = str(path_or_name)
     candidate = resources.files(package) / f"{name}.toml"

@@ -306,9 +306,7 @@ def _blame_overrides(exc: InputError, sources: Mapping[str, str]) -> InputError:
     return ProfileInvalid(exc.file, problems)
 
 
-def _load_part(
-    loader: Any, ref: str, field_name: str, sources: Mapping[str, str]
-) -> Any:
+def _load_part(loader: Any, ref: str, field_name: str, sources: Mapping[str, str]) -> Any:
     """Load a robot / sensor / scenario; a missing name given by an option names the option."""
     try:
         return loader(ref)

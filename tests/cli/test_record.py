@@ -53,7 +53,7 @@ def test_record_ros2_formats_and_bad_input(
     rc = main(["record", str(script), "--out", str(tmp_path / "x"), "--format", "ros3",
                "--pipeline", str(pipe)])  # fmt: skip
     assert rc == 2
-    assert "unknown bag format 'ros3'" in capsys.readouterr().err
+    assert "Invalid value for '--format': 'ros3' is not one of" in capsys.readouterr().err
     rc = main(["record", str(script), "--out", str(tmp_path / "i.bag"), "--sensor", "ideal",
                "--pipeline", str(pipe)])  # fmt: skip
     assert rc == 2

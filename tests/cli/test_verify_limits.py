@@ -163,7 +163,10 @@ def test_syntax_error_exits_2_with_line_and_column(
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["verify-limits", "absent.toml"], r"^error: absent\.toml: robot profile file not found \(read as a path"),
+        (
+            ["verify-limits", "absent.toml"],
+            r"^error: absent\.toml: robot profile file not found \(read as a path",
+        ),
         (["verify-limits", "ur10"], r"^error: ur10: no bundled robot profile named 'ur10'"),
         (
             ["verify-limits", "franka-panda", "--sensor", "sonar"],

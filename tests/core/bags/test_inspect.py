@@ -18,7 +18,8 @@ def test_luminar_report(realbags: Path) -> None:
     assert bag.size_bytes == path.stat().st_size
     assert bag.message_count == 15
     assert bag.start == "2020-11-04T18:39:50.231374+00:00"
-    assert bag.start_ns is not None and bag.end_ns is not None
+    assert bag.start_ns is not None
+    assert bag.end_ns is not None
     assert bag.duration_s == pytest.approx((bag.end_ns - bag.start_ns) * 1e-9)
     assert 7.5 < bag.duration_s < 7.7
     by_name = {t.name: t for t in bag.topics}
@@ -74,7 +75,8 @@ def test_several_bags_give_one_report_each(realbags: Path) -> None:
     assert [first.file, second.file] == [str(p) for p in paths]
     assert (first.storage, second.storage) == ("rosbag1", "sqlite3")
     for bag in (first, second):
-        assert bag.start_ns is not None and bag.end_ns is not None
+        assert bag.start_ns is not None
+        assert bag.end_ns is not None
         assert bag.duration_s == pytest.approx((bag.end_ns - bag.start_ns) * 1e-9)
         assert bag.message_count == sum(t.count for t in bag.topics)
     assert first.start_ns != second.start_ns

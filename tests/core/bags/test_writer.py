@@ -133,7 +133,7 @@ def test_same_data_in_all_formats_reads_equal(tmp_path: Path) -> None:
 def test_refuses_to_overwrite_unless_forced(tmp_path: Path, fmt: BagFormat) -> None:
     out = tmp_path / NAMES[fmt]
     write_bag(out, fmt, recording(fmt, n=1))
-    with pytest.raises(BagError, match=rf"^{out}: exists already; not overwriting \(use force"):
+    with pytest.raises(BagError, match=rf"^{out}: exists already; not overwriting \(use --force"):
         write_bag(out, fmt, recording(fmt, n=2))
     with open_bags([out]) as bags:
         assert len(list(bags.iter_clouds("/camera/points"))) == 1  # untouched
