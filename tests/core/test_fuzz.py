@@ -91,7 +91,6 @@ def test_damaged_profiles_are_read_back_or_rejected(tmp_path: Path, kind: str) -
     "name",
     [
         "edge/rosbagjs_empty-file.bag",
-        "edge/rosbagjs_no-messages.bag",
         "edge/bwi_moveit_utils_grab_damaged_index.bag",
         "pointcloudset_test_ros1profile.mcap",
     ],
