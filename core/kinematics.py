@@ -16,6 +16,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from svcctl.core.errors import InputError
+from svcctl.core.robot_model import build_model
 from svcctl.core.robot_profile import RobotProfile
 
 FloatArray = NDArray[np.float64]
@@ -41,17 +42,37 @@ def pose_error(target: Pose, current: Pose) -> FloatArray:
     return e
 
 
+def link_names(model: pin.Model) -> list[str]:
+    """The model's body (link) frames, in model order: the end-effector candidates."""
+    return [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+
+
+def frame_id(model: pin.Model, name: str) -> int | None:
+    """The id of the frame called ``name`` (a link before a joint or an operational frame of the
+    same name: a URDF may name both alike); None when there is none."""
+    for kind in (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.FIXED_JOINT):
+        if model.existFrame(name, kind):
+            return int(model.getFrameId(name, kind))
+    if model.existFrame(name):
+        return int(model.getFrameId(name))
+    return None
+
+
 class Kinematics:
     """Pinocchio model of a robot profile, reduced to the profile's joints."""
 
     def __init__(self, profile: RobotProfile) -> None:
         urdf = profile.urdf_path()
-        full = pin.buildModelFromUrdf(str(urdf))
+        file = profile.file
+        full = build_model(urdf, file=file)
         names = profile.joint_names
         missing = [n for n in names if not full.existJointName(n)]
         if missing:
             raise InputError(
-                f"joints not in the URDF {urdf.name}: {', '.join(missing)}", field="joints"
+                f"joints not in the URDF {urdf}: {', '.join(missing)} (its joints: "
+                f"{', '.join(full.names[1:])})",
+                file=file,
+                field="joints",
             )
         keep = set(names)
         lock = [
@@ -64,21 +85,26 @@ class Kinematics:
         if order != names:
             raise InputError(
                 f"the profile's joint order {names} differs from the URDF's {order}",
+                file=file,
                 field="joints",
             )
         if self.model.nq != len(names):
             raise InputError(
                 f"only 1-dof joints are supported; the URDF gives nq={self.model.nq} "
                 f"for {len(names)} joints",
+                file=file,
                 field="joints",
             )
         ee = profile.model.end_effector
-        if not self.model.existFrame(ee):
+        fid = frame_id(self.model, ee)
+        if fid is None:
             raise InputError(
-                f"end-effector frame {ee!r} is not in the URDF {urdf.name}",
+                f"end-effector frame {ee!r} is not in the URDF {urdf} (its links: "
+                f"{', '.join(link_names(self.model))})",
+                file=file,
                 field="model.end_effector",
             )
-        self.frame_id = self.model.getFrameId(ee)
+        self.frame_id = fid
         self.data = self.model.createData()
         self.n = len(names)
 

@@ -84,6 +84,12 @@ class SegmentConfig(_Strict):
 
 
 class TrajectoryConfig(_Strict):
+    relative_to: Literal["base", "home"] = Field(
+        "base",
+        description="base: start_xyz_m and to_xyz_m are positions in the base frame; home: "
+        "offsets [m] (base-frame axes) from the end effector at the robot's home configuration, "
+        "whose orientation the task then keeps unless orientation_rpy_rad is given",
+    )
     start_xyz_m: Vec3 = Field((0.45, -0.3, 0.4), description="start of the task [m]")
     segments: list[SegmentConfig] = Field(
         default_factory=lambda: [SegmentConfig(to_xyz_m=(0.45, 0.3, 0.4))],
@@ -93,11 +99,15 @@ class TrajectoryConfig(_Strict):
     repeat: int = Field(4, ge=1, le=10000, description="number of passes")
     acceleration_m_s2: PositiveFloat = Field(0.8, description="trapezoid acceleration [m/s^2]")
     velocity_m_s: PositiveFloat = Field(0.6, description="trapezoid cruise speed [m/s]")
-    orientation_rpy_rad: Vec3 = Field(
-        (3.141592653589793, 0.0, 0.0), description="fixed end-effector orientation, roll-pitch-yaw"
+    orientation_rpy_rad: Vec3 | None = Field(
+        None,
+        description="fixed end-effector orientation in the base frame, roll-pitch-yaw [rad] "
+        "(default: the home end effector's with relative_to = 'home', else (pi, 0, 0))",
     )
     q_init_rad: list[float] | None = Field(
-        None, description="IK seed for the start pose (default: mid-range of each joint)"
+        None,
+        description="IK seed for the start pose (default: the home configuration with "
+        "relative_to = 'home', else mid-range of each joint)",
     )
 
 
@@ -156,13 +166,19 @@ class PipelineFile(_Strict):
 
 @dataclass(frozen=True)
 class ResolvedPipeline:
-    """Everything a run needs, loaded and validated; picklable."""
+    """Everything a run needs, loaded and validated; picklable.
+
+    ``config.trajectory`` is absolute (``relative_to = 'base'``, orientation and IK seed set):
+    :func:`resolve_pipeline` has placed a home-relative task (:func:`place_task`), and
+    ``placement`` says from what.
+    """
 
     config: PipelineFile
     robot: RobotProfile
     sensor: SensorProfile
     scenario: ApproachScript
     source: str
+    placement: dict[str, Any] | None = None
 
 
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -355,4 +371,10 @@ def resolve_pipeline(
             file=src.get("trajectory.q_init_rad", path),
             field="trajectory.q_init_rad",
         )
-    return ResolvedPipeline(cfg, robot, sensor, scenario, str(path))
+    from svcctl.core.task_placement import place_task  # pinocchio, only once the parts load
+
+    trajectory, placement = place_task(
+        cfg.trajectory, robot, file=str(path), margin_rad=cfg.controller.position_margin_rad
+    )
+    cfg = cfg.model_copy(update={"trajectory": trajectory})
+    return ResolvedPipeline(cfg, robot, sensor, scenario, str(path), placement)

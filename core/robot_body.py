@@ -1,13 +1,21 @@
 """The robot's body as capsules, posed by forward kinematics.
 
-``panda_collision.urdf`` models every link as a capsule written as a cylinder plus two spheres
-on its end caps. :class:`RobotBody` turns each cylinder (axis = its local z, half-length h,
-radius r) into the segment ``a = T (0, 0, -h)``, ``b = T (0, 0, +h)`` with that radius, where
-``T = oMi[parent joint] * placement`` is the geometry's pose in the base frame. A sphere whose
-center is a cylinder end with the same radius is already covered; any other sphere is a
-degenerate capsule (a = b). coal ``Capsule`` geometries map directly. Other shapes (meshes,
-boxes) are refused with a clear error: the self-filter and the workspace circle rely on the
-capsule form.
+The body is the collision geometry of the profile's URDF (or of ``[model] collision_urdf``, an
+override), ``package://`` URIs resolved (:mod:`svcctl.core.robot_model`). Each geometry becomes
+one capsule, stored in its parent joint's frame:
+
+- a cylinder (axis = its local z, half-length h, radius r) is the segment
+  ``a = T (0, 0, -h)``, ``b = T (0, 0, +h)`` with that radius (the capsule contains it), where
+  ``T = oMi[parent joint] * placement`` is the geometry's pose in the base frame; a coal
+  ``Capsule`` maps directly; a sphere whose center is a cylinder end with the same radius is that
+  capsule's end cap (``panda_collision.urdf`` writes capsules that way), any other sphere is a
+  degenerate capsule (a = b);
+- a mesh (STL, DAE, ...), a box or a convex gets the capsule of
+  :func:`svcctl.core.capsule_fit.fit_capsule`, which contains every vertex.
+
+Other coal shapes (cones, ellipsoids, planes) are refused naming the geometry. The capsule table
+of a URDF is computed once per process and URDF version (:func:`_capsule_table_cached`): fitting
+a UR5's seven meshes takes tens of milliseconds.
 
 The finger joints (any joint not in the profile) are locked at the model's neutral
 configuration with ``pinocchio.buildReducedModel``; ``q`` is given in the profile's joint order.
@@ -16,14 +24,18 @@ All positions are in the robot base frame (the URDF's root link) [m].
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from svcctl.core.capsule_fit import fit_capsule
 from svcctl.core.errors import InputError
 from svcctl.core.fast import points_inside_kernel
+from svcctl.core.robot_model import build_collision, build_model
 from svcctl.core.robot_profile import RobotProfile
 
 FloatArray = NDArray[np.float64]
@@ -109,48 +121,24 @@ class RobotBody:
     """
 
     def __init__(self, profile: RobotProfile) -> None:
-        path = str(profile.collision_urdf_path())
-        full = pin.buildModelFromUrdf(path)
-        geom = pin.buildGeomFromUrdf(full, path, pin.COLLISION)
-        wanted = profile.joint_names
-        missing = [n for n in wanted if not full.existJointName(n)]
-        if missing:
-            raise InputError(
-                f"joints {', '.join(missing)} are not in the collision URDF {path}",
-                field="model.collision_urdf",
-            )
-        lock = [
-            j
-            for j in range(1, full.njoints)
-            if full.names[j] not in wanted  # the fingers, for the Panda
-        ]
-        if lock:
-            model, geom = pin.buildReducedModel(full, geom, lock, pin.neutral(full))
-        else:
-            model = full
-        for n in wanted:
-            jid = model.getJointId(n)
-            if model.joints[jid].nq != 1:
-                raise InputError(
-                    f"joint {n} has {model.joints[jid].nq} position coordinates; only 1-dof "
-                    "joints are supported",
-                    field="model.collision_urdf",
-                    joint=n,
-                )
-        if model.nq != len(wanted):
-            raise InputError(
-                f"the reduced model has nq={model.nq}, the profile {len(wanted)} joints",
-                field="model.collision_urdf",
-            )
-        self.model = model
-        self.data = model.createData()
-        self.joint_names: tuple[str, ...] = tuple(wanted)
+        field = "model.collision_urdf" if profile.model.collision_urdf else "model.urdf"
+        urdf = profile.collision_urdf_path()
+        wanted = tuple(profile.joint_names)
+        try:
+            stamp = urdf.stat().st_mtime_ns
+        except OSError as exc:  # pragma: no cover - resolved just above
+            raise InputError(f"cannot read {urdf}: {exc}", file=profile.file, field=field) from exc
+        body = _body_model(urdf, stamp, wanted, profile.file, field)
+        self.model = body.model
+        self.data = body.model.createData()
+        self.joint_names: tuple[str, ...] = wanted
         # q_model[idx_q[i]] = q_profile[i]
-        self._idx_q = np.array([model.joints[model.getJointId(n)].idx_q for n in wanted])
-        self._q_model = pin.neutral(model)
-        self._parent, self._a_local, self._b_local, self._radius, self._names = _capsule_table(
-            geom, path
-        )
+        self._idx_q = body.idx_q
+        self._q_model = pin.neutral(body.model)
+        self._parent, self._a_local, self._b_local, self._radius, self._names = (
+            body.parent, body.a_local, body.b_local, body.radius, body.names
+        )  # fmt: skip
+        self.fitted = body.fitted
         self._joints = np.unique(self._parent)
         self._slot = np.searchsorted(self._joints, self._parent)
         self.radius = self._radius
@@ -187,10 +175,90 @@ class RobotBody:
         return Capsules(a=a, b=b, radius=self._radius, names=self._names)
 
 
+@dataclass(frozen=True)
+class _BodyModel:
+    """A collision URDF reduced to the profile's joints and its capsule table (joint frames)."""
+
+    model: pin.Model
+    idx_q: NDArray[np.int64]
+    parent: NDArray[np.int64]
+    a_local: FloatArray
+    b_local: FloatArray
+    radius: FloatArray
+    names: tuple[str, ...]
+    fitted: int  # capsules fitted to meshes, boxes or convexes
+
+
+@functools.lru_cache(maxsize=32)
+def _body_model(
+    urdf: Path, stamp: int, wanted: tuple[str, ...], file: str | None, field: str
+) -> _BodyModel:
+    """Load, reduce and fit once per (URDF, modification time, joints); ``stamp`` keys the cache
+    so an edited URDF is read again. The returned arrays are read-only."""
+    del stamp
+    path = str(urdf)
+    full = build_model(urdf, file=file, field=field)
+    geom = build_collision(full, urdf, file=file, field=field)
+    missing = [n for n in wanted if not full.existJointName(n)]
+    if missing:
+        raise InputError(
+            f"joints {', '.join(missing)} are not in the collision URDF {path}",
+            file=file,
+            field=field,
+        )
+    lock = [
+        j
+        for j in range(1, full.njoints)
+        if full.names[j] not in wanted  # the fingers, for the Panda
+    ]
+    if lock:
+        model, geom = pin.buildReducedModel(full, geom, lock, pin.neutral(full))
+    else:
+        model = full
+    for n in wanted:
+        jid = model.getJointId(n)
+        if model.joints[jid].nq != 1:
+            raise InputError(
+                f"joint {n} has {model.joints[jid].nq} position coordinates; only 1-dof "
+                "joints are supported",
+                file=file,
+                field=field,
+                joint=n,
+            )
+    if model.nq != len(wanted):
+        raise InputError(
+            f"the reduced model has nq={model.nq}, the profile {len(wanted)} joints",
+            file=file,
+            field=field,
+        )
+    idx_q = np.array([model.joints[model.getJointId(n)].idx_q for n in wanted], dtype=np.int64)
+    parent, a, b, r, names, fitted = _capsule_table(geom, path, file, field)
+    return _BodyModel(model, idx_q, parent, a, b, r, names, fitted)
+
+
+def _vertices(g: object) -> FloatArray | None:
+    """The vertices (N, 3) of a mesh, box or convex in its own frame; None for other shapes."""
+    import coal
+
+    if isinstance(g, coal.BVHModelBase):
+        v: FloatArray = np.asarray(g.vertices(), dtype=np.float64).reshape(-1, 3)
+        return v
+    if isinstance(g, coal.Box):
+        h = np.asarray(g.halfSide, dtype=np.float64)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        corners: FloatArray = signs * h
+        return corners
+    if isinstance(g, coal.ConvexBase):
+        pts: FloatArray = np.asarray(g.points(), dtype=np.float64).reshape(-1, 3)
+        return pts
+    return None
+
+
 def _capsule_table(
-    geom: pin.GeometryModel, path: str
-) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray, tuple[str, ...]]:
-    """Each capsule's parent joint, local endpoints (K, 3) [m], radius (K,) [m] and name."""
+    geom: pin.GeometryModel, path: str, file: str | None = None, field: str = "model.urdf"
+) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray, tuple[str, ...], int]:
+    """Each capsule's parent joint, local endpoints (K, 3) [m], radius (K,) [m], name, and how
+    many were fitted to vertices (module doc)."""
     import coal
 
     parents: list[int] = []
@@ -199,6 +267,7 @@ def _capsule_table(
     radii: list[float] = []
     names: list[str] = []
     spheres: list[tuple[int, FloatArray, float, str]] = []
+    fitted = 0
     for go in geom.geometryObjects:
         g = go.geometry
         M = go.placement
@@ -213,19 +282,39 @@ def _capsule_table(
         elif isinstance(g, coal.Sphere):
             spheres.append((int(go.parentJoint), M.translation.copy(), float(g.radius), go.name))
         else:
-            raise InputError(
-                f"collision geometry {go.name!r} is a {type(g).__name__}; only cylinders, "
-                "spheres and capsules are supported",
-                file=path,
-            )
+            v = _vertices(g)
+            if v is None:
+                raise InputError(
+                    f"{path}: collision geometry {go.name!r} is a {type(g).__name__}; "
+                    "supported: meshes (STL, DAE, ...), boxes, convexes, cylinders, spheres "
+                    "and capsules",
+                    file=file,
+                    field=field,
+                )
+            if v.shape[0] == 0 or not np.all(np.isfinite(v)):
+                raise InputError(
+                    f"{path}: collision geometry {go.name!r} ({go.meshPath}) has no finite "
+                    "vertices",
+                    file=file,
+                    field=field,
+                )
+            v_joint = v @ M.rotation.T + M.translation  # in the parent joint's frame
+            a, b, r = fit_capsule(v_joint)
+            parents.append(int(go.parentJoint))
+            a_loc.append(a)
+            b_loc.append(b)
+            radii.append(r)
+            names.append(str(go.name))
+            fitted += 1
     # A sphere on a cylinder's end (same joint and radius) is that capsule's end cap. The URDF's
     # rounded rpy (1.57...) can tilt the cylinder axis by ~1e-3 rad off the caps, so the sphere
     # center becomes the endpoint and the mismatch delta is added to the radius: the capsule
     # (a, b, r + delta) then contains both the spheres and the cylinder.
+    n_primitive = len(parents)
     grow = [0.0] * len(parents)
     for joint, center, r, name in spheres:
         best: tuple[float, int, int] | None = None
-        for k in range(len(parents)):
+        for k in range(n_primitive):
             if parents[k] != joint or abs(radii[k] - r) > _SPHERE_MATCH_M:
                 continue
             for end, pt in ((0, a_loc[k]), (1, b_loc[k])):
@@ -245,16 +334,19 @@ def _capsule_table(
         grow[k] = max(grow[k], dist)
     radii = [r + g for r, g in zip(radii, grow, strict=True)]
     if not parents:
-        raise InputError("the collision URDF has no collision geometry", file=path)
+        raise InputError(f"{path} has no collision geometry", file=file, field=field)
 
     def frozen(x: FloatArray) -> FloatArray:
         x.setflags(write=False)
         return x
 
+    parent_ids = np.array(parents, dtype=np.int64)
+    parent_ids.setflags(write=False)
     return (
-        np.array(parents, dtype=np.int64),
+        parent_ids,
         frozen(np.array(a_loc, dtype=np.float64)),
         frozen(np.array(b_loc, dtype=np.float64)),
         frozen(np.array(radii, dtype=np.float64)),
         tuple(names),
+        fitted,
     )

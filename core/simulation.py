@@ -69,7 +69,13 @@ def rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
 
 
 def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
-    """The task of the pipeline: segments through the waypoints, back and forth ``repeat`` times."""
+    """The task of the pipeline: segments through the waypoints, back and forth ``repeat`` times.
+
+    ``cfg`` is a resolved pipeline's trajectory (base-frame coordinates: a home-relative task is
+    placed by :func:`svcctl.core.task_placement.place_task` when the pipeline is resolved).
+    """
+    if cfg.relative_to != "base":
+        raise ValueError("build_trajectory needs a placed trajectory (resolve_pipeline does it)")
     pts = [np.array(cfg.start_xyz_m)] + [np.array(s.to_xyz_m) for s in cfg.segments]
     segs: list[TrapezoidSegment] = []
     if cfg.back_and_forth and len(pts) == 2:
@@ -79,7 +85,8 @@ def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
         for _ in range(cfg.repeat):
             for a, b in itertools.pairwise(path):
                 segs.append(TrapezoidSegment(a, b, cfg.acceleration_m_s2, cfg.velocity_m_s))
-    return Trajectory(segs, rpy_matrix(cfg.orientation_rpy_rad))
+    rpy = cfg.orientation_rpy_rad if cfg.orientation_rpy_rad is not None else (math.pi, 0.0, 0.0)
+    return Trajectory(segs, rpy_matrix(rpy))
 
 
 @dataclass(frozen=True)

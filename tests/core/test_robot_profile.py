@@ -12,6 +12,8 @@ from svcctl.core.config_loading import read_toml
 from svcctl.core.errors import InputError, ProfileInvalid
 from svcctl.core.robot_profile import (
     JointArrays,
+    erd_models,
+    erd_share_dir,
     load_robot_profile,
     parse_robot_profile,
     resolve_urdf,
@@ -69,17 +71,41 @@ def test_relative_urdf_is_resolved_beside_the_profile(tmp_path: Path) -> None:
     text = bundled_text().replace('urdf = "example-robot-data:panda"', 'urdf = "my.urdf"')
     p = load_robot_profile(write(tmp_path, text))
     assert p.urdf_path() == (tmp_path / "my.urdf").resolve()
-    assert p.collision_urdf_path() == p.urdf_path()  # no my_collision.urdf beside it
+    # the bundled sheet's collision_urdf override still names example-robot-data's capsules
+    assert p.collision_urdf_path().name == "panda_collision.urdf"
+    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("collision_urdf"))
+    p = load_robot_profile(write(tmp_path, text))
+    assert p.collision_urdf_path() == p.urdf_path()  # no override: the URDF's own geometry
 
 
 def test_resolve_urdf_errors(tmp_path: Path) -> None:
-    with pytest.raises(
-        InputError, match=r"unknown example-robot-data model 'ur5' \(known: .*panda"
-    ):
-        resolve_urdf("example-robot-data:ur5", None)
+    with pytest.raises(InputError, match=r"unknown example-robot-data model 'ur6'") as exc:
+        resolve_urdf("example-robot-data:ur6", None)
+    # the error lists what the installed example-robot-data ships, read from its robots/ folder
+    shipped = sorted(erd_share_dir().glob("example-robot-data/robots/*/**/*.urdf"))
+    assert len(shipped) > 50
+    listed = str(exc.value).split("ships: ", 1)[1].split(", ")
+    for urdf in shipped:
+        assert urdf.stem in listed or any(n.endswith("/" + urdf.stem) for n in listed)
     with pytest.raises(InputError, match=r"URDF not found: .*missing\.urdf") as exc:
         resolve_urdf("missing.urdf", tmp_path)
     assert exc.value.field == "model.urdf"
+
+
+def test_every_example_robot_data_urdf_has_a_name() -> None:
+    models = erd_models()
+    shipped = sorted(erd_share_dir().glob("example-robot-data/robots/*/**/*.urdf"))
+    assert set(models.values()) == set(shipped)
+    assert models["ur5"].name == "ur5_robot.urdf"  # '_robot' dropped when the name is free
+    assert models["ur5_robot"] == models["ur5"]
+    assert models["ur3"].name == "ur3.urdf"  # ur3.urdf exists: ur3_robot keeps its suffix
+    assert models["xarm7"].name == "xarm7.urdf"
+    assert models["panda"].name == "panda.urdf"
+    # a stem two descriptions ship is known only by DESCRIPTION/STEM
+    assert "anymal" not in models
+    assert models["anymal_c_simple_description/anymal"].parts[-3] == "anymal_c_simple_description"
+    for name in ("ur5", "xarm7", "z1", "kinova", "human"):
+        assert resolve_urdf(f"example-robot-data:{name}", None) == models[name]
 
 
 def test_unknown_key_is_reported_with_the_joint(tmp_path: Path) -> None:
