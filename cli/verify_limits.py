@@ -8,6 +8,8 @@ from typing import Annotated
 
 import typer
 from rich import box
+from rich.console import Console
+from rich.measure import Measurement
 from rich.table import Table
 
 from svcctl.cli.app import app
@@ -18,8 +20,14 @@ from svcctl.core.limit_check import LimitReport, check_robot_sheet
 DEFAULT_SENSORS = ("kinect-v2", "laser-scanner", "ideal")
 
 
+def _num(v: float) -> str:
+    """The shortest text that reads back as the same float: every printed limit can be copied
+    into a sheet as it is."""
+    return repr(float(v))
+
+
 def _opt(v: float | None) -> str:
-    return "-" if v is None else f"{v:g}"
+    return "-" if v is None else _num(v)
 
 
 def render(report: LimitReport) -> None:
@@ -48,18 +56,21 @@ def render(report: LimitReport) -> None:
         limiting = j.name == report.limiting_joint
         table.add_row(
             f"{j.name} *" if limiting else j.name,
-            f"{j.position_min:g}",
-            f"{j.position_max:g}",
-            f"{j.velocity_max:g}",
-            f"{j.acceleration_max:g}",
-            f"{j.jerk_max:g}",
+            _num(j.position_min),
+            _num(j.position_max),
+            _num(j.velocity_max),
+            _num(j.acceleration_max),
+            _num(j.jerk_max),
             _opt(j.torque_max),
             f"{j.worst_case_stop_time_s:.4f}",
             f"{j.braking_travel_rad:.4f}",
             style="bold" if limiting else None,
         )
     if report.joints:
-        console.print(table)
+        # never truncated to the terminal's width: each number must be readable whole
+        width = Measurement.get(console, console.options.update(max_width=1000), table).maximum
+        wide = Console(stderr=True, highlight=False, width=max(console.width, width))
+        wide.print(table)
         console.print(
             "units: rad, rad/s, rad/s^2, rad/s^3, N m; t_stop: Eq. 3 at full speed [s]; "
             "travel: braking travel during that stop [rad]; * limiting joint",
@@ -83,6 +94,26 @@ def render(report: LimitReport) -> None:
         console.print(
             "worst-case stop time not computed: some joint entries cannot be read",
             soft_wrap=True,
+        )
+    m = report.model
+    if m.capsules is not None:
+        console.print(
+            f"collision model: {m.capsules} capsules ({m.fitted_capsules} fitted to meshes or "
+            f"boxes) from {m.collision_urdf}",
+            soft_wrap=True,
+            markup=False,
+        )
+    if m.home_rad is not None:
+        console.print(
+            f"home configuration ({m.home_source}): [{', '.join(_num(q) for q in m.home_rad)}] "
+            "rad"
+            + (
+                f", smallest Jacobian singular value {m.home_min_singular_value:.3g}"
+                if m.home_min_singular_value is not None
+                else ""
+            ),
+            soft_wrap=True,
+            markup=False,
         )
     # Problems go straight to stderr, one line each, never wrapped or styled.
     for p in report.problems:

@@ -8,9 +8,16 @@ r"""Auditing a robot limit sheet before it is used anywhere else (``svcctl verif
 - physics against the URDF (pinocchio): the joint exists (and is not fixed), the position range
   lies inside the URDF's, ``velocity_max`` and ``torque_max`` are not above the URDF's
   ``velocityLimit`` / ``effortLimit``; the end effector frame exists;
-- unit-mistake heuristics: a position limit beyond :math:`2\pi` [rad] (degrees?), a velocity
-  above :data:`VELOCITY_DEG_SUSPECT` [rad/s] (deg/s?), a jerk limit below the acceleration
-  limit (a jerk ramp :math:`t_{slope} = a_i / j_i` longer than 1 s, Eq. 2).
+- unit-mistake heuristics (:mod:`svcctl.core.unit_checks`, thresholds in its table): limits in
+  degrees (position, velocity, acceleration, jerk), a jerk limit below the acceleration limit
+  (a jerk ramp :math:`t_{slope} = a_i / j_i` longer than 1 s, Eq. 2), and in each sensor
+  profile a latency in milliseconds, a field of view in radians, a range in millimetres;
+- what ``simulate`` needs (:mod:`svcctl.core.model_checks`): the kinematic and collision
+  models (meshes, capsules), the home configuration (inside the limits, not singular) and the
+  bundled task reachable from it.
+
+Comparisons with the URDF tolerate the rounding of published figures (:func:`urdf_tolerance`),
+and every number printed is the shortest text that reads back as the same float.
 
 The URDF checks also run when the schema fails, on the raw joint entries that can be read.
 
@@ -24,7 +31,7 @@ joint is the argmax. For each sensor, braking from full speed must begin when th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -35,15 +42,39 @@ from pydantic import ValidationError
 from svcctl.core.braking import stopping_times, worst_case_rollout
 from svcctl.core.config_loading import problems_from_validation, read_toml, resolve_path
 from svcctl.core.errors import InputError, Problem
-from svcctl.core.robot_profile import JointArrays, JointSheet, RobotProfile, resolve_urdf
+from svcctl.core.model_checks import ModelCheck, check_model
+from svcctl.core.robot_model import build_model
+from svcctl.core.robot_profile import (
+    JointArrays,
+    JointSheet,
+    RobotProfile,
+    parse_robot_profile,
+    resolve_urdf,
+)
 from svcctl.core.sensor_profile import load_sensor_profile
+from svcctl.core.unit_checks import (
+    POSITION_DEG_SUSPECT,
+    VELOCITY_DEG_SUSPECT,
+    joint_unit_problems,
+    sensor_unit_problems,
+)
 
-#: A position limit whose magnitude exceeds this [rad] is probably in degrees.
-POSITION_DEG_SUSPECT = 2.0 * math.pi + 0.1
-#: A velocity limit above this [rad/s] is probably in deg/s (no arm joint turns 3 rev/s).
-VELOCITY_DEG_SUSPECT = 20.0
-#: Tolerance when comparing the sheet with the URDF (rounding of published figures).
-URDF_TOLERANCE = 1e-6
+__all__ = [
+    "POSITION_DEG_SUSPECT",
+    "URDF_TOLERANCE",
+    "VELOCITY_DEG_SUSPECT",
+    "LimitReport",
+    "check_robot_sheet",
+]
+
+#: Relative tolerance when comparing the sheet with the URDF: a URDF figure copied to 5
+#: decimals (6.28319 for 6.28318530718) is the same figure.
+URDF_TOLERANCE = 1e-5
+
+
+def urdf_tolerance(limit: float) -> float:
+    """How far a sheet value may pass the URDF's ``limit`` (round-off): 1e-5 max(1, |limit|)."""
+    return URDF_TOLERANCE * max(1.0, abs(limit))
 
 
 @dataclass(frozen=True)
@@ -102,6 +133,8 @@ class LimitReport:
     sensors: tuple[SensorBraking, ...]
     v_h: float  # [m/s]
     dt: float  # [s]
+    #: what simulate needs: collision capsules, home configuration (svcctl.core.model_checks)
+    model: ModelCheck = field(default_factory=ModelCheck)
 
     @property
     def valid(self) -> bool:
@@ -120,6 +153,12 @@ class LimitReport:
             "v_h_m_per_s": self.v_h,
             "dt_s": self.dt,
             "braking_start_distance_m": {s.name: s.braking_start_distance_m for s in self.sensors},
+            "collision_capsules": self.model.capsules,
+            "fitted_capsules": self.model.fitted_capsules,
+            "collision_urdf": self.model.collision_urdf,
+            "home_rad": self.model.home_rad,
+            "home_source": self.model.home_source,
+            "home_min_singular_value": self.model.home_min_singular_value,
         }
 
 
@@ -139,44 +178,8 @@ def _raw_joints(data: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _unit_problems(entry: dict[str, Any], joint: str, file: str) -> list[Problem]:
-    """Heuristics for limits given in the wrong unit (degrees, deg/s, swapped a and j)."""
-    out = []
-    for key in ("position_min", "position_max"):
-        v = _num(entry, key)
-        if v is not None and abs(v) > POSITION_DEG_SUSPECT:
-            out.append(
-                Problem(
-                    f"{v:g} rad is more than a full turn; is it in degrees "
-                    f"({math.radians(v):.4g} rad)?",
-                    file,
-                    key,
-                    joint,
-                )
-            )
-    qd = _num(entry, "velocity_max")
-    if qd is not None and qd > VELOCITY_DEG_SUSPECT:
-        out.append(
-            Problem(
-                f"{qd:g} rad/s is above {VELOCITY_DEG_SUSPECT:g} rad/s; is it in deg/s "
-                f"({math.radians(qd):.4g} rad/s)?",
-                file,
-                "velocity_max",
-                joint,
-            )
-        )
-    a, j = _num(entry, "acceleration_max"), _num(entry, "jerk_max")
-    if a is not None and j is not None and 0.0 < j < a:
-        out.append(
-            Problem(
-                f"jerk_max ({j:g} rad/s^3) is below acceleration_max ({a:g} rad/s^2): the jerk "
-                f"ramp a/j would take {a / j:.3g} s (Eq. 2); are the two swapped or in other "
-                "units?",
-                file,
-                "jerk_max",
-                joint,
-            )
-        )
-    return out
+    """Heuristics for limits given in the wrong unit (:mod:`svcctl.core.unit_checks`)."""
+    return joint_unit_problems(entry, joint, file)
 
 
 def _urdf_joint_problems(
@@ -198,19 +201,19 @@ def _urdf_joint_problems(
     upper = float(model.upperPositionLimit[iq])
     out = []
     q_min, q_max = _num(entry, "position_min"), _num(entry, "position_max")
-    if q_min is not None and math.isfinite(lower) and q_min < lower - URDF_TOLERANCE:
+    if q_min is not None and math.isfinite(lower) and q_min < lower - urdf_tolerance(lower):
         out.append(
             Problem(
-                f"{q_min:g} rad is below the URDF's lower limit {lower:g} rad",
+                f"{q_min!r} rad is below the URDF's lower limit {lower!r} rad",
                 file,
                 "position_min",
                 joint,
             )
         )
-    if q_max is not None and math.isfinite(upper) and q_max > upper + URDF_TOLERANCE:
+    if q_max is not None and math.isfinite(upper) and q_max > upper + urdf_tolerance(upper):
         out.append(
             Problem(
-                f"{q_max:g} rad is above the URDF's upper limit {upper:g} rad",
+                f"{q_max!r} rad is above the URDF's upper limit {upper!r} rad",
                 file,
                 "position_max",
                 joint,
@@ -221,10 +224,15 @@ def _urdf_joint_problems(
         ("torque_max", float(model.effortLimit[iv]), "effort", "N m"),
     ):
         v = _num(entry, key)
-        if v is not None and math.isfinite(limit) and limit > 0.0 and v > limit + URDF_TOLERANCE:
+        if (
+            v is not None
+            and math.isfinite(limit)
+            and limit > 0.0
+            and v > limit + urdf_tolerance(limit)
+        ):
             out.append(
                 Problem(
-                    f"{v:g} {unit} is above the URDF's {what} limit {limit:g} {unit}",
+                    f"{v!r} {unit} is above the URDF's {what} limit {limit!r} {unit}",
                     file,
                     key,
                     joint,
@@ -245,9 +253,9 @@ def _urdf_problems(
     except InputError as exc:
         return [Problem(exc.problems[0].message, file, "model.urdf")]
     try:
-        model = pin.buildModelFromUrdf(str(urdf))
-    except ValueError as exc:
-        return [Problem(f"pinocchio cannot load the URDF: {exc}", file, "model.urdf")]
+        model = build_model(urdf)
+    except InputError as exc:
+        return [Problem(exc.problems[0].message, file, "model.urdf")]
     out = []
     ee = model_ref.get("end_effector")
     if isinstance(ee, str) and ee and not model.existFrame(ee):
@@ -307,8 +315,10 @@ def check_robot_sheet(
     file = str(path)
 
     problems: list[Problem] = []
+    profile: RobotProfile | None = None
     try:
         RobotProfile.model_validate(data)
+        profile = parse_robot_profile(data, path)
     except ValidationError as exc:
         problems.extend(problems_from_validation(exc, data, file))
 
@@ -317,7 +327,11 @@ def check_robot_sheet(
         name = entry.get("name")
         if isinstance(name, str) and name:
             problems.extend(_unit_problems(entry, name, file))
-    problems.extend(_urdf_problems(data, path.resolve().parent, raw, file))
+    urdf_problems = _urdf_problems(data, path.resolve().parent, raw, file)
+    problems.extend(urdf_problems)
+    model = _model_check(profile, file, urdf_problems)
+    problems.extend(model.problems)
+    problems.extend(_sensor_problems(sensors))
 
     # One joint's problems together, in file order; sheet-level problems first.
     # (a name that is not a string, e.g. a list, is reported by the validation above)
@@ -338,7 +352,7 @@ def check_robot_sheet(
 
     entries = data.get("joints")
     if not (rows and isinstance(entries, list) and len(rows) == len(entries)):
-        return LimitReport(file, robot, tuple(problems), rows, None, None, (), v_h, dt)
+        return LimitReport(file, robot, tuple(problems), rows, None, None, (), v_h, dt, model=model)
     t_stop = [r.worst_case_stop_time_s for r in rows]
     k = int(np.argmax(t_stop))
     sensors_out = tuple(
@@ -355,4 +369,24 @@ def check_robot_sheet(
         sensors=sensors_out,
         v_h=v_h,
         dt=dt,
+        model=model,
     )
+
+
+def _model_check(
+    profile: RobotProfile | None, file: str, urdf_problems: list[Problem]
+) -> ModelCheck:
+    """:func:`~svcctl.core.model_checks.check_model` once the schema and the URDF checks pass
+    (it needs a consistent model; before that it would repeat their problems)."""
+    if profile is None or urdf_problems:
+        return ModelCheck()
+    return check_model(profile, file)
+
+
+def _sensor_problems(sensors: list[str | Path]) -> list[Problem]:
+    """Unit mistakes in each sensor profile (:func:`~svcctl.core.unit_checks.sensor_unit_problems`)."""
+    out = []
+    for ref in sensors:
+        path = resolve_path(ref, "svcctl.profiles", "sensor profile")
+        out.extend(sensor_unit_problems(load_sensor_profile(path), str(path)))
+    return out

@@ -44,15 +44,19 @@ def build_model(urdf: Path, *, file: str | None = None, field: str = "model.urdf
         ET.parse(urdf)
     except ET.ParseError as exc:
         raise InputError(
-            f"the URDF {urdf} is not valid XML: {exc}", file=file, field=field
+            f"pinocchio cannot load the URDF: {urdf} is not valid XML ({exc})",
+            file=file,
+            field=field,
         ) from exc
     except OSError as exc:
-        raise InputError(f"cannot read the URDF {urdf}: {exc}", file=file, field=field) from exc
+        raise InputError(
+            f"pinocchio cannot load the URDF: cannot read {urdf}: {exc}", file=file, field=field
+        ) from exc
     try:
         return pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError) as exc:
         raise InputError(
-            f"pinocchio cannot load the URDF {urdf}: {_short(str(exc))}", file=file, field=field
+            f"pinocchio cannot load the URDF: {urdf}: {_short(str(exc))}", file=file, field=field
         ) from exc
 
 

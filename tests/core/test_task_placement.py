@@ -45,7 +45,8 @@ def test_panda_task_is_the_papers_geometry() -> None:
 def test_srdf_home_state_is_used_without_home_rad(tmp_path: Path) -> None:
     prof = load_robot_profile(_without_home(tmp_path, "xarm7"))
     home = home_configuration(prof)
-    assert "xarm7.srdf" in home.source and "'home'" in home.source
+    assert "xarm7.srdf" in home.source
+    assert "'home'" in home.source
     np.testing.assert_array_equal(home.q, np.zeros(7))
     prof = load_robot_profile(_without_home(tmp_path, "franka-panda"))
     home = home_configuration(prof)  # the Panda's SRDF names it 'default'
