@@ -15,15 +15,16 @@ from rich.table import Table
 from svcctl.cli.app import app
 from svcctl.cli.output import console, print_json
 from svcctl.core.limit_check import LimitReport, check_robot_sheet
+from svcctl.core.unit_checks import exact
 
 #: The bundled sensors the braking start distance is given for when no --sensor is passed.
 DEFAULT_SENSORS = ("kinect-v2", "laser-scanner", "ideal")
 
 
 def _num(v: float) -> str:
-    """The shortest text that reads back as the same float: every printed limit can be copied
-    into a sheet as it is."""
-    return repr(float(v))
+    """Text that reads back as the same float: every printed limit can be copied into a sheet
+    as it is (:func:`svcctl.core.unit_checks.exact`)."""
+    return exact(float(v))
 
 
 def _opt(v: float | None) -> str:

@@ -55,6 +55,7 @@ from svcctl.core.sensor_profile import load_sensor_profile
 from svcctl.core.unit_checks import (
     POSITION_DEG_SUSPECT,
     VELOCITY_DEG_SUSPECT,
+    exact,
     joint_unit_problems,
     sensor_unit_problems,
 )
@@ -204,7 +205,7 @@ def _urdf_joint_problems(
     if q_min is not None and math.isfinite(lower) and q_min < lower - urdf_tolerance(lower):
         out.append(
             Problem(
-                f"{q_min!r} rad is below the URDF's lower limit {lower!r} rad",
+                f"{exact(q_min)} rad is below the URDF's lower limit {exact(lower)} rad",
                 file,
                 "position_min",
                 joint,
@@ -213,7 +214,7 @@ def _urdf_joint_problems(
     if q_max is not None and math.isfinite(upper) and q_max > upper + urdf_tolerance(upper):
         out.append(
             Problem(
-                f"{q_max!r} rad is above the URDF's upper limit {upper!r} rad",
+                f"{exact(q_max)} rad is above the URDF's upper limit {exact(upper)} rad",
                 file,
                 "position_max",
                 joint,
@@ -232,7 +233,7 @@ def _urdf_joint_problems(
         ):
             out.append(
                 Problem(
-                    f"{v!r} {unit} is above the URDF's {what} limit {limit!r} {unit}",
+                    f"{exact(v)} {unit} is above the URDF's {what} limit {exact(limit)} {unit}",
                     file,
                     key,
                     joint,

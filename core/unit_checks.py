@@ -52,6 +52,13 @@ NOISE_MM_SUSPECT_M = 0.5
 UNCERTAINTY_MM_SUSPECT_M = 5.0
 
 
+def exact(v: float) -> str:
+    """``v`` as short as ``:g`` when that reads back as the same float, else its full repr: a
+    printed number can always be copied back into a sheet."""
+    short = f"{v:g}"
+    return short if float(short) == v else repr(float(v))
+
+
 def _num(entry: dict[str, Any], key: str) -> float | None:
     v = entry.get(key)
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
@@ -67,8 +74,8 @@ def joint_unit_problems(entry: dict[str, Any], joint: str, file: str) -> list[Pr
         if v is not None and abs(v) > POSITION_DEG_SUSPECT:
             out.append(
                 Problem(
-                    f"{v!r} rad is more than a full turn; is it in degrees "
-                    f"({math.radians(v):.6g} rad)?",
+                    f"{exact(v)} rad is more than a full turn; is it in degrees "
+                    f"({math.radians(v):.4g} rad)?",
                     file,
                     key,
                     joint,
@@ -84,8 +91,8 @@ def joint_unit_problems(entry: dict[str, Any], joint: str, file: str) -> list[Pr
             deg_unit = unit.replace("rad", "deg")
             out.append(
                 Problem(
-                    f"{v!r} {unit} is above {limit:g} {unit}, more than an arm joint does; is it "
-                    f"in {deg_unit} ({math.radians(v):.6g} {unit})?",
+                    f"{exact(v)} {unit} is above {limit:g} {unit}; is it in {deg_unit} "
+                    f"({math.radians(v):.4g} {unit})?",
                     file,
                     key,
                     joint,
@@ -95,7 +102,8 @@ def joint_unit_problems(entry: dict[str, Any], joint: str, file: str) -> list[Pr
     if a is not None and j is not None and 0.0 < j < a:
         out.append(
             Problem(
-                f"jerk_max ({j!r} rad/s^3) is below acceleration_max ({a!r} rad/s^2): the jerk "
+                f"jerk_max ({exact(j)} rad/s^3) is below acceleration_max ({exact(a)} rad/s^2): "
+                "the jerk "
                 f"ramp a/j would take {a / j:.3g} s (Eq. 2); are the two swapped or in other "
                 "units?",
                 file,
@@ -114,7 +122,7 @@ def sensor_unit_problems(sensor: SensorProfile, file: str) -> list[Problem]:
         if v > limit:
             out.append(
                 Problem(
-                    f"{v!r} m is above {limit:g} m; is it in millimetres ({v / 1000.0:.6g} m)?",
+                    f"{exact(v)} m is above {limit:g} m; is it in millimetres ({v / 1000.0:.4g} m)?",
                     file,
                     field,
                 )
@@ -123,8 +131,8 @@ def sensor_unit_problems(sensor: SensorProfile, file: str) -> list[Problem]:
     if sensor.t_acq_s > T_ACQ_MS_SUSPECT_S:
         out.append(
             Problem(
-                f"{sensor.t_acq_s!r} s is above {T_ACQ_MS_SUSPECT_S:g} s, longer than any "
-                f"sensor's latency; is it in milliseconds ({sensor.t_acq_s / 1000.0:.6g} s)?",
+                f"{exact(sensor.t_acq_s)} s is above {T_ACQ_MS_SUSPECT_S:g} s, longer than any "
+                f"sensor's latency; is it in milliseconds ({sensor.t_acq_s / 1000.0:.4g} s)?",
                 file,
                 "t_acq_s",
             )
@@ -137,8 +145,8 @@ def sensor_unit_problems(sensor: SensorProfile, file: str) -> list[Problem]:
             if v <= FOV_RAD_SUSPECT_DEG:
                 out.append(
                     Problem(
-                        f"{v!r} deg is at most {FOV_RAD_SUSPECT_DEG:.4f} deg (pi); is it in "
-                        f"radians ({math.degrees(v):.6g} deg)?",
+                        f"{exact(v)} deg is at most {FOV_RAD_SUSPECT_DEG:.4f} deg (pi); is it in "
+                        f"radians ({math.degrees(v):.4g} deg)?",
                         file,
                         f"camera.{key}",
                     )
@@ -152,9 +160,9 @@ def sensor_unit_problems(sensor: SensorProfile, file: str) -> list[Problem]:
         if span <= SCAN_SPAN_RAD_SUSPECT_DEG:
             out.append(
                 Problem(
-                    f"the scan spans {span!r} deg, at most {SCAN_SPAN_RAD_SUSPECT_DEG:.4f} deg "
-                    f"(2 pi); are angle_min_deg / angle_max_deg in radians "
-                    f"({math.degrees(span):.6g} deg)?",
+                    f"the scan spans {exact(span)} deg, at most {SCAN_SPAN_RAD_SUSPECT_DEG:.4f} "
+                    f"deg (2 pi); are angle_min_deg / angle_max_deg in radians "
+                    f"({math.degrees(span):.4g} deg)?",
                     file,
                     "scanner.angle_max_deg",
                 )

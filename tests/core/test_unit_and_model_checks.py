@@ -92,7 +92,7 @@ def test_thresholds_leave_real_sheets_alone() -> None:
         (
             ("fov_horizontal_deg = 70.6", "fov_horizontal_deg = 1.2322"),
             "camera.fov_horizontal_deg",
-            "radians (70.5999 deg)",
+            "radians (70.6 deg)",
         ),
         (("range_max_m = 4.5", "range_max_m = 4500.0"), "camera.range_max_m", "millimetres"),
     ],
@@ -145,6 +145,7 @@ def test_urdf_limits_copied_to_5_decimals_are_valid(tmp_path: Path) -> None:
     assert msgs
     assert all("above the URDF's upper limit 6.28318530718 rad" in m for m in msgs)
     assert all(m.startswith("6.2833 rad") for m in msgs)
+    assert float("6.28318530718") == 6.28318530718
 
 
 def test_home_problems(tmp_path: Path) -> None:
