@@ -172,7 +172,8 @@ def test_missing_mesh_names_the_link_and_the_uri(tmp_path: Path) -> None:
 def test_scaled_mesh_is_fitted_at_its_scale(tmp_path: Path) -> None:
     stl = erd_models()["ur5"].parents[1] / "meshes" / "ur5" / "collision" / "wrist3.stl"
     one = _one_joint(_urdf(tmp_path, f'<mesh filename="{stl}"/>'))
-    two = _one_joint(_urdf(tmp_path / "..", f'<mesh filename="{stl}" scale="2 2 2"/>'))
+    (tmp_path / "scaled").mkdir()
+    two = _one_joint(_urdf(tmp_path / "scaled", f'<mesh filename="{stl}" scale="2 2 2"/>'))
     assert two.radius[0] == pytest.approx(2.0 * one.radius[0], rel=1e-6)
 
 
