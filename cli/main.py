@@ -13,6 +13,7 @@ import traceback
 import typer
 
 from svcctl.cli import bench as _bench  # noqa: F401
+from svcctl.cli import campaign as _campaign  # noqa: F401
 from svcctl.cli import compare as _compare  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
 from svcctl.cli import profiles as _profiles  # noqa: F401

@@ -1,0 +1,193 @@
+"""Where a campaign's chunks run: a local process pool, or a Dask cluster.
+
+Both take the same chunks (lists of :class:`~svcctl.core.campaign.cases.CaseJob`) and yield each
+chunk's rows as soon as it finishes, in completion order; every row depends only on its job,
+so the table (sorted by case) is the same whatever the engine and the number of workers.
+
+- ``local``: :class:`concurrent.futures.ProcessPoolExecutor` over ``workers`` processes
+  (default: every core), started with ``spawn`` (no fork of a process that holds threads).
+- ``dask``: :mod:`dask.distributed`; with ``scheduler`` an existing cluster by address,
+  otherwise a :class:`~distributed.LocalCluster` of ``workers`` single-threaded worker
+  processes; scheduler, nannies, workers and the scheduler's HTTP endpoint are bound to
+  127.0.0.1 (the HTTP port is any free one, no worker dashboards): nothing listens beyond the
+  loopback interface.
+
+A chunk whose task itself fails (a worker process that died, a lost connection) becomes one
+error row per case of the chunk; an exception inside a case is already a row of its own
+(:func:`~svcctl.core.campaign.cases.run_case`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing
+import os
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from svcctl.core.campaign.cases import CaseJob, run_chunk
+from svcctl.core.campaign.spec import CampaignSpec
+from svcctl.core.errors import InputError
+
+Engine = Literal["local", "dask"]
+ENGINES: tuple[str, ...] = ("local", "dask")
+Rows = list[dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    engine: Engine = "local"
+    workers: int | None = None  # default: os.cpu_count()
+    scheduler: str | None = None  # dask only: an existing scheduler's address
+
+    def n_workers(self) -> int:
+        return max(1, self.workers if self.workers is not None else (os.cpu_count() or 1))
+
+
+def check_engine(cfg: EngineConfig) -> None:
+    """Bad engine options are input errors (exit 2), found before anything runs."""
+    if cfg.engine not in ENGINES:
+        raise InputError(
+            f"unknown engine {cfg.engine!r} (known: {', '.join(ENGINES)})", field="--engine"
+        )
+    if cfg.workers is not None and cfg.workers < 1:
+        raise InputError(f"--workers must be >= 1, found {cfg.workers}", field="--workers")
+    if cfg.scheduler is not None and cfg.engine != "dask":
+        raise InputError("--scheduler needs --engine dask", field="--scheduler")
+
+
+def chunked(jobs: list[CaseJob], size: int) -> list[list[CaseJob]]:
+    return [jobs[k : k + size] for k in range(0, len(jobs), size)]
+
+
+def chunk_size(spec: CampaignSpec, n_jobs: int, workers: int) -> int:
+    """Cases per task: the spec's ``chunk_cases``, else about a second of work or more per
+    task (a case simulates ``duration_s`` at roughly 15x real time), and up to 10 cases while
+    there are at least 4 tasks per worker, so the pool stays balanced and results stream."""
+    if spec.chunk_cases is not None:
+        return spec.chunk_cases
+    est_case_s = spec.people.duration_s / 15.0
+    at_least = max(1, math.ceil(1.0 / est_case_s))
+    balanced = n_jobs // (4 * workers)
+    return max(at_least, min(10, balanced))
+
+
+def _error_rows(chunk: list[CaseJob], exc: BaseException) -> Rows:
+    return [
+        {
+            "case": j.index,
+            "person": j.person,
+            "generation": j.generation,
+            "robot": j.robot,
+            "sensor": j.sensor,
+            "mode": j.mode,
+            "error": f"engine: {type(exc).__name__}: {exc}",
+        }
+        for j in chunk
+    ]
+
+
+class Session:
+    """An open engine: a process pool or a Dask client, reused for every batch of chunks (the
+    search runs one batch per generation); close it with ``with``."""
+
+    def __init__(self, cfg: EngineConfig) -> None:
+        check_engine(cfg)
+        self.cfg = cfg
+        self._pool: ProcessPoolExecutor | None = None
+        self._client: Any = None
+        self._cluster: Any = None
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def _local(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            ctx = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(max_workers=self.cfg.n_workers(), mp_context=ctx)
+        return self._pool
+
+    def _dask(self) -> Any:
+        if self._client is not None:
+            return self._client
+        import distributed
+
+        d: Any = distributed  # partly typed: calls go through Any
+        if self.cfg.scheduler is None:
+            self._cluster = d.LocalCluster(
+                n_workers=self.cfg.n_workers(),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                # the scheduler's HTTP server always starts (health, metrics): loopback,
+                # any free port (a fixed 8787 would clash with a neighbour's cluster)
+                dashboard_address="127.0.0.1:0",
+                worker_dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self._client = d.Client(self._cluster)
+        else:
+            try:
+                self._client = d.Client(self.cfg.scheduler, timeout=30)
+            except OSError as exc:
+                raise InputError(
+                    f"cannot reach the Dask scheduler {self.cfg.scheduler}: {exc}",
+                    field="--scheduler",
+                ) from exc
+        return self._client
+
+    def run(self, spec: CampaignSpec, chunks: list[list[CaseJob]]) -> Iterator[Rows]:
+        """Every chunk's rows, as the chunks finish (completion order)."""
+        if not chunks:
+            return
+        if self.cfg.engine == "dask":
+            yield from self._run_dask(spec, chunks)
+        else:
+            yield from self._run_local(spec, chunks)
+
+    def _run_local(self, spec: CampaignSpec, chunks: list[list[CaseJob]]) -> Iterator[Rows]:
+        pool = self._local()
+        futures: dict[Future[Rows], list[CaseJob]] = {
+            pool.submit(run_chunk, spec, chunk): chunk for chunk in chunks
+        }
+        try:
+            for fut in as_completed(futures):
+                exc = fut.exception()
+                yield _error_rows(futures[fut], exc) if exc is not None else fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+    def _run_dask(self, spec: CampaignSpec, chunks: list[list[CaseJob]]) -> Iterator[Rows]:
+        import distributed
+
+        d: Any = distributed
+        client = self._dask()
+        futures = [client.submit(run_chunk, spec, chunk, pure=False) for chunk in chunks]
+        by_key = {f.key: c for f, c in zip(futures, chunks, strict=True)}
+        try:
+            for fut in d.as_completed(futures):
+                if fut.status == "error":
+                    yield _error_rows(by_key[fut.key], fut.exception())
+                else:
+                    yield fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()

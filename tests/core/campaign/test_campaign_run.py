@@ -1,0 +1,131 @@
+"""Running campaigns: the same table on a local pool and on a real Dask LocalCluster (loopback),
+resume gives the table of one uninterrupted run, a crashing case is a row, and a worst case
+written back reproduces its summary through the `simulate` code path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from svcctl.core.campaign.aggregate import write_case, write_report
+from svcctl.core.campaign.cases import campaign_job, run_case
+from svcctl.core.campaign.engines import EngineConfig
+from svcctl.core.campaign.runner import run_campaign
+from svcctl.core.campaign.spec import CampaignSpec
+from svcctl.core.campaign.store import COLUMNS, ResultStore
+from svcctl.core.errors import InputError
+from svcctl.core.pipeline import resolve_pipeline
+from svcctl.core.report import build_report
+from svcctl.core.simulation import run_pipeline
+
+
+def small_spec(**kw: object) -> CampaignSpec:
+    """A few short cases with the ideal sensor: a person from 1.6-2.0 m, a 1-pass task."""
+    doc: dict[str, object] = {
+        "name": "small",
+        "cases": 4,
+        "seed": 5,
+        "sensors": ["ideal"],
+        "modes": ["adaptive", "zones"],
+        "overrides": {"trajectory": {"repeat": 1}},
+        "people": {
+            "duration_s": 3.0,
+            "start_distance_m": [1.6, 2.0],
+            "closest_m": [0.6, 1.0],
+            "delay_s": [0.0, 0.1],
+            "dwell_s": [0.0, 0.3],
+            "beyond_v_h_share": 0.25,
+        },
+        "faults": {"dropout": 0.3},
+        "chunk_cases": 1,
+    }
+    doc.update(kw)
+    return CampaignSpec.model_validate(doc)
+
+
+def test_local_pool_and_dask_localcluster_give_the_same_table(tmp_path: Path) -> None:
+    spec = small_spec()
+    local, stats = run_campaign(spec, tmp_path / "local", EngineConfig("local", 2))
+    dask, _ = run_campaign(spec, tmp_path / "dask", EngineConfig("dask", 2))
+    assert local.num_rows == 4
+    assert stats.cases_run == 4
+    assert local.column_names == COLUMNS
+    assert local.column("error").null_count == 4  # no case crashed
+    assert local.column("case").to_pylist() == [0, 1, 2, 3]
+    assert local.equals(dask)
+    # the merged table is what the folder holds, and the parts are a dataset of the same rows
+    assert pq.read_table(tmp_path / "dask" / "results.parquet").equals(dask)
+    assert len(list((tmp_path / "local" / "results").glob("part-*.parquet"))) == 4
+
+
+def test_resume_gives_the_table_of_one_run(tmp_path: Path) -> None:
+    spec = small_spec(cases=3, sensors=["ideal"], modes=["adaptive"])
+    full, _ = run_campaign(spec, tmp_path / "full", EngineConfig("local", 1))
+    # an interrupted run: only the first part was written
+    out = tmp_path / "cut"
+    store = ResultStore(out)
+    run_campaign(spec.model_copy(update={"cases": 1}), out, EngineConfig("local", 1))
+    assert store.done_cases() == {0}
+    with pytest.raises(InputError, match="already holds campaign results: pass --resume"):
+        run_campaign(spec, out, EngineConfig("local", 1))
+    resumed, stats = run_campaign(spec, out, EngineConfig("local", 1), resume=True)
+    assert stats.cases_skipped == 1
+    assert stats.cases_run == 2
+    assert resumed.equals(full)
+    other = spec.model_copy(update={"seed": 6})
+    with pytest.raises(InputError, match="made by another spec"):
+        run_campaign(other, out, EngineConfig("local", 1), resume=True)
+
+
+def test_a_crashing_case_is_a_row_with_its_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    spec = small_spec()
+
+    def broken(*args: object, **kw: object) -> None:
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr("svcctl.core.campaign.cases.simulate", broken)
+    row = run_case(spec, campaign_job(spec, 0))
+    assert row["case"] == 0
+    assert row["path"] is not None
+    assert row["error"].startswith("RuntimeError: solver exploded at test_campaign_run.py:")
+    assert "verdict" not in row
+
+
+def test_a_bad_override_is_an_input_error_before_any_case(tmp_path: Path) -> None:
+    spec = small_spec(overrides={"trajectory": {"repeat": 1, "velocity_m_s": -1.0}})
+    with pytest.raises(InputError) as exc:
+        run_campaign(spec, tmp_path, EngineConfig("local", 1))
+    assert "trajectory.velocity_m_s: Input should be greater than 0" in "\n".join(exc.value.lines())
+    assert not (tmp_path / "results").exists()
+
+
+def test_a_worst_case_reproduces_through_simulate(tmp_path: Path) -> None:
+    spec = small_spec()
+    row = run_case(spec, campaign_job(spec, 1))
+    info = write_case(spec, row, tmp_path / "case")
+    assert "svcctl simulate" in info["command"]
+    assert "scenario.toml" in info["command"]
+    resolved = resolve_pipeline(
+        tmp_path / "case" / "pipeline.toml", {"report": {"plots": False, "timeseries": False}}
+    )
+    outcome = run_pipeline(resolved)
+    s = build_report(resolved, outcome.run, outcome.nominal.task_time_s)["summary"]
+    assert s["violations"] == row["violations"]
+    assert s["task_time_s"] == row["task_time_s"]
+    assert s["min_separation_m"] == row["min_separation_m"]
+    assert s["max_stop_time_s"] == row["max_stop_time_s"]
+    assert "; ".join(s["assumption_violations"]) == row["assumption_violations"]
+
+
+def test_the_report_counts_verdicts_and_writes_plots(tmp_path: Path) -> None:
+    spec = small_spec(cases=2, modes=["adaptive"])
+    table, _ = run_campaign(spec, tmp_path, EngineConfig("local", 1))
+    doc = write_report(table, spec, tmp_path)
+    assert sum(doc["verdicts"].values()) + doc["errors"] == 2
+    assert sum(doc["by_mode"]["adaptive"].values()) == 2
+    for name in doc["plots"]:
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+    assert len(doc["plots"]) == 3
+    assert all((Path(w["folder"]) / "scenario.toml").is_file() for w in doc["worst_cases"])
