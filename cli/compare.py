@@ -20,7 +20,7 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import console, print_json, progress_bar
+from svcctl.cli.output import console, print_json, progress_bar, write_mcap
 from svcctl.core.pipeline import CONTROLLER_MODES
 
 _ROWS: tuple[tuple[str, str, str], ...] = (
@@ -79,6 +79,13 @@ def compare(
     ),
     json_out: JsonOut = False,
     no_plots: NoPlots = False,
+    mcap: Annotated[
+        Path | None,
+        typer.Option(
+            metavar="FILE",
+            help="also write the first mode's run as an MCAP file for Foxglove (see simulate)",
+        ),
+    ] = None,
 ) -> None:
     """Run the same scenario under several controller modes and report them side by side."""
     from svcctl.core.compare import compare_modes, parse_modes, write_comparison
@@ -89,6 +96,10 @@ def compare(
         robot=robot, sensor=sensor, scenario=scenario, solver=solver, sets=sets,
         no_plots=no_plots,
     )  # fmt: skip
+    if mcap is not None:
+        from svcctl.core.mcap_export import check_mcap_target
+
+        check_mcap_target(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
     with progress_bar("compare") as bar:
         task = bar.add_task(resolved.config.name, total=float(len(mode_list)))
@@ -100,6 +111,9 @@ def compare(
         comparison = compare_modes(resolved, mode_list, progress=progress)
     title = f"{resolved.config.name}: {resolved.scenario.name}"
     write_comparison(out, comparison, title=title)
+    if mcap is not None:
+        first = comparison.runs[mode_list[0]]
+        write_mcap(mcap, first.resolved, first.run, first.report)
     doc = comparison.document()
     console.print(compare_table(doc, title))
     console.print(f"comparison: {out / 'compare.json'}")

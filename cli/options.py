@@ -90,6 +90,14 @@ Sets = Annotated[
     ),
 ]
 Out = Annotated[Path, typer.Option(metavar="DIR", help="output folder for the report")]
+Mcap = Annotated[
+    Path | None,
+    typer.Option(
+        metavar="FILE",
+        help="also write the run as an MCAP file for Foxglove: robot model, /tf, "
+        "/joint_states, person and workspace markers, signals",
+    ),
+]
 ReportJson = Annotated[bool, typer.Option("--json", help="print report.json on stdout")]
 JsonOut = Annotated[bool, typer.Option("--json", help="print one JSON document on stdout")]
 NoPlots = Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+from pathlib import Path
 from types import FrameType
 from typing import Any
 
@@ -51,3 +52,16 @@ class Interrupt:
 
     def __exit__(self, *exc: object) -> None:
         signal.signal(signal.SIGINT, self._previous)
+
+
+def write_mcap(path: Path, resolved: Any, run: Any, report: dict[str, Any]) -> None:
+    """``--mcap``: the run as an MCAP file, and one line saying what was written."""
+    from svcctl.core.mcap_export import write_run_mcap
+
+    counts = write_run_mcap(path, resolved, run, report)
+    size = path.stat().st_size
+    console.print(
+        f"mcap: {path} ({sum(counts.values())} messages on {len(counts)} topics, "
+        f"{size / 1e6:.1f} MB)",
+        soft_wrap=True,
+    )

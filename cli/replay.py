@@ -12,6 +12,7 @@ from rich.table import Table
 
 from svcctl.cli.app import app
 from svcctl.cli.options import (
+    Mcap,
     Mode,
     NoPlots,
     Out,
@@ -22,7 +23,7 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import Interrupt, console, print_json, progress_bar
+from svcctl.cli.output import Interrupt, console, print_json, progress_bar, write_mcap
 from svcctl.cli.simulate import summary_table
 
 #: The audit table lists at most this many violations (report.json has them all).
@@ -84,6 +85,7 @@ def replay(
     out: Out = Path("svcctl-replay"),
     json_out: ReportJson = False,
     no_plots: NoPlots = False,
+    mcap: Mcap = None,
     audit: Annotated[
         bool,
         typer.Option("--audit", help="no simulation: check the recorded joint states instead"),
@@ -99,6 +101,10 @@ def replay(
     """Replay recorded clouds through the pipeline; exit 1 when the run is not compliant."""
     from svcctl.core.atomic import atomic_write_text
 
+    if mcap is not None:
+        from svcctl.core.mcap_export import check_mcap_target
+
+        check_mcap_target(mcap)
     outcome: Any
     result: Any
     with Interrupt() as interrupt, progress_bar("audit" if audit else "replay") as bar:
@@ -137,6 +143,8 @@ def replay(
         from svcctl.core.report import write_report
 
         write_report(out, result.resolved, result.run, report)
+        if mcap is not None:
+            write_mcap(mcap, result.resolved, result.run, report)
         table = summary_table(report, f"replay of {report['replay']['source']}")
         r = report["replay"]
         table.add_row("clouds used", f"{r['clouds_used']} of {r['clouds']}")

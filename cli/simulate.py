@@ -10,6 +10,7 @@ from rich.table import Table
 
 from svcctl.cli.app import app
 from svcctl.cli.options import (
+    Mcap,
     Mode,
     NoPlots,
     Out,
@@ -22,7 +23,7 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import Interrupt, console, print_json, progress_bar
+from svcctl.cli.output import Interrupt, console, print_json, progress_bar, write_mcap
 
 
 def summary_table(report: dict[str, Any], title: str) -> Table:
@@ -74,6 +75,7 @@ def simulate(
     out: Out = Path("svcctl-report"),
     json_out: ReportJson = False,
     no_plots: NoPlots = False,
+    mcap: Mcap = None,
 ) -> None:
     """Simulate a kinematic robot tracking its task while a scripted person approaches."""
     from svcctl.core.pipeline import resolve_pipeline
@@ -84,6 +86,10 @@ def simulate(
         robot=robot, sensor=sensor, scenario=scenario, solver=solver, mode=mode, sets=sets,
         no_plots=no_plots,
     )  # fmt: skip
+    if mcap is not None:
+        from svcctl.core.mcap_export import check_mcap_target
+
+        check_mcap_target(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
 
     with Interrupt() as interrupt, progress_bar("simulate") as bar:
@@ -95,6 +101,8 @@ def simulate(
         outcome = run_pipeline(resolved, progress=progress, should_stop=lambda: interrupt.requested)
     report = build_report(resolved, outcome.run, outcome.nominal.task_time_s)
     write_report(out, resolved, outcome.run, report)
+    if mcap is not None:
+        write_mcap(mcap, resolved, outcome.run, report)
     console.print(summary_table(report, f"{resolved.config.name} ({resolved.sensor.name})"))
     console.print(f"report: {out / 'report.json'}")
     if json_out:

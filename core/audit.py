@@ -52,6 +52,7 @@ from svcctl.core.replay import (
     cloud_span,
     perception_config,
 )
+from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.safe_bounds import stop_duration
 from svcctl.core.separation import SeparationEstimate
@@ -369,6 +370,7 @@ def audit_report(
         )
     doc: dict[str, Any] = to_jsonable(
         {
+            "schema_version": SCHEMA_VERSION,
             "mode": "audit",
             "summary": {
                 "compliant": not result.violations and result.complete,

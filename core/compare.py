@@ -31,6 +31,7 @@ from svcctl.core.errors import InputError
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ControllerConfig, ResolvedPipeline
 from svcctl.core.report import build_report, write_report
+from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.serialize import to_jsonable
 from svcctl.core.simulation import REST_SPEED, RunResult, nominal_reference, simulate
 
@@ -66,6 +67,7 @@ class Comparison:
         """``{"modes": {MODE: summary}, ...}``: the JSON of ``svcctl compare``."""
         doc: dict[str, Any] = to_jsonable(
             {
+                "schema_version": SCHEMA_VERSION,
                 "modes": {m: r.report["summary"] for m, r in self.runs.items()},
                 "compliant": self.compliant,
                 "nominal_task_time_s": self.nominal.task_time_s,

@@ -319,7 +319,7 @@ def _blame_overrides(exc: InputError, sources: Mapping[str, str]) -> InputError:
             problems.append(p)
     if not changed:
         return exc
-    return ProfileInvalid(exc.file, problems)
+    return InputError("; ".join(p.line() for p in problems), problems=problems)
 
 
 def _load_part(loader: Any, ref: str, field_name: str, sources: Mapping[str, str]) -> Any:
@@ -334,7 +334,7 @@ def _load_part(loader: Any, ref: str, field_name: str, sources: Mapping[str, str
             Problem(p.message, source if p.file == ref else p.file, p.field, p.joint)
             for p in exc.problems
         ]
-        raise InputError(exc.problems[0].message, problems=problems) from exc
+        raise InputError("; ".join(p.line() for p in problems), problems=problems) from exc
 
 
 def resolve_pipeline(

@@ -18,6 +18,7 @@ import numpy as np
 from svcctl.core.atomic import atomic_write_text
 from svcctl.core.braking import stopping_times
 from svcctl.core.pipeline import ResolvedPipeline
+from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.serialize import to_jsonable
 from svcctl.core.simulation import RunResult
 
@@ -71,6 +72,7 @@ def build_report(
     }
     doc: dict[str, Any] = to_jsonable(
         {
+            "schema_version": SCHEMA_VERSION,
             "summary": summary,
             "stop_time": {
                 "per_joint_worst_case_s": [float(x) for x in per_joint],

@@ -4,12 +4,16 @@ Implements Joseph, Pickard, Padois, Daney, *Online velocity constraint adaptatio
 efficient human-robot workspace sharing* (IROS 2020). The public API::
 
     import svcctl
+    run = svcctl.simulate(sensor="ideal", set={"trajectory.repeat": 1})  # svcctl simulate
+    run.summary["compliant"], run.events[0]["kind"], run.timeseries["separation_m"]
+    svcctl.replay("run.bag"), svcctl.compare(), svcctl.verify_limits("franka-panda")
     profile = svcctl.load_robot_profile("franka-panda")
     svcctl.stopping_time(profile.arrays().qd_max, profile)       # Eq. 3 -> 0.295 s
     t = svcctl.available_stop_time(t_col=0.5, dt=0.001, t_acq=0.03)   # Eq. 4
     svcctl.braking_velocity_limits(t, profile)                   # Eq. 5 [rad/s]
 """
 
+from svcctl.core.api import CompareReport, RunReport, compare, replay, simulate, verify_limits
 from svcctl.core.braking import (
     available_stop_time,
     braking_rollout,
@@ -23,16 +27,22 @@ from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
 __version__ = "0.1.0"
 
 __all__ = [
+    "CompareReport",
     "InputError",
     "ProfileInvalid",
     "RobotProfile",
+    "RunReport",
     "SensorProfile",
     "SvcctlError",
     "__version__",
     "available_stop_time",
     "braking_rollout",
     "braking_velocity_limits",
+    "compare",
     "load_robot_profile",
     "load_sensor_profile",
+    "replay",
+    "simulate",
     "stopping_time",
+    "verify_limits",
 ]

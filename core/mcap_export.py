@@ -1,0 +1,280 @@
+"""A run as an MCAP file that Foxglove opens as it is (``--mcap PATH``).
+
+ROS 2 messages (``ros2msg`` schemas, CDR), written with the ``mcap`` package; the messages are
+built and serialised with rosbags' ROS 2 Humble typestore, the one svcctl's bags use:
+
+- ``/robot_description`` (``std_msgs/String``, once): the robot's URDF, ``package://`` mesh
+  references made ``file://`` paths so Foxglove finds the meshes on this machine;
+- ``/tf`` (``tf2_msgs/TFMessage``): every link of the robot in the base frame;
+- ``/joint_states`` (``sensor_msgs/JointState``): q [rad] and qd [rad/s];
+- ``/svcctl/markers`` (``visualization_msgs/MarkerArray``): the workspace circle, the
+  person's body (synthetic runs: the scripted cylinder at its true position) and its
+  footprint ellipse on the floor;
+- ``/svcctl/signals/*`` (``std_msgs/Float64``): separation_m, separation_true_m, t_col_s,
+  t_stop_available_s, t_stop_s, time_scale, tracking_error_m; ``/svcctl/qd_brake``
+  (``sensor_msgs/JointState``, velocity = Eq. 5's band |qd_brake_i| [rad/s]).
+
+Everything is sampled every ``period_s`` of run time (default 10 ms, 100 Hz; the controller
+runs at 1 kHz). The file is written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from svcctl.core.bags.messages import BagFormat, typestore_for
+from svcctl.core.bags.writer import FrameTransform, joint_state_message, tf_message
+from svcctl.core.errors import InputError
+from svcctl.core.pipeline import ResolvedPipeline
+from svcctl.core.simulation import RunResult
+
+#: Topic -> ROS 2 type of every channel the file can hold.
+CHANNELS: dict[str, str] = {
+    "/robot_description": "std_msgs/msg/String",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/svcctl/markers": "visualization_msgs/msg/MarkerArray",
+    "/svcctl/qd_brake": "sensor_msgs/msg/JointState",
+}
+#: The per-period columns published as ``/svcctl/signals/<name>`` (std_msgs/Float64).
+SIGNALS: tuple[str, ...] = (
+    "separation_m",
+    "separation_true_m",
+    "t_col_s",
+    "t_stop_available_s",
+    "t_stop_s",
+    "time_scale",
+    "tracking_error_m",
+)
+_FMT: BagFormat = "ros2-mcap"
+
+
+def foxglove_urdf(urdf: Path) -> str:
+    """The URDF text with each ``package://NAME/...`` made ``file:///.../NAME/...`` when a
+    folder ``NAME`` is found above the URDF (as ROS's package path would resolve it)."""
+    text = urdf.read_text(encoding="utf-8")
+
+    def resolve(match: re.Match[str]) -> str:
+        name, rest = match.group(1), match.group(2)
+        for parent in urdf.resolve().parents:
+            if (parent / name).is_dir():
+                return (parent / name / rest).as_uri()
+        return match.group(0)
+
+    return re.sub(r"package://([^/\"]+)/([^\"]*)", resolve, text)
+
+
+def _marker(
+    ts: Any,
+    stamp_ns: int,
+    frame: str,
+    ns: str,
+    marker_id: int,
+    *,
+    xyz: tuple[float, float, float],
+    yaw: float,
+    scale: tuple[float, float, float],
+    rgba: tuple[float, float, float, float],
+    shape: int = 3,  # CYLINDER
+) -> Any:
+    t = ts.types
+    from svcctl.core.bags.messages import make_header
+
+    dur = t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
+    return t["visualization_msgs/msg/Marker"](
+        header=make_header(ts, stamp_ns, frame),
+        ns=ns,
+        id=marker_id,
+        type=shape,
+        action=0,
+        pose=t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=xyz[0], y=xyz[1], z=xyz[2]),
+            orientation=t["geometry_msgs/msg/Quaternion"](
+                x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
+            ),
+        ),
+        scale=t["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
+        color=t["std_msgs/msg/ColorRGBA"](r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
+        lifetime=dur,
+        frame_locked=False,
+        points=[],
+        colors=[],
+        texture_resource="",
+        texture=t["sensor_msgs/msg/CompressedImage"](
+            header=make_header(ts, 0, ""), format="", data=np.zeros(0, dtype=np.uint8)
+        ),
+        uv_coordinates=[],
+        text="",
+        mesh_resource="",
+        mesh_file=t["visualization_msgs/msg/MeshFile"](
+            filename="", data=np.zeros(0, dtype=np.uint8)
+        ),
+        mesh_use_embedded_materials=False,
+    )
+
+
+def _messages(
+    resolved: ResolvedPipeline, run: RunResult, report: dict[str, Any], period_s: float
+) -> Iterator[tuple[str, int, Any]]:
+    """(topic, time [ns], message) in time order."""
+    import pinocchio as pin
+
+    from svcctl.core.kinematics import Kinematics
+    from svcctl.core.scenario import human_heading, human_xy
+
+    ts = typestore_for(_FMT)
+    t = ts.types
+    cols = run.columns
+    n = run.cycles
+    dt = resolved.config.controller.dt_s
+    step = max(1, round(period_s / dt))
+    robot = resolved.robot
+    names = robot.joint_names
+    kin = Kinematics(robot)
+    model, data = kin.model, kin.data
+    links = [
+        (i, f.name) for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY and f.name
+    ]
+    root = links[0][1] if links else "base"
+    yield "/robot_description", 0, t["std_msgs/msg/String"](data=foxglove_urdf(robot.urdf_path()))
+    circle = report["workspace"]
+    cx, cy = (float(v) for v in circle["center_xy"])
+    radius = float(circle["radius_m"])
+    synthetic = "replay" not in report
+    human = resolved.scenario.human
+    for k in range(0, n, step):
+        t_s = float(cols["t_s"][k])
+        stamp = round(t_s * 1e9)
+        q = np.array([cols[f"q_{j + 1}"][k] for j in range(len(names))], dtype=np.float64)
+        qd = np.array([cols[f"qd_{j + 1}"][k] for j in range(len(names))], dtype=np.float64)
+        pin.framesForwardKinematics(model, data, q)
+        transforms = [
+            FrameTransform(root, name, np.asarray(data.oMf[i].homogeneous))
+            for i, name in links
+            if name != root
+        ]
+        yield "/tf", stamp, tf_message(_FMT, transforms, stamp_ns=stamp)
+        yield (
+            "/joint_states",
+            stamp,
+            joint_state_message(_FMT, stamp_ns=stamp, names=names, position=q, velocity=qd),
+        )
+        band = np.array([cols[f"qd_brake_{j + 1}"][k] for j in range(len(names))])
+        yield (
+            "/svcctl/qd_brake",
+            stamp,
+            joint_state_message(
+                _FMT, stamp_ns=stamp, names=names, position=np.zeros(len(names)), velocity=band
+            ),
+        )
+        for name in SIGNALS:
+            if name in cols:
+                v = float(cols[name][k])
+                yield (
+                    f"/svcctl/signals/{name}",
+                    stamp,
+                    t["std_msgs/msg/Float64"](data=v if math.isfinite(v) else math.nan),
+                )
+        markers = [
+            _marker(
+                ts, stamp, root, "workspace", 0, xyz=(cx, cy, 0.005), yaw=0.0,
+                scale=(2 * radius, 2 * radius, 0.01), rgba=(0.2, 0.5, 1.0, 0.35),
+            )
+        ]  # fmt: skip
+        if synthetic and human is not None:
+            x, y = (float(v) for v in human_xy(human, t_s))
+            yaw = float(human_heading(human, t_s))
+            markers.append(
+                _marker(
+                    ts, stamp, root, "person", 1, xyz=(x, y, human.height_m / 2), yaw=yaw,
+                    scale=(human.body_depth_m, human.shoulder_width_m, human.height_m),
+                    rgba=(1.0, 0.55, 0.1, 0.8),
+                )
+            )  # fmt: skip
+            markers.append(
+                _marker(
+                    ts, stamp, root, "footprint_ellipse", 2, xyz=(x, y, 0.01), yaw=yaw,
+                    scale=(human.body_depth_m, human.shoulder_width_m, 0.02),
+                    rgba=(1.0, 0.1, 0.1, 0.6),
+                )
+            )  # fmt: skip
+        yield "/svcctl/markers", stamp, t["visualization_msgs/msg/MarkerArray"](markers=markers)
+
+
+def check_mcap_target(path: Path) -> None:
+    """Fail before a run, not after it, when ``--mcap`` cannot be written.
+
+    Raises:
+        InputError: the folder does not exist, or ``path`` is a folder.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError(f"folder {path.parent} does not exist", file=path, field="--mcap")
+    if path.is_dir():
+        raise InputError("is a folder; --mcap names a file", file=path, field="--mcap")
+
+
+def write_run_mcap(
+    path: Path,
+    resolved: ResolvedPipeline,
+    run: RunResult,
+    report: dict[str, Any],
+    *,
+    period_s: float = 0.01,
+) -> dict[str, int]:
+    """Write ``run`` to ``path`` (atomically); message count per topic.
+
+    Raises:
+        InputError: the folder does not exist or the file cannot be written.
+    """
+    path = Path(path)
+    check_mcap_target(path)
+    ts = typestore_for(_FMT)
+    counts: dict[str, int] = {}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            writer = Writer(f, compression=CompressionType.LZ4)
+            writer.start(profile="ros2", library="svcctl")
+            schemas: dict[str, int] = {}
+            channels: dict[str, int] = {}
+            for topic, stamp, msg in _messages(resolved, run, report, period_s):
+                msgtype = msg.__msgtype__
+                if msgtype not in schemas:
+                    text = ts.generate_msgdef(msgtype, ros_version=2)[0]
+                    schemas[msgtype] = writer.register_schema(
+                        name=msgtype.replace("/msg/", "/"),
+                        encoding="ros2msg",
+                        data=text.encode(),
+                    )
+                if topic not in channels:
+                    channels[topic] = writer.register_channel(
+                        topic=topic, message_encoding="cdr", schema_id=schemas[msgtype]
+                    )
+                writer.add_message(
+                    channel_id=channels[topic],
+                    log_time=stamp,
+                    publish_time=stamp,
+                    data=bytes(ts.serialize_cdr(msg, msgtype)),
+                )
+                counts[topic] = counts.get(topic, 0) + 1
+            writer.finish()  # type: ignore[no-untyped-call]
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise InputError(f"cannot write MCAP: {exc.strerror or exc}", file=path) from exc
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return counts

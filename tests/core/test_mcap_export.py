@@ -1,0 +1,114 @@
+"""--mcap: the run as an MCAP file Foxglove opens; read back with mcap + mcap-ros2-support
+(an independent CDR decoder) to check channels, schemas and contents."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from support import cylinder_script
+
+import svcctl
+from svcctl.cli.main import main
+from svcctl.core.mcap_export import CHANNELS, SIGNALS
+
+REPO = Path(__file__).resolve().parents[2]
+LINKS = [f"panda_link{i}" for i in range(1, 9)] + [
+    "panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_hand_tcp",
+]  # fmt: skip
+
+
+def read_back(path: Path) -> tuple[dict[str, tuple[str, int]], dict[str, list[Any]]]:
+    """{topic: (schema name, message count)} and every decoded message per topic."""
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        assert reader.get_header().profile == "ros2"
+        stats = summary.statistics
+        assert stats is not None
+        channels = {
+            c.topic: (summary.schemas[c.schema_id].name, stats.channel_message_counts[c.id])
+            for c in summary.channels.values()
+        }
+        for c in summary.channels.values():
+            assert c.message_encoding == "cdr"
+            assert summary.schemas[c.schema_id].encoding == "ros2msg"
+        decoded: dict[str, list[Any]] = {}
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append(msg)
+    return channels, decoded
+
+
+@pytest.fixture
+def short_script(tmp_path: Path) -> str:
+    script = tmp_path / "walk.toml"
+    script.write_text(cylinder_script("walk", 1.0, [(0.0, (1.2, 0.3)), (1.0, (0.9, 0.3))]))
+    return str(script)
+
+
+def test_simulate_mcap_channels_schemas_and_contents(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], short_script: str
+) -> None:
+    path = tmp_path / "run.mcap"
+    rc = main(
+        ["simulate", "--sensor", "ideal", "--scenario", short_script, "--no-plots",
+         "--set", "trajectory.repeat=1", "--out", str(tmp_path / "r"), "--mcap", str(path),
+         "--json"]
+    )  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    assert rc in (0, 1)
+    channels, msgs = read_back(path)
+    expected = {t: ty.replace("/msg/", "/") for t, ty in CHANNELS.items()}
+    expected.update({f"/svcctl/signals/{s}": "std_msgs/Float64" for s in SIGNALS})
+    assert {t: s for t, (s, _) in channels.items()} == expected
+    n = report["summary"]["cycles"] // 10  # 100 Hz of 1 kHz
+    assert channels["/robot_description"][1] == 1
+    for topic in ("/tf", "/joint_states", "/svcctl/markers", "/svcctl/signals/t_col_s"):
+        assert channels[topic][1] == n
+    urdf = msgs["/robot_description"][0].data
+    assert "<robot" in urdf
+    assert "package://" not in urdf
+    mesh = urdf.split('filename="file://', 1)[1].split('"', 1)[0]
+    assert Path(mesh).is_file()
+    tf = msgs["/tf"][0]
+    assert {t.header.frame_id for t in tf.transforms} == {"panda_link0"}
+    assert [t.child_frame_id for t in tf.transforms] == LINKS
+    js = msgs["/joint_states"][5]
+    assert list(js.name) == [f"panda_joint{i}" for i in range(1, 8)]
+    assert len(js.position) == len(js.velocity) == 7
+    markers = msgs["/svcctl/markers"][0].markers
+    assert [m.ns for m in markers] == ["workspace", "person", "footprint_ellipse"]
+    assert markers[0].scale.x == pytest.approx(2 * report["workspace"]["radius_m"])
+    assert (markers[1].pose.position.x, markers[1].pose.position.y) == pytest.approx((1.2, 0.3))
+    # The signals are the timeseries, sampled every 10th period.
+    csv = np.genfromtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", names=True)
+    sep = np.array([m.data for m in msgs["/svcctl/signals/separation_m"]])
+    np.testing.assert_allclose(sep, csv["separation_m"][::10], rtol=1e-8, equal_nan=True)
+
+
+def test_replay_mcap_has_no_person_truth(tmp_path: Path) -> None:
+    path = tmp_path / "replay.mcap"
+    bag = REPO / "recordings" / "paper-walk-in-laser.bag"
+    svcctl.replay(bag, sensor="laser-scanner", set={"trajectory.repeat": 1}, mcap=path)
+    channels, msgs = read_back(path)
+    assert channels["/tf"][1] > 0
+    assert {m.ns for m in msgs["/svcctl/markers"][0].markers} == {"workspace"}
+
+
+def test_a_missing_folder_is_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], short_script: str
+) -> None:
+    target = tmp_path / "nope" / "run.mcap"
+    rc = main(
+        ["simulate", "--sensor", "ideal", "--scenario", short_script, "--no-plots",
+         "--out", str(tmp_path / "r"), "--mcap", str(target)]
+    )  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert f"error: {target}: --mcap: folder {target.parent} does not exist" in err
