@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from svcctl.core.cell import CellProfile, load_cell
 from svcctl.core.config_loading import looks_like_path, read_toml, resolve_path, validate
 from svcctl.core.errors import InputError, Problem, ProfileInvalid
 from svcctl.core.robot_profile import RobotProfile, load_robot_profile
@@ -74,9 +75,14 @@ class ControllerConfig(_Strict):
         description="iso-ssm: robot speed toward the person at full task speed v_r [m/s], "
         "scaled with the speed override (default: the trajectory's cruise speed)",
     )
-    sabotage: Literal["none", "ignore-bounds", "misprinted-eq5", "no-t-acq"] = Field(
-        "none", description="deliberately broken controllers, for mutation tests only"
-    )
+    sabotage: Literal[
+        "none",
+        "ignore-bounds",
+        "misprinted-eq5",
+        "no-t-acq",
+        "ignore-unobserved",
+        "no-body-depth",
+    ] = Field("none", description="deliberately broken controllers, for mutation tests only")
 
 
 class SegmentConfig(_Strict):
@@ -140,7 +146,34 @@ class PerceptionSettings(_Strict):
     self_filter_margin_m: NonNegFloat = Field(0.05, description="robot capsules grown by this")
     voxel_size_m: PositiveFloat | None = Field(None, description="optional voxel downsampling")
     cluster_tolerance_m: PositiveFloat = Field(0.15, description="gap that separates people [m]")
-    min_cluster_points: int = Field(20, ge=1, description="smaller clusters are noise")
+    min_cluster_points: int = Field(
+        20, ge=1, description="smaller clusters are noise, unless within the braking distance"
+    )
+    min_valid_fraction: float = Field(
+        0.25,
+        ge=0.0,
+        le=1.0,
+        description="a frame with a smaller share of rays carrying information (a return or "
+        "'nothing within range') is no measurement: sensor_invalid, the separation keeps ageing",
+    )
+    body_depth_m: NonNegFloat = Field(
+        0.35,
+        le=2.0,
+        description="a body extends this far beyond its visible surface along the viewing ray "
+        "(ISO 7250-1 chest depth 95th percentile ~0.30 m, plus clothing) [m]",
+    )
+    unobserved_cell_m: PositiveFloat = Field(
+        0.05, le=0.5, description="floor grid of the unobserved-region rule [m]"
+    )
+    person_band_z_m: tuple[FiniteFloat, FiniteFloat] = Field(
+        (0.1, 1.6), description="heights a standing person fills: a ray crossing them sees them"
+    )
+    free_margin_m: NonNegFloat = Field(
+        0.05, description="the last stretch of a ray before its return is not counted free [m]"
+    )
+    ray_stride: int = Field(
+        2, ge=1, le=16, description="free space from every k-th kept row and column of a camera"
+    )
 
 
 class ReportConfig(_Strict):
@@ -156,6 +189,11 @@ class PipelineFile(_Strict):
     robot: str = Field("franka-panda", description="robot profile: bundled name or path")
     sensor: str = Field("kinect-v2", description="sensor profile: bundled name or path")
     scenario: str = Field("paper-walk-in", description="approach script: bundled name or path")
+    cell: str | CellProfile = Field(
+        "open-floor",
+        description="the work cell (its fences: where people cannot come from): bundled name, "
+        "path, or an inline [cell] table",
+    )
     seed: int = Field(0, description="seed of every random draw (noise, faults)")
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
@@ -179,6 +217,7 @@ class ResolvedPipeline:
     scenario: ApproachScript
     source: str
     placement: dict[str, Any] | None = None
+    cell: CellProfile = field(default_factory=lambda: CellProfile(name="open-floor"))
 
 
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -352,7 +391,7 @@ def resolve_pipeline(
     path = resolve_path(path_or_name or DEFAULT_PIPELINE, "svcctl.profiles.pipelines", "pipeline")
     raw = read_toml(path)
     base = path.resolve().parent
-    for key in ("robot", "sensor", "scenario"):
+    for key in ("robot", "sensor", "scenario", "cell"):
         if isinstance(raw.get(key), str):
             raw[key] = _relative(raw[key], base)
     data = _deep_merge(raw, overrides.values)
@@ -364,6 +403,7 @@ def resolve_pipeline(
     robot = _load_part(load_robot_profile, cfg.robot, "robot", src)
     sensor = _load_part(load_sensor_profile, cfg.sensor, "sensor", src)
     scenario = _load_part(load_approach_script, cfg.scenario, "scenario", src)
+    cell = _load_part(load_cell, cfg.cell, "cell", src) if isinstance(cfg.cell, str) else cfg.cell
     if len(cfg.trajectory.q_init_rad or []) not in (0, robot.n):
         raise InputError(
             f"q_init_rad has {len(cfg.trajectory.q_init_rad or [])} values, the robot has "
@@ -377,4 +417,4 @@ def resolve_pipeline(
         cfg.trajectory, robot, file=str(path), margin_rad=cfg.controller.position_margin_rad
     )
     cfg = cfg.model_copy(update={"trajectory": trajectory})
-    return ResolvedPipeline(cfg, robot, sensor, scenario, str(path), placement)
+    return ResolvedPipeline(cfg, robot, sensor, scenario, str(path), placement, cell)

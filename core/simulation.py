@@ -97,6 +97,9 @@ class Measurement:
     captured_s: float
     delivered_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    #: False: the frame had too few returns to have observed anything (issue 13): no
+    #: measurement; the controller keeps ageing the last one and a sensor_invalid event says so.
+    valid: bool = True
 
 
 class MeasurementSource(Protocol):
@@ -133,7 +136,11 @@ class ScheduledSensor:
             latency = sum(f.latency_s for f in self.script.faults_at(t_fault, "latency"))
             out.append(
                 Measurement(
-                    reading.separation_m, t_cap, t_cap + self.t_acq + latency, reading.extra
+                    reading.separation_m,
+                    t_cap,
+                    t_cap + self.t_acq + latency,
+                    reading.extra,
+                    reading.valid,
                 )
             )
         return out
@@ -186,6 +193,14 @@ TAIL_COLUMNS = [
     "tracking_error_m", "time_scale", "v_des_m_s", "task_progress", "measurement_age_s",
     "people", "closest_x_m", "closest_y_m",
 ]  # fmt: skip
+
+
+def _invalid_detail(m: Measurement) -> dict[str, Any]:
+    """What a sensor_invalid event says: the capture and its share of rays with a return."""
+    out: dict[str, Any] = {"captured_s": round(m.captured_s, 6)}
+    if "valid_fraction" in m.extra:
+        out["valid_fraction"] = round(float(m.extra["valid_fraction"]), 4)
+    return out
 
 
 def simulate(
@@ -268,6 +283,7 @@ def simulate(
     events: list[Event] = []
     fallbacks = 0
     stale = False
+    invalid = False
     braking = False
     last_bind_t = -math.inf
     stopped = False
@@ -290,6 +306,14 @@ def simulate(
             pending = deque(sorted(pending, key=lambda m: m.delivered_s))
         while pending and pending[0].delivered_s <= t + 1e-12:
             m = pending.popleft()
+            if not m.valid:  # no data is not "nobody": keep ageing the last measurement
+                if not invalid:
+                    invalid = True
+                    events.append(Event(t, "sensor_invalid", _invalid_detail(m)))
+                continue
+            if invalid:
+                invalid = False
+                events.append(Event(t, "sensor_valid"))
             estimate.update(m.separation_m, m.captured_s)
             last_extra = m.extra
             used.append(

@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from svcctl.core.braking import stopping_time
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.perception.visibility import VisibilityConfig
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ResolvedPipeline
 from svcctl.core.robot_body import RobotBody
@@ -85,6 +87,7 @@ class Reading:
 
     separation_m: float
     extra: dict[str, Any]
+    valid: bool = True  # False: too few returns to have seen anything (no measurement)
 
 
 class IdealSource:
@@ -99,17 +102,53 @@ class IdealSource:
         return Reading(sep, {"raw_separation_m": d, "people": int(math.isfinite(d))})
 
 
+def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) -> float:
+    """How far from the workspace circle a person at v_h makes a robot at full speed start
+    braking: ``v_h (t_stop(qd_max) + dt + t_acq) + Z_d`` [m] (Eq. 3, 4; DESIGN.md's check
+    figure is 0.5216 m before Z_d for the Panda and the Kinect v2)."""
+    lim = resolved.robot.arrays()
+    c = resolved.config.controller
+    t_stop = stopping_time(lim.qd_max, lim)
+    return c.v_h_m_s * (t_stop + c.dt_s + sensor.t_acq_s) + sensor.position_uncertainty_m
+
+
+def visibility_settings(
+    resolved: ResolvedPipeline, sensor: SensorProfile
+) -> VisibilityConfig | None:
+    """The unobserved-region rule of the pipeline (its cell's fences, its clear distance as the
+    grid's reach); None only for the ``ignore-unobserved`` sabotage (mutation tests)."""
+    cfg = resolved.config
+    if cfg.controller.sabotage == "ignore-unobserved":
+        return None
+    p = cfg.perception
+    return VisibilityConfig(
+        cell_m=p.unobserved_cell_m,
+        extent_m=cfg.controller.clear_distance_m,
+        band_min_z_m=p.person_band_z_m[0],
+        band_max_z_m=p.person_band_z_m[1],
+        free_margin_m=p.free_margin_m,
+        ray_stride=p.ray_stride if sensor.camera is not None else 1,
+        fences=resolved.cell.fences,
+    )
+
+
 def perception_settings(
     resolved: ResolvedPipeline, sensor: SensorProfile, decimation: int
 ) -> PerceptionConfig:
     """The pipeline's ``[perception]`` table for ``sensor`` (a depth camera or a scanner): its
     range limits, and ``decimation`` k of organized clouds. A scan's few points per person keep
-    clusters of 3 points; a camera's use the pipeline's ``min_cluster_points``."""
+    clusters of 3 points; a camera's use the pipeline's ``min_cluster_points``; either keeps
+    every cluster within the braking start distance (issue 13's noise rule)."""
     spec = sensor.camera or sensor.scanner
     if spec is None:
         raise ValueError(f"sensor {sensor.name!r} is {sensor.kind}: it produces no points")
     p = resolved.config.perception
     return PerceptionConfig(
+        min_valid_fraction=p.min_valid_fraction,
+        keep_small_clusters_within_m=braking_start_distance_m(resolved, sensor),
+        body_depth_m=p.body_depth_m,
+        extend_footprints=resolved.config.controller.sabotage != "no-body-depth",
+        visibility=visibility_settings(resolved, sensor),
         roi_min_xyz_m=p.roi_min_xyz_m,
         roi_max_xyz_m=p.roi_max_xyz_m,
         floor_height_m=p.floor_height_m,
@@ -174,7 +213,7 @@ class RenderedSource:
             cloud: NDArray[np.floating] = self.camera.render(a, b_, r)
         else:
             assert self.scanner is not None
-            cloud = self.scanner.scan_points(a, b_, r, floor=False)
+            cloud = self.scanner.scan_rays(a, b_, r, floor=False)
         t = max(t_capture_s, 0.0)
         for f in self.script.faults_at(t, "nan_points"):
             cloud = drop_points(cloud, f.fraction, self.rng)
@@ -184,7 +223,11 @@ class RenderedSource:
         extra: dict[str, Any] = {
             "people": len(result.people),
             "raw_separation_m": result.raw_separation_m,
+            "unobserved_separation_m": result.unobserved_separation_m,
+            "valid_fraction": result.valid_fraction,
         }
+        if not result.valid:
+            return Reading(math.nan, extra, valid=False)
         if result.nearest is not None:
             cp = result.people[result.nearest].closest_point_xy
             extra["closest_x_m"], extra["closest_y_m"] = float(cp[0]), float(cp[1])

@@ -15,10 +15,25 @@ Steps, in this order (cheapest rejection first, so later steps see few points):
 8. per person: minimum-area enclosing ellipse of the XY projection, and its exact distance to
    the workspace circle (:func:`ellipse_circle_distance`).
 
-The separation is ``d_s = max(0, min_people dist(E_person, workspace) - Z_d)``, with ``Z_d`` the
-sensor's position uncertainty [m] (ISO/TS 15066); ``+inf`` when nobody is left (an empty but
-valid cloud means no one is there; a *missing* cloud is the caller's business, who must then
-fail closed). Malformed input (shape, dtype) raises ``ValueError``.
+The separation is ``d_s = max(0, min(min_people dist(E_person, workspace), d_u) - Z_d)``, with
+``Z_d`` the sensor's position uncertainty [m] (ISO/TS 15066, measurement error only) and ``d_u``
+the distance to the nearest floor region the frame did not observe (:mod:`.visibility`, when
+``visibility`` is set; +inf otherwise); ``+inf`` when nobody is left and everything was seen.
+Malformed input (shape, dtype) raises ``ValueError``.
+
+Fail-closed rules of issue 13 (each in its own function below):
+
+- *No data is not "nobody"* (:meth:`Perception._validity`): a frame whose share of rays with
+  information (a return, or "nothing within range") is below ``min_valid_fraction`` is no
+  measurement (``valid = False``): the caller keeps ageing the last separation and reports
+  ``sensor_invalid``. An empty cloud is invalid.
+- *Noise near the robot is kept* (:meth:`Perception._keep_cluster`): a cluster with fewer than
+  ``min_cluster_points`` points is dropped as noise only if every one of its points is farther
+  than ``keep_small_clusters_within_m`` (the braking start distance, set by the pipeline) from
+  the workspace circle; closer, it is a person.
+- *Body depth* (:func:`.visibility.extend_by_body_depth`): a sensor sees the side of a person
+  facing it; each footprint also contains its points moved ``body_depth_m`` farther along their
+  viewing ray, before the ellipse is fitted.
 """
 
 from __future__ import annotations
@@ -39,6 +54,11 @@ from svcctl.core.perception.ellipse import (
     Ellipse,
     ellipse_circle_distance,
     min_area_enclosing_ellipse,
+)
+from svcctl.core.perception.visibility import (
+    FreeSpaceGrid,
+    VisibilityConfig,
+    extend_by_body_depth,
 )
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.robot_body import Capsules, points_inside
@@ -93,6 +113,27 @@ class PerceptionConfig(BaseModel):
     min_semi_axis_m: Positive = Field(
         DEFAULT_MIN_SEMI_AXIS_M, description="smallest ellipse semi-axis (degenerate clusters) [m]"
     )
+    min_valid_fraction: float = Field(
+        0.25,
+        ge=0.0,
+        le=1.0,
+        description="a frame with a smaller share of rays carrying information is no "
+        "measurement (NaN, Inf and (0, 0, 0) points carry none) [-]",
+    )
+    keep_small_clusters_within_m: NonNeg = Field(
+        0.0,
+        description="clusters below min_cluster_points with a point this close to the "
+        "workspace circle are people, not noise (the pipeline sets the braking start distance) [m]",
+    )
+    body_depth_m: NonNeg = Field(
+        0.0, le=2.0, description="depth of a body beyond its visible surface along the ray [m]"
+    )
+    extend_footprints: bool = Field(
+        True, description="false only for a sabotaged pipeline: footprints without body depth"
+    )
+    visibility: VisibilityConfig | None = Field(
+        None, description="the unobserved-region rule; None: the cloud is the whole truth"
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> PerceptionConfig:
@@ -140,6 +181,9 @@ class PerceptionResult:
     n_examined: int
     n_valid: int
     n_after_filters: int
+    valid: bool = True
+    valid_fraction: float = 1.0
+    unobserved_separation_m: float = math.inf
 
 
 def _check_transform(T: FloatArray) -> FloatArray:
@@ -159,8 +203,8 @@ class Perception:
 
     ``base_T_sensor`` (4, 4) maps sensor-frame points into the robot base frame;
     ``workspace`` is the circle the separation is measured to; ``position_uncertainty_m`` is
-    the sensor's ``Z_d`` [m]. Holds no per-frame state: ``process`` is a pure function of its
-    arguments and the constructor's.
+    the sensor's ``Z_d`` [m]. ``process`` is a pure function of its arguments and the
+    constructor's (the free-space grid is a scratch buffer reset at every frame).
     """
 
     def __init__(
@@ -176,6 +220,9 @@ class Perception:
             )
         self.config = config
         self.base_T_sensor = _check_transform(base_T_sensor)
+        self._free = (
+            FreeSpaceGrid(config.visibility, workspace) if config.visibility is not None else None
+        )
         self.workspace = workspace
         self.position_uncertainty_m = float(position_uncertainty_m)
         R = self.base_T_sensor[:3, :3]
@@ -272,6 +319,39 @@ class Perception:
             pb = pb[np.sort(first)]
         return pb, n_input, c.size // 3, n_valid
 
+    def _validity(self, c: NDArray[np.floating]) -> tuple[int, int]:
+        """Rays examined and rays carrying information (a return in ``(range_min, inf)``: a
+        return beyond the range limit says "nothing within range"), marking the free space they
+        observed when the unobserved-region rule is on. -> (n_rays, n_informative)."""
+        cfg = self.config
+        if self._free is not None:
+            self._free.reset()
+            return self._free.observe(c, self.base_T_sensor, cfg.range_min_m, cfg.range_max_m)
+        with np.errstate(invalid="ignore", over="ignore"):
+            r2 = np.einsum("...i,...i->...", c, c, dtype=np.float64)
+            n_info = int(np.count_nonzero(np.isfinite(r2) & (r2 > self._r2min)))
+        return c.size // 3, n_info
+
+    def _keep_cluster(self, member: FloatArray) -> bool:
+        """Issue 13's noise rule: a cluster of at least ``min_cluster_points`` points is a
+        person; a smaller one only where dropping it could hide one: some point within
+        ``keep_small_clusters_within_m`` of the workspace circle."""
+        cfg = self.config
+        if member.shape[0] >= cfg.min_cluster_points:
+            return True
+        c = np.asarray(self.workspace.center_xy)
+        d = float(np.min(np.hypot(member[:, 0] - c[0], member[:, 1] - c[1])))
+        return d - self.workspace.radius_m <= cfg.keep_small_clusters_within_m
+
+    def _footprint_xy(self, member: FloatArray) -> FloatArray:
+        """The XY points the person's ellipse must contain: the visible points and, with a
+        body depth, the same points ``body_depth_m`` farther along their viewing rays."""
+        cfg = self.config
+        if cfg.body_depth_m <= 0.0 or not cfg.extend_footprints:
+            return member[:, :2]
+        hidden = extend_by_body_depth(member, self._t64, cfg.body_depth_m)
+        return np.concatenate([member[:, :2], hidden[:, :2]])
+
     def process(
         self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
     ) -> PerceptionResult:
@@ -279,19 +359,42 @@ class Perception:
 
         ``robot_capsules`` (base frame) drive the self-filter; None skips it.
         """
-        pts, n_input, n_examined, n_valid = self.filter_points(cloud, robot_capsules)
+        c, n_input = self._grid(cloud)
+        n_rays, n_info = self._validity(c)
+        fraction = n_info / n_rays if n_rays else 0.0
         cfg = self.config
-        clusters = cluster_xy(pts, cfg.cluster_tolerance_m, cfg.min_cluster_points)
+        if fraction < cfg.min_valid_fraction or n_rays == 0:
+            return PerceptionResult(
+                separation_m=0.0,
+                raw_separation_m=0.0,
+                people=(),
+                nearest=None,
+                n_input=n_input,
+                n_examined=c.size // 3,
+                n_valid=0,
+                n_after_filters=0,
+                valid=False,
+                valid_fraction=fraction,
+                unobserved_separation_m=0.0,
+            )
+        pts, _, n_examined, n_valid = self.filter_points(cloud, robot_capsules)
+        clusters = cluster_xy(pts, cfg.cluster_tolerance_m, 1)
         people: list[Person] = []
         if clusters.n_clusters:
             order = np.argsort(clusters.labels, kind="stable")
             bounds = np.searchsorted(clusters.labels[order], np.arange(clusters.n_clusters + 1))
             for k in range(clusters.n_clusters):
                 member = pts[order[bounds[k] : bounds[k + 1]]]
+                if not self._keep_cluster(member):
+                    continue
                 ell = min_area_enclosing_ellipse(
-                    member[:, :2], tol=cfg.ellipse_tolerance, min_semi_axis_m=cfg.min_semi_axis_m
+                    self._footprint_xy(member),
+                    tol=cfg.ellipse_tolerance,
+                    min_semi_axis_m=cfg.min_semi_axis_m,
                 )
                 dist = ellipse_circle_distance(ell, self.workspace)
+                if self._free is not None:
+                    self._free.claim(member, self._t64, cfg.body_depth_m)
                 people.append(
                     Person(
                         ellipse=ell,
@@ -301,12 +404,14 @@ class Perception:
                         centroid_xyz_m=member.mean(axis=0),
                     )
                 )
+        d_u = self._free.nearest_unobserved_m() if self._free is not None else math.inf
         if people:
-            nearest = int(np.argmin([p.distance_m for p in people]))
-            raw = people[nearest].distance_m
-            sep = max(0.0, raw - self.position_uncertainty_m)
+            k_near = int(np.argmin([p.distance_m for p in people]))
+            nearest: int | None = k_near
+            raw = min(people[k_near].distance_m, d_u)
         else:
-            nearest, raw, sep = None, math.inf, math.inf
+            nearest, raw = None, d_u
+        sep = max(0.0, raw - self.position_uncertainty_m) if math.isfinite(raw) else math.inf
         return PerceptionResult(
             separation_m=sep,
             raw_separation_m=raw,
@@ -316,4 +421,7 @@ class Perception:
             n_examined=n_examined,
             n_valid=n_valid,
             n_after_filters=int(pts.shape[0]),
+            valid=True,
+            valid_fraction=fraction,
+            unobserved_separation_m=d_u,
         )

@@ -154,10 +154,35 @@ class LaserScanner:
         """:meth:`scan` then :meth:`to_points`: the scan as points (N, 3) in the sensor frame."""
         return self.to_points(self.scan(a, b, radius, floor=floor, noise=noise))
 
+    def scan_rays(
+        self,
+        a: ArrayLike,
+        b: ArrayLike,
+        radius: ArrayLike,
+        *,
+        floor: bool = True,
+        noise: bool = True,
+    ) -> FloatArray:
+        """:meth:`scan` as one organized row of rays (1, n_beams, 3), sensor frame [m]: a
+        return at its point, a beam without return at ``range_max_m`` along it ("nothing within
+        range", :func:`rays_from_ranges`)."""
+        return rays_from_ranges(self.scan(a, b, radius, floor=floor, noise=noise), self)
+
     def to_base(self, points_sensor: ArrayLike) -> FloatArray:
         """Points (..., 3) from the sensor frame into the base frame [m]."""
         out: FloatArray = np.asarray(points_sensor, dtype=np.float64) @ self._R.T + self._t
         return out
+
+
+def rays_from_ranges(ranges: ArrayLike, scanner: LaserScanner) -> FloatArray:
+    """Ranges (n_beams,) -> rays (1, n_beams, 3) [m]: finite ranges as points, ``+inf`` ("no
+    return within range", REP 117) as the point at ``range_max_m`` (perception drops it from
+    the people and counts the beam as free to its range), NaN (invalid) as NaN."""
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    far = np.isposinf(r)
+    r = np.where(far, scanner.spec.range_max_m * (1.0 + 1e-6), r)
+    out: FloatArray = (scanner.directions * r[:, None])[None]
+    return out
 
 
 def _wrap(x: FloatArray) -> FloatArray:

@@ -1,0 +1,47 @@
+"""The cell a robot works in: where people cannot come from (issue 13).
+
+Whatever a sensor does not observe may hold a person (:mod:`svcctl.core.perception.visibility`),
+unless the cell rules it out: a wall, a fixed guard, a machine. A cell lists those regions as
+polygons in the robot base frame; a pipeline names its cell (``cell = "open-floor"``, a bundled
+name in ``profiles/cells/`` or a path) or declares it inline:
+
+```toml
+[cell]
+name = "bench-against-wall"
+[[cell.fences]]
+name = "wall behind the robot"
+polygon_xy_m = [[-0.25, -6.0], [-0.25, 6.0], [-6.0, 6.0], [-6.0, -6.0]]
+```
+
+A cell with no fences (``open-floor``) says a person may come from anywhere.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from svcctl.core.config_loading import read_toml, resolve_path, validate
+from svcctl.core.perception.visibility import Fence
+
+
+class CellProfile(BaseModel):
+    """A work cell: a name, where its layout comes from, and its fences."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(min_length=1)
+    source: str = Field("", description="where the layout comes from (drawing, survey)")
+    fences: tuple[Fence, ...] = Field((), description="floor regions no person can come from")
+
+
+def parse_cell(data: dict[str, Any], file: str | Path | None = None) -> CellProfile:
+    return validate(CellProfile, data, file)
+
+
+def load_cell(path_or_name: str | Path) -> CellProfile:
+    """Load a cell by bundled name (in ``profiles/cells/``) or by path."""
+    path = resolve_path(path_or_name, "svcctl.profiles.cells", "cell")
+    return parse_cell(read_toml(path), path)

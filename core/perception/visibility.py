@@ -1,0 +1,346 @@
+r"""Where a person could be that the sensor did not see: the unobserved floor (issue 13).
+
+A fresh frame says "nobody" only about the space it observed. This module turns one frame's
+rays into an occupancy statement on a floor grid around the workspace circle, and gives the
+distance from the circle to the nearest place a person could stand unseen.
+
+Person model. A person standing at floor point ``p`` fills the vertical segment
+``p x [band_min_z_m, band_max_z_m]`` (the *person band*, default 0.1-1.6 m: shins to head,
+which every standing adult fills within their footprint). A person there is therefore seen by
+any ray that crosses that segment before its return; conversely a ray whose return lies beyond
+the segment has *observed it free*.
+
+Grid. Square cells of side ``cell_m`` cover the annulus from the workspace circle out to
+``extent_m`` beyond it. Per frame each cell is one of
+
+- *free*: some ray crossed its column within the band before its return (minus
+  ``free_margin_m``, the depth noise allowance);
+- *body*: within ``body_depth_m`` behind the return of a point of a detected person along its
+  ray (that person's own body, which the footprint includes, :func:`extend_by_body_depth`);
+- *unobserved*: anything else: outside the field of view or the range, behind the robot,
+  behind a person beyond their body depth, behind an obstacle, behind a pixel without return.
+
+Rays: every valid point of the cloud (sensor frame) is a ray from the sensor origin; a point
+at or beyond the range limit (a scanner's "no return within range") observes free space up to
+the range limit; NaN, Inf and (0, 0, 0) points observe nothing. Each ray is clipped to the
+band's heights and marched across the grid in steps of half a cell (a cell grazed between
+two samples stays unobserved).
+
+Separation to the unobserved region:
+
+.. math:: d_u = \min_{c\ \text{unobserved, not fenced}} \max(0, |x_c - c_w| - r_w) - h_c,
+
+with ``h_c`` twice the half-diagonal of a cell (a ray that touches part of a cell marks all of
+it, and the person may stand anywhere in an unobserved cell: one diagonal covers both). A cell
+whose four corners each lie inside the workspace circle or inside a fence polygon (a wall, a
+guard: ``[[cell.fences]]``) is not searched: a person reaches the robot only by crossing the
+circle, whose ring of cells is searched, and cannot stand in a fence. Beyond ``extent_m`` nothing is searched (the
+controller's clear distance caps the separation there anyway).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from svcctl.core.perception.workspace import Circle
+
+FloatArray = NDArray[np.float64]
+NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+#: A ray is sampled every this many cells along the floor (a cell it only grazes between two
+#: samples stays unobserved: fail closed).
+_STEP_CELLS = 0.5
+
+#: Cell states of the grid.
+UNOBSERVED, FREE, BODY = 0, 1, 2
+
+
+class Fence(BaseModel):
+    """A region of the floor no person can come from (a wall, a fixed guard), base frame."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field("", description="what it is, e.g. 'wall behind the robot'")
+    polygon_xy_m: list[tuple[float, float]] = Field(
+        min_length=3, description="simple polygon vertices in the robot base frame [m]"
+    )
+
+    @model_validator(mode="after")
+    def _finite(self) -> Fence:
+        if not np.all(np.isfinite(np.asarray(self.polygon_xy_m))):
+            raise ValueError("polygon_xy_m must be finite")
+        return self
+
+
+class VisibilityConfig(BaseModel):
+    """The unobserved-region rule's settings (module docstring)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cell_m: Positive = Field(0.05, le=0.5, description="grid cell side [m]")
+    extent_m: Positive = Field(
+        4.0, le=20.0, description="the grid reaches this far beyond the workspace circle [m]"
+    )
+    band_min_z_m: float = Field(
+        0.1, allow_inf_nan=False, description="lowest height a standing person fills [m]"
+    )
+    band_max_z_m: float = Field(
+        1.6, allow_inf_nan=False, description="highest height a standing person fills [m]"
+    )
+    free_margin_m: NonNeg = Field(
+        0.05, description="the last stretch of a ray before its return is not counted free [m]"
+    )
+    ray_stride: int = Field(
+        1, ge=1, le=16, description="organized clouds: every k-th row and column is a ray"
+    )
+    fences: tuple[Fence, ...] = Field((), description="regions no person can come from")
+
+    @model_validator(mode="after")
+    def _band(self) -> VisibilityConfig:
+        if not self.band_min_z_m < self.band_max_z_m:
+            raise ValueError("band_min_z_m must be below band_max_z_m")
+        return self
+
+
+def points_in_polygon(xy: FloatArray, polygon: FloatArray) -> NDArray[np.bool_]:
+    """Even-odd rule: which of the points (N, 2) lie inside the polygon (V, 2)."""
+    x, y = xy[:, 0], xy[:, 1]
+    inside = np.zeros(x.shape, dtype=bool)
+    px, py = polygon[:, 0], polygon[:, 1]
+    j = len(px) - 1
+    for i in range(len(px)):
+        xi, yi, xj, yj = px[i], py[i], px[j], py[j]
+        crosses = (yi > y) != (yj > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = xi + (y - yi) * (xj - xi) / (yj - yi)
+        inside ^= crosses & (x < x_at)
+        j = i
+    return inside
+
+
+@numba.njit(cache=True)
+def _march(
+    grid: NDArray[np.uint8],
+    ox: float, oy: float, oz: float,
+    dx: float, dy: float, dz: float,
+    s0: float, s1: float,
+    zlo: float, zhi: float,
+    x0: float, y0: float, cell: float, value: np.uint8,
+) -> None:  # fmt: skip
+    """Mark the cells a ray ``o + s d`` crosses for ``s`` in [s0, s1] within the band."""
+    if abs(dz) > 1e-12:
+        sa = (zlo - oz) / dz
+        sb = (zhi - oz) / dz
+        if sa > sb:
+            sa, sb = sb, sa
+        s0 = max(s0, sa)
+        s1 = min(s1, sb)
+    elif oz < zlo or oz > zhi:
+        return
+    if not s1 > s0:
+        return
+    ny, nx = grid.shape
+    dxy = math.sqrt(dx * dx + dy * dy)
+    n = 0 if dxy < 1e-12 else int((s1 - s0) * dxy / (_STEP_CELLS * cell)) + 1
+    fx = (ox + s0 * dx - x0) / cell
+    fy = (oy + s0 * dy - y0) / cell
+    dfx = (s1 - s0) * dx / (cell * max(n, 1))
+    dfy = (s1 - s0) * dy / (cell * max(n, 1))
+    for _ in range(n + 1):
+        if fx >= 0.0 and fy >= 0.0:
+            ix = int(fx)
+            iy = int(fy)
+            if ix < nx and iy < ny and grid[iy, ix] < value:
+                grid[iy, ix] = value
+        fx += dfx
+        fy += dfy
+
+
+@numba.njit(cache=True)
+def _observe_kernel(
+    pts: NDArray[np.floating],
+    R: FloatArray,
+    t: FloatArray,
+    r2min: float,
+    r2max: float,
+    range_max: float,
+    margin: float,
+    zlo: float,
+    zhi: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    stride: int,
+    grid: NDArray[np.uint8],
+) -> tuple[int, int]:
+    """Every ray of the (H, W, 3) sensor-frame grid (every ``stride``-th row and column) marks
+    the cells it observed free. -> (rays examined, rays with information)."""
+    H, W = pts.shape[0], pts.shape[1]
+    n_rays = 0
+    n_info = 0
+    for i in range(0, H, stride):
+        for j in range(0, W, stride):
+            n_rays += 1
+            x = float(pts[i, j, 0])
+            y = float(pts[i, j, 1])
+            z = float(pts[i, j, 2])
+            r2 = x * x + y * y + z * z
+            if not (r2 > r2min) or not math.isfinite(r2):
+                continue  # NaN, Inf, (0, 0, 0), too close: this ray observed nothing
+            n_info += 1
+            r = math.sqrt(r2)
+            free = range_max if r2 >= r2max else r - margin
+            if free <= 0.0:
+                continue
+            ux, uy, uz = x / r, y / r, z / r
+            dx = R[0, 0] * ux + R[0, 1] * uy + R[0, 2] * uz
+            dy = R[1, 0] * ux + R[1, 1] * uy + R[1, 2] * uz
+            dz = R[2, 0] * ux + R[2, 1] * uy + R[2, 2] * uz
+            _march(
+                grid, t[0], t[1], t[2], dx, dy, dz, 0.0, free,
+                zlo, zhi, x0, y0, cell, np.uint8(1),
+            )  # fmt: skip
+    return n_rays, n_info
+
+
+@numba.njit(cache=True)
+def _claim_kernel(
+    pts: FloatArray,
+    o: FloatArray,
+    depth: float,
+    zlo: float,
+    zhi: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    grid: NDArray[np.uint8],
+) -> None:
+    """Cells within ``depth`` behind each point (N, 3), base frame, along its ray: BODY."""
+    for k in range(pts.shape[0]):
+        dx = pts[k, 0] - o[0]
+        dy = pts[k, 1] - o[1]
+        dz = pts[k, 2] - o[2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if r < 1e-9:
+            continue
+        _march(
+            grid, o[0], o[1], o[2], dx / r, dy / r, dz / r, r, r + depth,
+            zlo, zhi, x0, y0, cell, np.uint8(2),
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _nearest_kernel(flat: NDArray[np.uint8], order: NDArray[np.int64], dist: FloatArray) -> float:
+    for k in range(order.shape[0]):
+        if flat[order[k]] == 0:
+            return float(dist[k])
+    return math.inf
+
+
+def extend_by_body_depth(points: FloatArray, origin: FloatArray, depth_m: float) -> FloatArray:
+    """The footprint's hidden side: each point (N, 3) [m], base frame, moved ``depth_m`` [m]
+    farther along its viewing ray from ``origin`` (3,). -> (N, 3)."""
+    d = points - origin
+    r = np.linalg.norm(d, axis=1, keepdims=True)
+    out: FloatArray = points + depth_m * d / np.maximum(r, 1e-9)
+    return out
+
+
+class FreeSpaceGrid:
+    """One sensor's floor grid around the workspace circle (module docstring).
+
+    ``sensor_xyz_m`` is the ray origin in the base frame. Per frame: :meth:`reset`,
+    :meth:`observe`, :meth:`claim`, then :meth:`nearest_unobserved_m`.
+    """
+
+    def __init__(self, config: VisibilityConfig, workspace: Circle) -> None:
+        self.config = config
+        self.workspace = workspace
+        c = config.cell_m
+        cx, cy = workspace.center_xy
+        reach = workspace.radius_m + config.extent_m
+        n = math.ceil(2.0 * reach / c)
+        self.x0, self.y0 = cx - reach, cy - reach
+        self.shape = (n, n)
+        self.grid = np.zeros(self.shape, dtype=np.uint8)
+        ix = np.arange(n)
+        xc = self.x0 + (ix + 0.5) * c
+        yc = self.y0 + (ix + 0.5) * c
+        X, Y = np.meshgrid(xc, yc)  # (ny, nx)
+        rho = np.hypot(X - cx, Y - cy).reshape(-1)
+        half_diag = c / math.sqrt(2.0)
+        dist = np.maximum(rho - workspace.radius_m, 0.0) - 2.0 * half_diag
+        dist = np.maximum(dist, 0.0)
+        # A cell is searched unless each of its corners lies in the workspace disc or in a
+        # fence (corners tested: a sliver thinner than a cell between the two is not searched).
+        covered = np.ones(n * n, dtype=bool)
+        centers = np.column_stack([X.reshape(-1), Y.reshape(-1)])
+        polys = [np.asarray(f.polygon_xy_m, dtype=np.float64) for f in config.fences]
+        self.fenced = np.ones(n * n, dtype=bool) if polys else np.zeros(n * n, dtype=bool)
+        for ox, oy in ((-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.5, 0.5)):
+            corner = centers + np.array([ox * c, oy * c])
+            in_fence = np.zeros(n * n, dtype=bool)
+            for poly in polys:
+                in_fence |= points_in_polygon(corner, poly)
+            if polys:
+                self.fenced &= in_fence
+            in_disc = np.hypot(corner[:, 0] - cx, corner[:, 1] - cy) <= workspace.radius_m
+            covered &= in_disc | in_fence
+        candidate = ~covered & (dist <= config.extent_m)
+        idx = np.flatnonzero(candidate)
+        order = np.argsort(dist[idx], kind="stable")
+        self._order = idx[order].astype(np.int64)
+        self._dist = dist[idx][order].astype(np.float64)
+
+    def reset(self) -> None:
+        self.grid.fill(UNOBSERVED)
+
+    def observe(
+        self,
+        grid_sensor: NDArray[np.floating],
+        base_T_sensor: FloatArray,
+        range_min_m: float,
+        range_max_m: float,
+    ) -> tuple[int, int]:
+        """Mark what the rays of a sensor-frame cloud (H, W, 3) or (N, 3) observed free.
+
+        -> (rays examined, rays that carry information: a return or "nothing within range").
+        """
+        g = grid_sensor if grid_sensor.ndim == 3 else grid_sensor[None]
+        cfg = self.config
+        R = np.ascontiguousarray(base_T_sensor[:3, :3])
+        t = np.ascontiguousarray(base_T_sensor[:3, 3])
+        stride = cfg.ray_stride if grid_sensor.ndim == 3 else 1
+        n_rays, n_info = _observe_kernel(
+            g, R, t, range_min_m**2, range_max_m**2, range_max_m, cfg.free_margin_m,
+            cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m, stride, self.grid,
+        )  # fmt: skip
+        return int(n_rays), int(n_info)
+
+    def claim(self, points_base: FloatArray, origin: FloatArray, depth_m: float) -> None:
+        """The body behind detected people's points (N, 3) [m]: not a hiding place."""
+        if points_base.shape[0] == 0 or depth_m <= 0.0:
+            return
+        cfg = self.config
+        _claim_kernel(
+            np.ascontiguousarray(points_base, dtype=np.float64), np.asarray(origin, np.float64),
+            depth_m, cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m, self.grid,
+        )  # fmt: skip
+
+    def nearest_unobserved_m(self) -> float:
+        """``d_u`` [m] (module docstring): +inf when every searched cell was observed."""
+        return float(_nearest_kernel(self.grid.reshape(-1), self._order, self._dist))
+
+    def unobserved_mask(self) -> NDArray[np.bool_]:
+        """(ny, nx) cells searched and unobserved in the last frame (for plots and tests)."""
+        m = np.zeros(self.shape[0] * self.shape[1], dtype=bool)
+        m[self._order] = True
+        out: NDArray[np.bool_] = m.reshape(self.shape) & (self.grid == UNOBSERVED)
+        return out
