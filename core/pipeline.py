@@ -162,6 +162,12 @@ class PerceptionSettings(_Strict):
         description="a body extends this far beyond its visible surface along the viewing ray "
         "(ISO 7250-1 chest depth 95th percentile ~0.30 m, plus clothing) [m]",
     )
+    unobserved_region: bool = Field(
+        True,
+        description="floor the sensor did not observe may hold a person (issue 13); false only "
+        "for clouds that are already the people alone (pre-segmented recordings): then what the "
+        "cloud does not show is taken as empty",
+    )
     unobserved_cell_m: PositiveFloat = Field(
         0.05, le=0.5, description="floor grid of the unobserved-region rule [m]"
     )

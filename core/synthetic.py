@@ -116,11 +116,12 @@ def visibility_settings(
     resolved: ResolvedPipeline, sensor: SensorProfile
 ) -> VisibilityConfig | None:
     """The unobserved-region rule of the pipeline (its cell's fences, its clear distance as the
-    grid's reach); None only for the ``ignore-unobserved`` sabotage (mutation tests)."""
+    grid's reach); None for ``perception.unobserved_region = false`` (pre-segmented clouds) and
+    the ``ignore-unobserved`` sabotage (mutation tests)."""
     cfg = resolved.config
-    if cfg.controller.sabotage == "ignore-unobserved":
-        return None
     p = cfg.perception
+    if cfg.controller.sabotage == "ignore-unobserved" or not p.unobserved_region:
+        return None
     return VisibilityConfig(
         cell_m=p.unobserved_cell_m,
         extent_m=cfg.controller.clear_distance_m,

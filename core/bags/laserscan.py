@@ -56,25 +56,6 @@ def scan_to_points(msg: LaserScanLike) -> Points:
     return out
 
 
-def scan_to_rays(msg: LaserScanLike) -> Points:
-    """Every beam of ``msg`` as one organized row (1, n_beams, 3) [m], scan frame (z = 0): a
-    return at its point; ``+inf`` or beyond ``range_max`` ("nothing within range", REP 117) at
-    ``range_max`` along the beam (free space up to there, no return); NaN, ``-inf`` and returns
-    below ``range_min`` as NaN (the beam observed nothing). Perception counts the rays."""
-    r = np.asarray(msg.ranges, dtype=np.float64)
-    rmax, rmin = float(msg.range_max), float(msg.range_min)
-    with np.errstate(invalid="ignore"):
-        far = np.isposinf(r) | (np.isfinite(r) & (r > rmax))
-        bad = ~(np.isfinite(r) | far) | (np.isfinite(r) & (r < rmin))
-    r = np.where(far, rmax * (1.0 + 1e-6), np.where(bad, np.nan, r))
-    theta = float(msg.angle_min) + np.arange(r.size, dtype=np.float64) * float(msg.angle_increment)
-    out = np.zeros((1, r.size, 3), dtype=np.float32)
-    out[0, :, 0] = r * np.cos(theta)
-    out[0, :, 1] = r * np.sin(theta)
-    out[0, :, 2] = np.where(np.isnan(r), np.nan, 0.0)
-    return out
-
-
 def encode_laserscan(
     ranges: npt.ArrayLike,
     *,

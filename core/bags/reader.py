@@ -32,7 +32,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from svcctl.core.bags.failures import READ_ERRORS, bag_error, describe
-from svcctl.core.bags.laserscan import scan_to_rays
+from svcctl.core.bags.laserscan import scan_to_points
 from svcctl.core.bags.messages import (
     CLOUD_TYPES,
     JOINTSTATE,
@@ -439,7 +439,7 @@ class BagSet:
         name = self._pick_topic(topic, CLOUD_TYPES, "PointCloud2 or LaserScan")
         for m in self.messages([name], CLOUD_TYPES):
             k, n_recorded = 1, -1
-            decode: Callable[[Any], npt.NDArray[np.float32]] = scan_to_rays
+            decode: Callable[[Any], npt.NDArray[np.float32]] = scan_to_points
             if m.msgtype == POINTCLOUD2:
                 h, w = int(m.msg.height), int(m.msg.width)
                 k = max(1, stride(h, w)) if stride is not None and h > 1 else 1

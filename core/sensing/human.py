@@ -31,10 +31,12 @@ footprint, so a separation measured to it is never larger than the body's.
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -466,6 +468,30 @@ def fit_capsule(
     return center + lo * axis, center + hi * axis, r
 
 
+@functools.lru_cache(maxsize=4)
+def _fitted_human(path: str) -> tuple[Any, list[_LinkCapsule]]:
+    """The human URDF's model and one capsule fitted per link mesh, loaded once per process
+    (several people share them; each :class:`UrdfHuman` has its own pinocchio data). Neither is
+    modified after this."""
+    share = Path(path).parents[3]  # .../share (package://example-robot-data/... resolves here)
+    model = pin.buildModelFromUrdf(path)
+    geom = pin.buildGeomFromUrdf(
+        model, path, pin.GeometryType.VISUAL, package_dirs=[str(share.parent)]
+    )
+    by_link: dict[str, tuple[int, list[FloatArray]]] = {}
+    for go in geom.geometryObjects:
+        verts = np.asarray(go.geometry.vertices(), dtype=np.float64)
+        M = go.placement
+        pts = verts @ np.asarray(M.rotation).T + np.asarray(M.translation)
+        link = model.frames[go.parentFrame].name
+        by_link.setdefault(link, (int(go.parentJoint), []))[1].append(pts)
+    links = []
+    for name, (joint, parts) in by_link.items():
+        a, b, r = fit_capsule(np.concatenate(parts))
+        links.append(_LinkCapsule(name, joint, a, b, r))
+    return model, links
+
+
 class UrdfHuman(_ScriptedPerson):
     """The example-robot-data human, posed by the script (module docstring).
 
@@ -478,13 +504,8 @@ class UrdfHuman(_ScriptedPerson):
         path = Path(urdf) if urdf is not None else human_urdf_path()
         if not path.is_file():
             raise InputError(f"human URDF not found: {path}", file=path)
-        share = path.parents[3]  # .../share (package://example-robot-data/... resolves here)
-        self.model = pin.buildModelFromUrdf(str(path))
-        geom = pin.buildGeomFromUrdf(
-            self.model, str(path), pin.GeometryType.VISUAL, package_dirs=[str(share.parent)]
-        )
+        self.model, self._links = _fitted_human(str(path.resolve()))
         self.data = self.model.createData()
-        self._links = self._fit_links(geom)
         self._link_joints = [c.joint for c in self._links]
         self._link_ends = np.array([[c.a, c.b] for c in self._links])  # (K, 2, 3)
         self._link_radius = np.array([c.radius for c in self._links])
@@ -506,20 +527,6 @@ class UrdfHuman(_ScriptedPerson):
         self._joint_table = self._build_joint_table()
 
     # -- construction ----------------------------------------------------------------------
-
-    def _fit_links(self, geom: pin.GeometryModel) -> list[_LinkCapsule]:
-        by_link: dict[str, tuple[int, list[FloatArray]]] = {}
-        for go in geom.geometryObjects:
-            verts = np.asarray(go.geometry.vertices(), dtype=np.float64)
-            M = go.placement
-            pts = verts @ np.asarray(M.rotation).T + np.asarray(M.translation)
-            link = self.model.frames[go.parentFrame].name
-            by_link.setdefault(link, (int(go.parentJoint), []))[1].append(pts)
-        links = []
-        for name, (joint, parts) in by_link.items():
-            a, b, r = fit_capsule(np.concatenate(parts))
-            links.append(_LinkCapsule(name, joint, a, b, r))
-        return links
 
     def _joint_origin(self, q: FloatArray, joint: str) -> FloatArray:
         pin.forwardKinematics(self.model, self.data, q)

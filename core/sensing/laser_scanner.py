@@ -162,7 +162,7 @@ class LaserScanner:
         *,
         floor: bool = True,
         noise: bool = True,
-    ) -> FloatArray:
+    ) -> NDArray[np.float32]:
         """:meth:`scan` as one organized row of rays (1, n_beams, 3), sensor frame [m]: a
         return at its point, a beam without return at ``range_max_m`` along it ("nothing within
         range", :func:`rays_from_ranges`)."""
@@ -174,15 +174,15 @@ class LaserScanner:
         return out
 
 
-def rays_from_ranges(ranges: ArrayLike, scanner: LaserScanner) -> FloatArray:
-    """Ranges (n_beams,) -> rays (1, n_beams, 3) [m]: finite ranges as points, ``+inf`` ("no
+def rays_from_ranges(ranges: ArrayLike, scanner: LaserScanner) -> NDArray[np.float32]:
+    """Ranges (n_beams,) -> rays (1, n_beams, 3) [m], float32: finite ranges as points, ``+inf`` ("no
     return within range", REP 117) as the point at ``range_max_m`` (perception drops it from
     the people and counts the beam as free to its range), NaN (invalid) as NaN."""
     r = np.asarray(ranges, dtype=np.float64).reshape(-1)
     far = np.isposinf(r)
     r = np.where(far, scanner.spec.range_max_m * (1.0 + 1e-6), r)
-    out: FloatArray = (scanner.directions * r[:, None])[None]
-    return out
+    out = (scanner.directions * r[:, None])[None]
+    return out.astype(np.float32)  # what a PointCloud2 of the scan carries (record, replay)
 
 
 def _wrap(x: FloatArray) -> FloatArray:

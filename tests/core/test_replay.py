@@ -73,7 +73,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     text = (resources.files("svcctl.profiles") / "kinect-v2.toml").read_text()
     (d / "kinect-small.toml").write_text(small_kinect(text))
     (d / "pipe.toml").write_text(
-        'name = "short"\nsensor = "laser-scanner"\nscenario = "walk.toml"\n'
+        'name = "short"\nsensor = "laser-scanner"\nscenario = "walk.toml"\ncell = "paper-cell"\n'
         "[trajectory]\nrepeat = 1\n[report]\nplots = false\n"
     )
     return d
@@ -261,7 +261,11 @@ def test_tf_places_a_slashed_frame_and_an_unknown_frame_lists_the_known_ones(
         )
     ]
     bag = _clouds_bag(tmp_path / "tf.bag", [5.0, 5.04], frame="/cam", tf=tf)
-    out = replay_bags([bag], pipeline=inputs / "pipe.toml")
+    # the clouds hold the person's ring alone (no floor, no robot): taken as the whole scene
+    out = replay_bags(
+        [bag], pipeline=inputs / "pipe.toml",
+        overrides={"perception": {"unobserved_region": False}},
+    )  # fmt: skip
     assert out.report["replay"]["frames"] == {"cam": "tf"}  # leading slash: the same frame
     # the person ring at x = 2 in /cam is at x = 3 in the base frame
     assert out.stats.captures[0].separation_m == pytest.approx(3.0 - 0.15 - 0.74 - 0.15, abs=0.02)
@@ -384,8 +388,15 @@ def test_real_bags_replay_with_a_sensor_extrinsic(
     assert out.run.complete
     assert set(out.report["replay"]["frames"].values()) == {"sensor extrinsic"}
     measured = out.report["summary"]["min_measured_separation_m"]
-    # the lidar's scene lies beyond the crop box around the robot: nobody near
-    assert (measured is not None and 0.0 <= measured < 5.0) if seen else measured is None
+    assert measured is not None
+    assert 0.0 <= measured < 5.0
+    if not seen:  # the lidar's scene lies beyond the crop box: nobody, but the floor near the
+        # robot was not observed (issue 13), so the separation is that of the unobserved floor
+        rerun = replay_bags(
+            [path], pipeline=inputs / "pipe.toml", sensor=sensor,
+            overrides={"perception": {"min_cluster_points": 3, "unobserved_region": False}},
+        )  # fmt: skip
+        assert rerun.report["summary"]["min_measured_separation_m"] is None
 
 
 def test_a_real_bags_frame_without_a_placement_names_the_known_frames(

@@ -44,7 +44,8 @@ def test_kinect_v2_by_name() -> None:
     R = T[:3, :3]
     assert np.allclose(R @ R.T, np.eye(3), atol=1e-5)
     assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-5)
-    assert T[:3, 3] == pytest.approx([2.2, 1.6, 1.6])
+    assert T[:3, 3] == pytest.approx([0.28, 0.0, 3.5])  # on the ceiling, looking down
+    assert T[:3, 2] == pytest.approx([0.0, 0.0, -1.0])
 
 
 def test_laser_scanner_and_ideal_by_name() -> None:

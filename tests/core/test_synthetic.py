@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -28,8 +26,10 @@ def test_the_robot_alone_in_view_is_nobody(sensor: str, render_decimated: bool) 
     for _ in range(5):
         q = rng.uniform(lim.q_min + 0.2, lim.q_max - 0.2)
         reading = src.read(0.0, q)
-        assert reading.separation_m == math.inf
         assert reading.extra["people"] == 0
+        # nobody: what is left is the floor the sensor does not observe (issue 13)
+        assert reading.extra["raw_separation_m"] == reading.extra["unobserved_separation_m"]
+        assert reading.valid
 
 
 def test_a_person_in_view_is_seen_and_never_closer_than_the_truth_allows() -> None:

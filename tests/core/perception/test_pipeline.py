@@ -141,13 +141,25 @@ def test_decimation_keeps_the_separation(
         assert dec.separation_m >= full.separation_m - 0.01
 
 
-def test_empty_cloud_means_nobody(camera: Any) -> None:
+def test_a_cloud_without_returns_is_no_measurement(camera: Any) -> None:
+    """Issue 13: no data is not "nobody": an empty or all-NaN cloud, or one with too few
+    returns, is invalid; enough returns with nobody among them is a valid "nobody"."""
     per = perception(camera)
-    for cloud in (np.zeros((0, 3)), np.full((4, 5, 3), np.nan, dtype=np.float32)):
+    nan = np.full((4, 5, 3), np.nan, dtype=np.float32)
+    mostly_nan = nan.copy()
+    mostly_nan[0, :4] = (0.0, 0.0, 2.0)  # 4 of 20 returns: 20% < 25%
+    for cloud in (np.zeros((0, 3)), nan, mostly_nan, np.zeros((4, 5, 3))):
         res = per.process(cloud, None)
-        assert res.separation_m == math.inf
-        assert res.raw_separation_m == math.inf
+        assert not res.valid
+        assert res.separation_m == 0.0
         assert res.people == ()
+    enough = nan.copy()
+    enough[0, :] = (0.0, 0.0, 2.0)  # 5 of 20: 25%, one spot on the floor: nobody
+    res = per.process(enough, None)
+    assert res.valid
+    assert res.valid_fraction == pytest.approx(0.25)
+    assert res.separation_m == math.inf
+    assert res.people == ()
 
 
 @pytest.mark.parametrize(

@@ -14,7 +14,7 @@ from svcctl.core.scenario import HumanSpec, Waypoint
 from svcctl.core.sensing.capsules import ray_capsule_distance
 from svcctl.core.sensing.depth_camera import DepthCamera
 from svcctl.core.sensing.human import UrdfHuman
-from svcctl.core.sensor_profile import SensorProfile
+from svcctl.core.sensor_profile import Extrinsic, SensorProfile
 
 MakeCamera = Callable[..., SensorProfile]
 
@@ -220,7 +220,9 @@ def test_person_occludes_the_floor_and_shows_at_their_place(kinect: SensorProfil
 
 
 def test_the_person_occludes_the_real_panda(kinect: SensorProfile) -> None:
-    cam = DepthCamera(kinect, seed=0)
+    # on a tripod beside the path (the bundled pose before issue 13), where a person can hide it
+    tripod = Extrinsic(xyz_m=(2.2, 1.6, 1.6), quat_xyzw=(0.284957, 0.758398, -0.548744, -0.206183))
+    cam = DepthCamera(kinect.model_copy(update={"extrinsic": tripod}), seed=0)
     robot = RobotBody(load_robot_profile("franka-panda")).capsules(
         np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     )

@@ -1,0 +1,81 @@
+"""Issue 13, end to end: frames without data are no measurement, and the robot brakes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from support import cylinder_script
+
+from svcctl.core.pipeline import resolve_pipeline
+from svcctl.core.report import build_report
+from svcctl.core.simulation import nominal_reference, simulate
+
+WALK_IN = [(0.0, (3.5, 0.4)), (1.0, (3.5, 0.4)), (3.06, (0.84, 0.2)), (6.0, (0.84, 0.2))]
+
+
+def _nan_script(tmp: Path, fraction: float) -> Path:
+    """The walk-in at 1.3 m/s; from 2.5 s the sensor loses ``fraction`` of its returns."""
+    p = tmp / f"nan-{fraction}.toml"
+    p.write_text(
+        cylinder_script("blind", 6.0, WALK_IN)
+        + f"[[faults]]\nkind = 'nan_points'\nstart_s = 2.5\nend_s = 6.0\nfraction = {fraction}\n"
+    )
+    return p
+
+
+@pytest.mark.parametrize("fraction", [1.0, 0.999])
+def test_a_sensor_without_returns_is_no_measurement_and_the_robot_brakes(
+    tmp_path: Path, fraction: float
+) -> None:
+    r = resolve_pipeline(
+        None, {"scenario": str(_nan_script(tmp_path, fraction)), "report": {"plots": False}}
+    )
+    _, circle = nominal_reference(r)
+    run = simulate(r, circle=circle)
+    invalid = [e for e in run.events if e.kind == "sensor_invalid"]
+    assert len(invalid) == 1
+    assert 2.5 <= invalid[0].t_s <= 2.5 + 2 * r.sensor.period_s + r.sensor.t_acq_s
+    assert invalid[0].detail["valid_fraction"] < 0.25
+    c = run.columns
+    t = c["t_s"]
+    # no new measurement after the blackout began: the separation keeps ageing at v_h to 0
+    late = t > 2.5 + 0.5
+    age = c["measurement_age_s"][late]
+    assert np.all(np.diff(age) > 0)
+    qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
+    at_zero = np.flatnonzero(c["separation_m"] <= 0.0)
+    assert at_zero.size > 0
+    assert np.abs(qd[at_zero[0] :]).max() < 1e-3  # at rest when the aged separation is 0
+    assert run.monitor.violations == 0
+    assert build_report(r, run, None)["summary"]["compliant"]
+
+
+def test_a_person_waiting_in_the_scanners_blind_sector_is_braked_for(tmp_path: Path) -> None:
+    """The laser's 85 deg blind sector (behind it, away from the robot): a person waits there
+    and walks in at 1.59 m/s while the task runs faster (1.0 m/s, 3 m/s^2). The blind sector is
+    unobserved floor, so the robot is slowed before the person shows up: compliant."""
+    p = tmp_path / "blind-sector.toml"
+    p.write_text(
+        cylinder_script(
+            "blind-sector",
+            5.0,
+            [(0.0, (2.4, -0.25)), (1.0, (2.4, -0.25)), (1.93, (0.95, 0.0)), (5.0, (0.95, 0.0))],
+        )
+    )
+    r = resolve_pipeline(
+        None,
+        {
+            "sensor": "laser-scanner",
+            "scenario": str(p),
+            "trajectory": {"velocity_m_s": 1.0, "acceleration_m_s2": 3.0},
+            "report": {"plots": False},
+        },
+    )
+    _, circle = nominal_reference(r)
+    run = simulate(r, circle=circle)
+    first = run.columns["separation_true_m"][0]
+    assert run.columns["separation_m"][500] < first  # the blind sector counts, not 4 m
+    assert run.monitor.violations == 0
+    assert run.assumption_violations == []
