@@ -20,11 +20,11 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import console, print_json, progress_bar, write_mcap
+from svcctl.cli.output import console, finish, print_json, print_verdict, progress_bar, write_mcap
 from svcctl.core.pipeline import CONTROLLER_MODES
 
 _ROWS: tuple[tuple[str, str, str], ...] = (
-    ("compliant", "compliant", ""),
+    ("verdict", "verdict", ""),
     ("violations", "violations (periods)", ""),
     ("task_time_s", "task time", " s"),
     ("task_time_lost_s", "task time lost", " s"),
@@ -115,9 +115,11 @@ def compare(
         first = comparison.runs[mode_list[0]]
         write_mcap(mcap, first.resolved, first.run, first.report)
     doc = comparison.document()
+    print_verdict({"verdict": doc["verdict"], "verdict_reasons": [
+        f"{m}: {v}" for m, v in doc["verdicts"].items() if v != "compliant"
+    ]})  # fmt: skip
     console.print(compare_table(doc, title))
     console.print(f"comparison: {out / 'compare.json'}")
     if json_out:
         print_json(doc)
-    if not comparison.compliant:
-        raise typer.Exit(1)
+    finish(doc, complete=True)

@@ -24,6 +24,28 @@ def print_json(doc: Any) -> None:
     sys.stdout.flush()
 
 
+def print_verdict(summary: Any) -> None:
+    """The verdict headline: the first line a person reads (svcctl.core.verdict)."""
+    from svcctl.core.verdict import headline
+
+    style = "bold green" if summary.get("verdict") == "compliant" else "bold red"
+    console.print(headline(summary), style=style, markup=False)
+
+
+def finish(summary: Any, complete: bool) -> None:
+    """Exit as the contract says: 130 when interrupted, else 0 only for ``compliant``."""
+    import typer
+
+    from svcctl.core.verdict import exit_code
+
+    if not complete:
+        console.print("interrupted: the report covers the run so far (complete: false)")
+        raise typer.Exit(130)
+    code = exit_code(str(summary.get("verdict")))
+    if code:
+        raise typer.Exit(code)
+
+
 def progress_bar(label: str) -> Progress:
     """The transient progress bar of long commands, on stderr: ``label`` then the task."""
     return Progress(

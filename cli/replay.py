@@ -23,7 +23,15 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import Interrupt, console, print_json, progress_bar, write_mcap
+from svcctl.cli.output import (
+    Interrupt,
+    console,
+    finish,
+    print_json,
+    print_verdict,
+    progress_bar,
+    write_mcap,
+)
 from svcctl.cli.simulate import summary_table
 
 #: The audit table lists at most this many violations (report.json has them all).
@@ -36,7 +44,7 @@ def _audit_table(report: dict[str, Any]) -> Table:
     t.add_column("quantity")
     t.add_column("value", justify="right")
     for key in (
-        "compliant",
+        "verdict",
         "violations",
         "violating_joint_states",
         "joint_states",
@@ -135,9 +143,11 @@ def replay(
             )  # fmt: skip
             report = result.report
             complete = result.run.complete
+    print_verdict(report["summary"])
     if audit:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+        console.print(f"sensor profile: {report['audit']['sensor_choice']}", markup=False)
         console.print(_audit_table(report))
     else:
         from svcctl.core.report import write_report
@@ -145,8 +155,9 @@ def replay(
         write_report(out, result.resolved, result.run, report)
         if mcap is not None:
             write_mcap(mcap, result.resolved, result.run, report)
-        table = summary_table(report, f"replay of {report['replay']['source']}")
         r = report["replay"]
+        console.print(f"sensor profile: {r['sensor_choice']}", markup=False)
+        table = summary_table(report, f"replay of {r['source']} ({r['topic']})")
         table.add_row("clouds used", f"{r['clouds_used']} of {r['clouds']}")
         table.add_row("out of order (skipped)", str(r["out_of_order_skipped"]))
         ms = report["summary"]["min_measured_separation_m"]
@@ -155,8 +166,4 @@ def replay(
     console.print(f"report: {out / 'report.json'}")
     if json_out:
         print_json(report)
-    if not complete:
-        console.print("interrupted: the report covers the run so far (complete: false)")
-        raise typer.Exit(130)
-    if not report["summary"]["compliant"]:
-        raise typer.Exit(1)
+    finish(report["summary"], complete)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
@@ -23,7 +22,15 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import Interrupt, console, print_json, progress_bar, write_mcap
+from svcctl.cli.output import (
+    Interrupt,
+    console,
+    finish,
+    print_json,
+    print_verdict,
+    progress_bar,
+    write_mcap,
+)
 
 
 def summary_table(report: dict[str, Any], title: str) -> Table:
@@ -42,7 +49,7 @@ def summary_table(report: dict[str, Any], title: str) -> Table:
         return f"{v}{unit}"
 
     rows = [
-        ("compliant", fmt(s["compliant"])),
+        ("verdict", str(s.get("verdict"))),
         ("violations (periods)", fmt(s["violations"])),
         ("complete run", fmt(s["complete"])),
         ("duration", fmt(s["duration_s"], " s")),
@@ -58,8 +65,19 @@ def summary_table(report: dict[str, Any], title: str) -> Table:
     ]
     for k, v in rows:
         t.add_row(k, v)
+    cov = s.get("coverage")
+    if cov:
+        t.add_row(
+            "first detected (true separation)", fmt(cov["first_detection_true_separation_m"], " m")
+        )
+        t.add_row("unseen while in sensor view", fmt(cov["unseen_in_view_s"], " s"))
+    if s.get("braking_start_distance_m") is not None:
+        t.add_row("braking start distance", fmt(s["braking_start_distance_m"], " m"))
     for a in s["assumption_violations"]:
         t.add_row("assumption broken", a)
+    flag = (s.get("task_usefulness") or {}).get("flag")
+    if flag:
+        t.add_row("task", flag)
     return t
 
 
@@ -103,12 +121,9 @@ def simulate(
     write_report(out, resolved, outcome.run, report)
     if mcap is not None:
         write_mcap(mcap, resolved, outcome.run, report)
+    print_verdict(report["summary"])
     console.print(summary_table(report, f"{resolved.config.name} ({resolved.sensor.name})"))
     console.print(f"report: {out / 'report.json'}")
     if json_out:
         print_json(report)
-    if not outcome.run.complete:
-        console.print("interrupted: the report covers the run so far (complete: false)")
-        raise typer.Exit(130)
-    if not report["summary"]["compliant"]:
-        raise typer.Exit(1)
+    finish(report["summary"], outcome.run.complete)

@@ -50,14 +50,17 @@ from svcctl.core.replay import (
     ReplayedCapture,
     clock_value,
     cloud_span,
+    judge_measured,
+    match_sensor,
     perception_config,
+    sensor_given,
 )
 from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.safe_bounds import stop_duration
 from svcctl.core.separation import SeparationEstimate
 from svcctl.core.serialize import to_jsonable
-from svcctl.core.simulation import Event
+from svcctl.core.simulation import REST_SPEED, Event
 
 FloatArray = NDArray[np.float64]
 
@@ -107,6 +110,7 @@ class AuditResult:
     min_time_to_collision_s: float = math.inf
     max_stop_time_s: float = 0.0
     max_braking_rollout_s: float = 0.0
+    max_joint_speed_rad_s: float = 0.0
     first_t_s: float | None = None
     last_t_s: float | None = None
     complete: bool = True
@@ -207,14 +211,21 @@ def audit_bags(
     if sensor is not None:
         over = PipelineOverrides({**over.values, "sensor": str(sensor)}, dict(over.sources))
     resolved = resolve_pipeline(pipeline, over)
-    perception_config(resolved)  # an ideal sensor fails before the bag is read
-    ccfg = resolved.config.controller
-    lim = resolved.robot.arrays()
-    names = resolved.robot.joint_names
-    t_acq = resolved.sensor.t_acq_s
+    given = sensor_given(sensor, over)
+    if given:
+        perception_config(resolved)  # an ideal sensor fails before the bag is read
     result = AuditResult()
     with open_bags(list(paths)) as bags, open_bags(list(paths)) as js_bags:
         span, first = cloud_span(bags, topic)
+        resolved, sensor_choice = match_sensor(
+            resolved, first.frame_id, given=given, source=bags.source,
+            topic=span.topic, pipeline=pipeline, overrides=over,
+        )  # fmt: skip
+        perception_config(resolved)
+        ccfg = resolved.config.controller
+        lim = resolved.robot.arrays()
+        names = resolved.robot.joint_names
+        t_acq = resolved.sensor.t_acq_s
         js_name = _js_topic(js_bags, joint_states_topic)
         placer = FramePlacer(
             bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, span.topic
@@ -288,6 +299,9 @@ def audit_bags(
     if progress is not None:
         progress(result.joint_states, result.joint_states)
     report = audit_report(resolved, result, circle, paths, source, span.topic, js_name, placer)
+    report["audit"]["sensor"] = resolved.sensor.name
+    report["audit"]["sensor_choice"] = sensor_choice
+    judge_measured(report["summary"], result.captures, resolved)
     return AuditOutcome(report, result)
 
 
@@ -326,6 +340,7 @@ def _check(
     result.min_time_to_collision_s = min(result.min_time_to_collision_s, t_col)
     result.max_stop_time_s = max(result.max_stop_time_s, float(stopping_times(qd, lim).max()))
     result.max_braking_rollout_s = max(result.max_braking_rollout_s, float(D.max()))
+    result.max_joint_speed_rad_s = max(result.max_joint_speed_rad_s, float(np.abs(qd).max()))
     band = np.flatnonzero(np.abs(qd) > qd_brake + TOLERANCE)
     roll = np.flatnonzero(t_col + TOLERANCE < D)
     for i in band:
@@ -387,6 +402,12 @@ def audit_report(
                 "max_stop_time_s": result.max_stop_time_s,
                 "max_braking_rollout_s": result.max_braking_rollout_s,
                 "first_violation_s": first,
+                "assumption_violations": [],
+                "assumptions": [],
+                "task_usefulness": {
+                    "moved": result.max_joint_speed_rad_s > REST_SPEED,
+                    "max_joint_speed_rad_s": result.max_joint_speed_rad_s,
+                },
             },
             "violations": [v.as_dict() for v in result.violations],
             "stop_time": {

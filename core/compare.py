@@ -34,6 +34,7 @@ from svcctl.core.report import build_report, write_report
 from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.serialize import to_jsonable
 from svcctl.core.simulation import REST_SPEED, RunResult, nominal_reference, simulate
+from svcctl.core.verdict import combine_verdicts
 
 #: The controller modes, in the order they are compared by default.
 MODES: tuple[str, ...] = ("adaptive", "zones", "iso-ssm")
@@ -60,14 +61,21 @@ class Comparison:
     circle: Circle
 
     @property
+    def verdict(self) -> str:
+        """Every mode's verdict as one (the most severe; ``compliant`` only if all are)."""
+        return combine_verdicts(r.report["summary"]["verdict"] for r in self.runs.values())
+
+    @property
     def compliant(self) -> bool:
-        return all(r.report["summary"]["compliant"] for r in self.runs.values())
+        return self.verdict == "compliant"
 
     def document(self) -> dict[str, Any]:
         """``{"modes": {MODE: summary}, ...}``: the JSON of ``svcctl compare``."""
         doc: dict[str, Any] = to_jsonable(
             {
                 "schema_version": SCHEMA_VERSION,
+                "verdict": self.verdict,
+                "verdicts": {m: r.report["summary"]["verdict"] for m, r in self.runs.items()},
                 "modes": {m: r.report["summary"] for m, r in self.runs.items()},
                 "compliant": self.compliant,
                 "nominal_task_time_s": self.nominal.task_time_s,

@@ -530,22 +530,16 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return out
 
 
-def _verdict(summary: Mapping[str, Any]) -> str:
-    compliant = summary.get("compliant")
-    complete = summary.get("complete")
-    violations = summary.get("violations")
-    if compliant is True:
-        verdict = "COMPLIANT"
-    elif compliant is None:
-        verdict = "NOT COMPLIANT (compliance was not evaluated)"
-    else:
-        verdict = "NOT COMPLIANT"
-    notes = []
-    if isinstance(violations, int | float) and not isinstance(violations, bool) and violations:
-        notes.append(f"{_fmt(violations)} violation period(s)")
-    if complete is False:
-        notes.append("incomplete run")
-    return f"**Verdict: {verdict}**" + (f" — {', '.join(notes)}" if notes else "")
+def _verdict(summary: Mapping[str, Any]) -> list[str]:
+    """The verdict headline (summary.md's first line) and its reasons, one bullet each."""
+    from svcctl.core.verdict import HEADLINES, verdict_reasons
+
+    computed, why = verdict_reasons(summary)
+    v = str(summary.get("verdict") or computed)
+    reasons = list(summary.get("verdict_reasons") or why)
+    lines = [f"# Verdict: {HEADLINES.get(v, v.upper())}", ""]
+    lines += [f"- {r}" for r in reasons]
+    return lines + ([""] if reasons else [])
 
 
 def write_summary_markdown(report: Mapping[str, Any], path: Path, plots: list[str]) -> None:
@@ -560,7 +554,8 @@ def write_summary_markdown(report: Mapping[str, Any], path: Path, plots: list[st
     pipeline: Mapping[str, Any] = report.get("pipeline") or {}
 
     name = pipeline.get("name")
-    lines = [f"# svcctl run summary{f': {name}' if name else ''}", "", _verdict(summary), ""]
+    lines = _verdict(summary)
+    lines += [f"## svcctl run summary{f': {name}' if name else ''}", ""]
 
     info = [
         (label, _fmt(pipeline.get(key)))

@@ -28,6 +28,7 @@ Gaps age the last measurement at v_h like any silent sensor, so the robot brakes
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator, Sequence
@@ -407,11 +408,18 @@ def replay_bags(
     from svcctl.core.report import build_report
 
     resolved = resolve_pipeline(pipeline, _overrides(overrides, sensor))
-    perception_config(resolved)  # an ideal sensor fails here, before the bag is read
-    dt = resolved.config.controller.dt_s
-    t_acq = resolved.sensor.t_acq_s
+    given = sensor_given(sensor, overrides)
+    if given:
+        perception_config(resolved)  # an ideal sensor fails here, before the bag is read
     with open_bags(list(paths)) as bags:
         span, first = cloud_span(bags, topic)
+        resolved, sensor_choice = match_sensor(
+            resolved, first.frame_id, given=given, source=bags.source,
+            topic=span.topic, pipeline=pipeline, overrides=overrides,
+        )  # fmt: skip
+        perception_config(resolved)
+        dt = resolved.config.controller.dt_s
+        t_acq = resolved.sensor.t_acq_s
         if span.span_s > MAX_REPLAY_S:
             raise bag_error(
                 bags.source,
@@ -450,13 +458,23 @@ def replay_bags(
     run.events.extend(stats.events)
     run.events.sort(key=lambda e: e.t_s)
     report = build_report(resolved, run, nominal_time)
+    summary = report["summary"]
     measured = [c.separation_m for c in stats.captures if math.isfinite(c.separation_m)]
-    report["summary"]["min_measured_separation_m"] = min(measured) if measured else None
-    report["summary"]["out_of_order_skipped"] = stats.out_of_order
+    summary["min_measured_separation_m"] = min(measured) if measured else None
+    summary["out_of_order_skipped"] = stats.out_of_order
+    judge_measured(summary, stats.captures, resolved)
+    report["pipeline"]["scenario"] = None  # a replay has no script: the bag is the scenario
     report["replay"] = {
         "bags": [str(p) for p in paths],
         "source": source,
         "topic": span.topic,
+        "sensor": resolved.sensor.name,
+        "sensor_choice": sensor_choice,
+        "judged_against": (
+            "the measured separation (no ground truth in a recording): the robot must be "
+            "able to stop before a person at v_h from where the sensor saw them reaches the "
+            "workspace circle"
+        ),
         "clouds": span.count,
         "clouds_used": stats.used,
         "out_of_order_skipped": stats.out_of_order,
@@ -467,6 +485,142 @@ def replay_bags(
         "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
     }
     return ReplayOutcome(report, run, stats, resolved)
+
+
+def sensor_given(
+    sensor: str | Path | None, overrides: dict[str, Any] | PipelineOverrides | None
+) -> bool:
+    """Whether the user named the sensor profile (``--sensor``, ``--set sensor=...``)."""
+    values = overrides.values if isinstance(overrides, PipelineOverrides) else overrides or {}
+    return sensor is not None or "sensor" in values
+
+
+def bundled_sensor_frames() -> dict[str, str]:
+    """``{frame_id: profile name}`` of the bundled sensor profiles that produce clouds."""
+    from svcctl.core.config_loading import bundled_names
+    from svcctl.core.sensor_profile import load_sensor_profile
+
+    out: dict[str, str] = {}
+    for name in bundled_names("svcctl.profiles"):
+        try:
+            prof = load_sensor_profile(name)
+        except InputError:
+            continue  # a robot profile, not a sensor
+        if prof.kind != "ideal":
+            out.setdefault(normalise_frame(prof.frame_id), prof.name)
+    return out
+
+
+def match_sensor(
+    resolved: ResolvedPipeline,
+    frame_id: str,
+    *,
+    given: bool,
+    source: str,
+    topic: str,
+    pipeline: str | Path | None,
+    overrides: dict[str, Any] | PipelineOverrides | None,
+) -> tuple[ResolvedPipeline, str]:
+    """The sensor profile a replay uses for clouds in ``frame_id``, and why (one sentence).
+
+    ``--sensor`` wins. Otherwise the pipeline's profile is used when its ``frame_id`` is the
+    clouds' frame (or the clouds are already in the robot base frame, which names no sensor);
+    else the bundled profile whose ``frame_id`` is the clouds' frame; else it is an input
+    error asking for ``--sensor``: the rate, t_acq, range and Z_d of the wrong sensor would
+    judge the recording against numbers that are not its own.
+
+    Raises:
+        BagError: no profile describes the clouds' frame.
+    """
+    frame = normalise_frame(frame_id)
+    prof = resolved.sensor
+    if given:
+        return resolved, f"{prof.name} (given with --sensor)"
+    root = base_frame(resolved.robot)
+    bases = {root} | ({normalise_frame(prof.extrinsic.parent_frame)} if prof.extrinsic else set())
+    if frame == normalise_frame(prof.frame_id):
+        return resolved, f"{prof.name} (the pipeline's; its frame {prof.frame_id!r} is the clouds')"
+    if frame in bases:
+        return resolved, (
+            f"{prof.name} (the pipeline's; the clouds are in the robot base frame {frame!r}, "
+            "which names no sensor)"
+        )
+    match = bundled_sensor_frames().get(frame)
+    if match is not None:
+        again = resolve_pipeline(pipeline, _overrides(overrides, match))
+        return again, (
+            f"{match} (picked: its frame_id {frame!r} is the clouds' frame; the pipeline's "
+            f"{prof.name!r} expects {prof.frame_id!r})"
+        )
+    raise bag_error(
+        source,
+        f"topic {topic}: the clouds' frame {frame_id!r} is not the sensor profile "
+        f"{prof.name!r}'s frame {prof.frame_id!r}, and no bundled sensor profile has it: "
+        "give the recording's sensor profile with --sensor (its rate, t_acq, range and Z_d "
+        "are what the replay is judged with)",
+    )
+
+
+def judge_measured(
+    summary: dict[str, Any], captures: Sequence[ReplayedCapture], resolved: ResolvedPipeline
+) -> None:
+    """Replay/audit summary: what the recording tested and which assumptions it broke.
+
+    Without ground truth the run is judged against the measured separation: the closest
+    approach is the smallest measured separation (None when no person was ever detected:
+    ``inconclusive``); a person first detected inside the braking start distance, or two
+    measurements closing in faster than v_h allows (beyond Z_d), break an assumption.
+    The verdict is recomputed (:func:`svcctl.core.verdict.apply_verdict`).
+    """
+    from svcctl.core.coverage import braking_start_distance_m
+    from svcctl.core.verdict import Assumption, add_assumption, apply_verdict
+
+    v_h = resolved.config.controller.v_h_m_s
+    z_d = resolved.sensor.position_uncertainty_m
+    start_m = braking_start_distance_m(resolved)
+    seen = [c for c in captures if c.people > 0 and math.isfinite(c.separation_m)]
+    summary["replay_detections"] = len(seen)
+    summary["closest_approach_m"] = min(c.separation_m for c in seen) if seen else None
+    summary["braking_start_distance_m"] = start_m
+    summary["coverage"] = {
+        "frames": len(captures),
+        "frames_with_a_person": len(seen),
+        "first_detection_s": round(seen[0].captured_s, 6) if seen else None,
+        "first_detection_measured_separation_m": seen[0].separation_m if seen else None,
+    }
+    summary["assumptions"] = list(summary.get("assumptions") or [])
+    apply_verdict(summary)
+    if seen and seen[0] is not captures[0] and seen[0].separation_m < start_m - 1e-9:
+        f = seen[0]
+        add_assumption(
+            summary,
+            Assumption(
+                "coverage",
+                f"coverage: the first person detected (t = {f.captured_s:.3f} s) was measured "
+                f"{f.separation_m:.3f} m from the workspace circle, inside the braking start "
+                f"distance ({start_m:.3f} m)",
+                f.captured_s, f.captured_s, f.separation_m, start_m, "m",
+            ),
+        )  # fmt: skip
+    worst: tuple[float, float, float] | None = None  # (excess [m], t0, t1)
+    for a, b in itertools.pairwise(captures):
+        if not (math.isfinite(a.separation_m) and math.isfinite(b.separation_m)):
+            continue
+        dt = b.captured_s - a.captured_s
+        excess = (a.separation_m - b.separation_m) - (v_h * dt + z_d)
+        if dt > 0 and excess > 1e-9 and (worst is None or excess > worst[0]):
+            worst = (excess, a.captured_s, b.captured_s)
+    if worst is not None:
+        excess, t0, t1 = worst
+        add_assumption(
+            summary,
+            Assumption(
+                "measured_closing_speed",
+                f"measurements close in faster than v_h = {v_h:.2f} m/s allows (beyond Z_d = "
+                f"{z_d:.2f} m) by up to {excess:.3f} m, between t = {t0:.3f} and {t1:.3f} s",
+                t0, t1, excess, 0.0, "m",
+            ),
+        )  # fmt: skip
 
 
 def _overrides(

@@ -17,10 +17,12 @@ import numpy as np
 
 from svcctl.core.atomic import atomic_write_text
 from svcctl.core.braking import stopping_times
+from svcctl.core.coverage import braking_start_distance_m
 from svcctl.core.pipeline import ResolvedPipeline
 from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.serialize import to_jsonable
-from svcctl.core.simulation import RunResult
+from svcctl.core.simulation import REST_SPEED, RunResult
+from svcctl.core.verdict import apply_verdict
 
 TIMESERIES_FILE = "timeseries.csv"
 
@@ -43,7 +45,10 @@ def build_report(
     err = c["tracking_error_m"]
     finite_true = sep_true[np.isfinite(sep_true)]
     mon = run.monitor
+    start_m = braking_start_distance_m(resolved)
     summary = {
+        "verdict": None,  # set below (svcctl.core.verdict)
+        "verdict_reasons": [],
         "compliant": bool(mon.violations == 0 and run.complete),
         "complete": run.complete,
         "violations": mon.violations,
@@ -65,11 +70,19 @@ def build_report(
             float(np.sqrt(np.nanmean(err**2))) if run.cycles else None
         ),
         "assumption_violations": list(run.assumption_violations),
+        "assumptions": [a.as_dict() for a in run.assumptions],
+        "braking_start_distance_m": start_m,
+        "closest_approach_m": _finite_or_none(
+            float(finite_true.min()) if finite_true.size else None
+        ),
+        "coverage": run.coverage.as_dict() if run.coverage is not None else None,
+        "task_usefulness": task_usefulness(resolved, run, nominal_task_time_s, start_m),
         "rate_limiter_clipped_cycles": run.clipped_cycles,
         "braking_fallbacks": run.fallbacks,
         "first_violation_s": mon.first_violation_s,
         "sensing": sensing_accuracy(run, resolved.sensor.position_uncertainty_m),
     }
+    apply_verdict(summary)
     doc: dict[str, Any] = to_jsonable(
         {
             "schema_version": SCHEMA_VERSION,
@@ -100,6 +113,86 @@ def build_report(
         }
     )
     return doc
+
+
+def task_usefulness(
+    resolved: ResolvedPipeline,
+    run: RunResult,
+    nominal_task_time_s: float | None,
+    braking_start_m: float,
+) -> dict[str, Any]:
+    """What the run achieved beside its safety: completion, time lost, and a ``flag``
+    (``robot idle: ...``) when the robot never moved, or completed less than its task in a run
+    long enough for it, with the likely cause when one is known."""
+    c = run.columns
+    dt = resolved.config.controller.dt_s
+    qd = [c[k] for k in c if k.startswith("qd_") and k[3:].isdigit()]
+    peak = float(np.nanmax(np.abs(np.column_stack(qd)))) if qd and run.cycles else 0.0
+    moved = bool(peak > REST_SPEED)
+    duration = run.cycles * dt
+    lost = (
+        run.task_time_s - nominal_task_time_s
+        if run.task_time_s is not None and nominal_task_time_s is not None
+        else None
+    )
+    flag: str | None = None
+    cause = idle_cause(resolved, braking_start_m) if not moved or run.task_completion < 1 else None
+    if not moved:
+        flag = f"robot idle: the robot never moved in {duration:.1f} s"
+    elif (
+        run.complete
+        and nominal_task_time_s is not None
+        and duration >= nominal_task_time_s
+        and run.task_completion < 1.0 - 1e-9
+    ):
+        flag = (
+            f"robot idle: it completed {100 * run.task_completion:.0f}% of its task in "
+            f"{duration:.1f} s (nobody around it takes {nominal_task_time_s:.1f} s)"
+        )
+    if flag is not None and cause is not None:
+        flag += f"; likely cause: {cause}"
+    return {
+        "moved": moved,
+        "task_completion": round(run.task_completion, 6),
+        "task_time_s": run.task_time_s,
+        "nominal_task_time_s": nominal_task_time_s,
+        "time_lost_s": lost,
+        "flag": flag,
+        "likely_cause": cause if flag is not None else None,
+    }
+
+
+def idle_cause(resolved: ResolvedPipeline, braking_start_m: float) -> str | None:
+    """A sensor or controller setting that keeps the robot from moving, when there is one.
+
+    With nobody in view the controller's separation is at most the clear distance less what
+    the measurement ages before the next one arrives, ``v_h (t_acq + 1 / rate)``; the robot can
+    move only while it exceeds ``v_h (dt + 2.5 max_i a_i / j_i)`` (Eq. 4-5).
+    """
+    sensor = resolved.sensor
+    ccfg = resolved.config.controller
+    lim = resolved.robot.arrays()
+    v_h = ccfg.v_h_m_s
+    free_m = ccfg.clear_distance_m - v_h * (sensor.t_acq_s + sensor.period_s)
+    need_m = v_h * (ccfg.dt_s + 2.5 * float(np.max(lim.qdd_max / lim.qddd_max)))
+    why = []
+    if sensor.t_acq_s >= 1.0:
+        why.append(f"t_acq_s = {sensor.t_acq_s:g} s is not a plausible latency (ms given as s?)")
+    if sensor.rate_hz < 1.0:
+        why.append(f"rate_hz = {sensor.rate_hz:g} is not a plausible sensor rate")
+    if braking_start_m >= ccfg.clear_distance_m:
+        why.append(
+            f"braking from full speed must begin {braking_start_m:.2f} m from the workspace "
+            f"circle, beyond the clear distance ({ccfg.clear_distance_m:g} m) the controller "
+            "assumes when it sees nobody"
+        )
+    if free_m <= need_m:
+        why.append(
+            f"with nobody in view the controller's separation stays below {max(free_m, 0):.2f} m "
+            f"(sensor {sensor.name!r}: t_acq {sensor.t_acq_s:g} s, {sensor.rate_hz:g} Hz), under "
+            f"the {need_m:.3f} m the robot needs to move at all"
+        )
+    return "; ".join(why) if why else None
 
 
 def sensing_accuracy(run: RunResult, z_d_m: float, near_m: float = 1.0) -> dict[str, Any]:

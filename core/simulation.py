@@ -27,16 +27,24 @@ from numpy.typing import NDArray
 from svcctl.core.baselines import speed_override_for
 from svcctl.core.braking import stopping_times
 from svcctl.core.controller import Controller
+from svcctl.core.coverage import (
+    Coverage,
+    braking_start_distance_m,
+    coverage,
+    coverage_assumptions,
+    in_view,
+)
 from svcctl.core.kinematics import Kinematics, Pose
 from svcctl.core.monitor import MonitorResult, check_run
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_sim import KinematicRobot
-from svcctl.core.scenario import ApproachScript, max_human_speed
+from svcctl.core.scenario import ApproachScript, HumanSpec
 from svcctl.core.separation import SeparationEstimate
 from svcctl.core.synthetic import GroundTruth, IdealSource, Reading, RenderedSource, make_human
 from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
+from svcctl.core.verdict import Assumption
 
 FloatArray = NDArray[np.float64]
 
@@ -176,6 +184,10 @@ class RunResult:
     #: Every measurement used, (M, 5): captured_s, delivered_s, separation_m (after Z_d),
     #: raw_separation_m (before Z_d), true separation at capture [m] (NaN in replays).
     measurements: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
+    #: The broken assumptions, with when and by how much (``assumption_violations``: their text).
+    assumptions: list[Assumption] = field(default_factory=list)
+    #: Coverage of the scripted person (synthetic runs with a person; None in replays).
+    coverage: Coverage | None = None
 
 
 def _start_configuration(
@@ -406,25 +418,25 @@ def simulate(
         else []
     )
     mon = check_run(data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s)
-    assumptions: list[str] = []
-    if spec is not None:
-        vmax = max_human_speed(spec)
-        if vmax > ccfg.v_h_m_s + 1e-9:
-            assumptions.append(
-                f"person walks at {vmax:.2f} m/s, faster than v_h = {ccfg.v_h_m_s:.2f} m/s"
-            )
-    closing = truth.closing_speed_max()
-    if closing > ccfg.v_h_m_s + 1e-6:
-        assumptions.append(
-            f"the person's body closes in at up to {closing:.2f} m/s (limbs included), "
-            f"faster than v_h = {ccfg.v_h_m_s:.2f} m/s"
+    assumptions = run_assumptions(
+        resolved,
+        spec,
+        truth,
+        np.array(used, dtype=np.float64).reshape(-1, 5),
+        done,
+    )
+    cov: Coverage | None = None
+    if spec is not None and not replay:
+        used_m = np.array(used, dtype=np.float64).reshape(-1, 5)
+        cov = coverage(
+            used_m[:, 0],
+            used_m[:, 3],
+            used_m[:, 4],
+            in_view(resolved, spec, used_m[:, 0]),
+            z_d_m=sensor.position_uncertainty_m,
+            period_s=period,
         )
-    for f in script.faults:
-        if f.kind == "latency" and f.latency_s > 0:
-            assumptions.append(
-                f"measurements {f.latency_s:.3f} s later than t_acq = {t_acq:.3f} s "
-                f"between {f.start_s:g} and {f.end_s:g} s"
-            )
+        assumptions += coverage_assumptions(cov, braking_start_distance_m(resolved))
     if mon.first_violation_s is not None:
         events.append(Event(mon.first_violation_s, "violation", {"periods": mon.violations}))
     events.sort(key=lambda e: e.t_s)
@@ -438,7 +450,7 @@ def simulate(
             mon.time_to_collision_s,
             mon.violation,
             mon.first_violation_s,
-            assumptions,
+            [a.message for a in assumptions],
         ),
         circle=circle,
         trajectory=traj,
@@ -448,10 +460,100 @@ def simulate(
         fallbacks=fallbacks,
         task_time_s=task_time,
         task_completion=min(1.0, traj.completion(controller.tau)),
-        assumption_violations=assumptions,
+        assumption_violations=[a.message for a in assumptions],
+        assumptions=assumptions,
+        coverage=cov,
         q_samples=np.array(q_samples) if q_samples else q0[None, :],
         measurements=np.array(used, dtype=np.float64).reshape(-1, 5),
     )
+
+
+def _spans(t_s: FloatArray, mask: NDArray[np.bool_]) -> tuple[float, float]:
+    """First and last time of ``mask`` (assumed to have a True)."""
+    idx = np.flatnonzero(mask)
+    return float(t_s[idx[0]]), float(t_s[idx[-1]])
+
+
+def run_assumptions(
+    resolved: ResolvedPipeline,
+    spec: HumanSpec | None,
+    truth: GroundTruth,
+    measurements: FloatArray,
+    done: int,
+) -> list[Assumption]:
+    """The design assumptions a synthetic run broke (person speed, closing speed, latency).
+
+    ``measurements``: :attr:`RunResult.measurements` (captured_s, delivered_s, ...); ``done``:
+    the periods simulated. Each one says when and by how much (:class:`Assumption`).
+    """
+    ccfg = resolved.config.controller
+    v_h = ccfg.v_h_m_s
+    t_acq = resolved.sensor.t_acq_s
+    out: list[Assumption] = []
+    if spec is not None:
+        w = spec.waypoints
+        fast = [
+            (w[k - 1].t, w[k].t, float(np.hypot(*np.subtract(w[k].xy, w[k - 1].xy)))
+             / (w[k].t - w[k - 1].t))
+            for k in range(1, len(w))
+        ]  # fmt: skip
+        fast = [f for f in fast if f[2] > v_h + 1e-9]
+        if fast:
+            vmax = max(f[2] for f in fast)
+            a, b = fast[0][0], fast[-1][1]
+            out.append(
+                Assumption(
+                    "person_speed",
+                    f"person walks at {vmax:.2f} m/s, faster than v_h = {v_h:.2f} m/s "
+                    f"(by {vmax - v_h:.2f} m/s, {a:g}-{b:g} s)",
+                    a,
+                    b,
+                    vmax,
+                    v_h,
+                    "m/s",
+                )
+            )
+    d = truth.samples[:done]
+    t = truth.t_s[:done]
+    if d.size >= 2 and np.isfinite(d).any():
+        with np.errstate(invalid="ignore"):
+            v = -np.diff(d) / np.diff(t)
+            over = np.isfinite(v) & (v > v_h + 1e-6)
+        if over.any():
+            vmax = float(v[over].max())
+            a, b = _spans(t[1:], over)
+            out.append(
+                Assumption(
+                    "closing_speed",
+                    f"the person's body closes in at up to {vmax:.2f} m/s (limbs included), "
+                    f"faster than v_h = {v_h:.2f} m/s (by {vmax - v_h:.2f} m/s, "
+                    f"{a:.3f}-{b:.3f} s)",
+                    a,
+                    b,
+                    vmax,
+                    v_h,
+                    "m/s",
+                )
+            )
+    if measurements.size:
+        age = measurements[:, 1] - measurements[:, 0]
+        late = age > t_acq + 1e-9
+        if late.any():
+            a, b = _spans(measurements[:, 0], late)
+            worst = float(age[late].max())
+            out.append(
+                Assumption(
+                    "latency",
+                    f"measurements {worst - t_acq:.3f} s later than t_acq = {t_acq:.3f} s "
+                    f"(captured between {a:.3f} and {b:.3f} s, {int(late.sum())} of them)",
+                    a,
+                    b,
+                    worst,
+                    t_acq,
+                    "s",
+                )
+            )
+    return out
 
 
 def workspace_circle(resolved: ResolvedPipeline, q_samples: FloatArray) -> Circle:

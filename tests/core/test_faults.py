@@ -9,12 +9,14 @@ per script duration.
 from __future__ import annotations
 
 import functools
+from importlib import resources
 from typing import Any
 
 import numpy as np
 import pytest
 
 import svcctl.core.controller as controller_module
+from svcctl.core.config_loading import bundled_names
 from svcctl.core.controller import Controller
 from svcctl.core.errors import SolverError
 from svcctl.core.kinematics import Kinematics
@@ -31,6 +33,7 @@ from svcctl.core.simulation import (
     nominal_reference,
     simulate,
 )
+from svcctl.core.verdict import expected_verdicts, verdict_of
 
 N = 7
 
@@ -66,21 +69,72 @@ def _compliant(r: ResolvedPipeline, run: RunResult) -> bool:
     return bool(build_report(r, run, None)["summary"]["compliant"])
 
 
+def _fault_scripts() -> list[str]:
+    """Every shipped fault scenario, from the files (not a hand-kept list)."""
+    root = resources.files("svcctl.recordings")
+    return sorted(
+        p.name.removesuffix(".toml")
+        for p in root.iterdir()
+        if p.name.startswith("fault-") and p.name.endswith(".toml")
+    )
+
+
+def _expected_cases() -> list[tuple[str, str, str]]:
+    return [
+        (name, sensor, verdict)
+        for name in _fault_scripts()
+        for sensor, verdict in expected_verdicts(load_approach_script(name).expect).items()
+    ]
+
+
 def test_every_fault_script_states_its_expected_behaviour() -> None:
-    for name in (
-        "fault-dropout",
-        "fault-latency",
-        "fault-nan-points",
-        "fault-clutter",
-        "fault-fast-person",
-        "fault-occlusion",
-        "fault-vh-straight-in",
-    ):
+    names = _fault_scripts()
+    assert len(names) >= 8
+    for name in names:
         script = load_approach_script(name)
         assert script.name == name
         assert script.expect
         assert script.description
         assert script.duration_s <= 12.0  # short enough for CI
+        assert expected_verdicts(script.expect)  # it states its verdict, per sensor
+    for name in bundled_names("svcctl.recordings"):  # every other script that states one
+        expect = load_approach_script(name).expect
+        if expect.startswith("verdict:"):
+            assert expected_verdicts(expect)
+
+
+@pytest.mark.parametrize(("scenario", "sensor", "verdict"), _expected_cases())
+def test_every_fault_script_gets_the_verdict_its_expect_states(
+    scenario: str, sensor: str, verdict: str
+) -> None:
+    r, run = _run(scenario, sensor)
+    summary = build_report(r, run, None)["summary"]
+    assert summary["verdict"] == verdict, summary["verdict_reasons"]
+    assert summary["verdict"] == verdict_of(summary)
+    assert summary["compliant"] is (verdict == "compliant")
+    if verdict == "assumptions_broken":
+        assert summary["assumptions"]
+        for a in summary["assumptions"]:  # each says when and by how much
+            assert a["start_s"] is not None
+            assert a["value"] is not None
+            assert a["limit"] is not None
+
+
+def test_a_person_first_seen_inside_the_braking_distance_breaks_coverage() -> None:
+    r, run = _run("fault-outside-fov", "laser-scanner")
+    summary = build_report(r, run, None)["summary"]
+    assert summary["verdict"] == "assumptions_broken"
+    kinds = {a["kind"] for a in summary["assumptions"]}
+    assert kinds == {"coverage"}
+    cov = summary["coverage"]
+    start = summary["braking_start_distance_m"]
+    assert cov["first_detection_true_separation_m"] < start
+    assert "first detected" in summary["verdict_reasons"][0]
+    # The same walk seen by the Kinect on its tripod: detected far out, compliant.
+    r2, run2 = _run("fault-outside-fov", "kinect-v2")
+    s2 = build_report(r2, run2, None)["summary"]
+    assert s2["coverage"]["first_detection_true_separation_m"] > start
+    assert s2["verdict"] == "compliant"
 
 
 def test_dropout_ages_the_separation_at_v_h_and_brakes_to_rest_before_it_reaches_zero() -> None:
@@ -114,13 +168,18 @@ def test_latency_beyond_t_acq_is_flagged_and_stays_compliant() -> None:
     r, run = _run("fault-latency", "kinect-v2")
     fault = r.scenario.faults[0]
     assert any("later than t_acq" in a for a in run.assumption_violations)
+    latency = [a for a in run.assumptions if a.kind == "latency"]
+    assert len(latency) == 1
+    assert latency[0].value == pytest.approx(fault.latency_s + r.sensor.t_acq_s)
+    assert latency[0].limit == r.sensor.t_acq_s
+    assert fault.start_s <= latency[0].start_s < latency[0].end_s <= fault.end_s  # type: ignore[operator]
     c = run.columns
     during = (c["t_s"] > fault.start_s + 0.3) & (c["t_s"] < fault.end_s)
     assert c["measurement_age_s"][during].min() >= fault.latency_s + r.sensor.t_acq_s - 1e-9
     assert "braking_began" in _kinds(run)
     assert run.monitor.violations == 0
-    assert _compliant(r, run)
     report = build_report(r, run, None)
+    assert report["summary"]["verdict"] == "assumptions_broken"  # no violation, proves nothing
     assert report["summary"]["assumption_violations"] == run.assumption_violations
 
 
@@ -134,11 +193,11 @@ def test_half_the_points_lost_still_sees_the_person_and_is_compliant() -> None:
     assert _compliant(r, run)
 
 
-def test_clutter_is_compliant_and_slows_the_robot_for_phantoms() -> None:
-    r, run = _run("fault-clutter", "kinect-v2")
+def test_clutter_is_safe_and_slows_the_robot_for_phantoms() -> None:
+    _, run = _run("fault-clutter", "kinect-v2")
     c = run.columns
     assert run.monitor.violations == 0
-    assert _compliant(r, run)
+    assert run.assumptions == []
     # Phantoms: the robot is slowed while the real person is still far away (> 1.5 m).
     far = c["separation_true_m"] > 1.5
     assert far.sum() > 1000
@@ -156,7 +215,10 @@ def test_a_person_faster_than_v_h_is_flagged_and_the_monitor_reports_violations(
     assert run.monitor.first_violation_s > 1.0  # only once the person runs
     report = build_report(r, run, None)
     assert report["summary"]["compliant"] is False
-    assert report["summary"]["assumption_violations"]
+    assert report["summary"]["verdict"] == "assumptions_broken"  # whatever its violations
+    speed = next(a for a in report["summary"]["assumptions"] if a["kind"] == "person_speed")
+    assert speed["value"] == pytest.approx(2.5)
+    assert speed["excess"] == pytest.approx(2.5 - r.config.controller.v_h_m_s)
     assert "violation" in _kinds(run)
 
 
