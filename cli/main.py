@@ -6,6 +6,7 @@ per problem on stderr and no traceback; 3 internal failure.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import traceback
@@ -26,6 +27,15 @@ from svcctl.cli.app import app
 from svcctl.core.errors import SvcctlError
 
 
+def _json_errors(argv: list[str] | None, problems: list[dict[str, str | None]]) -> None:
+    """With ``--json``, an error is one JSON document on stdout too: ``{"errors": [...]}``,
+    each with file, field, joint and message, so a pipe to a JSON reader never breaks."""
+    args = sys.argv[1:] if argv is None else argv
+    if "--json" in args:
+        sys.stdout.write(json.dumps({"errors": problems}, indent=2) + "\n")
+        sys.stdout.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; map svcctl's errors to the contract's exit codes."""
     try:
@@ -33,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     except SvcctlError as exc:
         for line in exc.lines():
             sys.stderr.write(f"error: {line}\n")
+        _json_errors(argv, [p.as_dict() for p in exc.problems])
         return exc.exit_code
     except typer.Exit as exc:
         return int(exc.exit_code)
@@ -45,6 +56,10 @@ def main(argv: list[str] | None = None) -> int:
             show()
         else:
             sys.stderr.write(f"error: {exc.format_message()}\n")
+        option = getattr(getattr(exc, "param", None), "name", None)
+        _json_errors(
+            argv, [{"file": None, "joint": None, "field": option, "message": exc.format_message()}]
+        )
         return 2
     except typer.Abort:
         sys.stderr.write("aborted\n")
@@ -58,6 +73,11 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(
             f"internal error: {type(exc).__name__}: {exc} (set SVCCTL_DEBUG=1 for a traceback)\n"
         )
+        _json_errors(
+            argv,
+            [{"file": None, "joint": None, "field": None,
+              "message": f"internal error: {type(exc).__name__}: {exc}"}],
+        )  # fmt: skip
         return 3
     return rv if isinstance(rv, int) else 0
 

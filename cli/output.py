@@ -55,6 +55,7 @@ def progress_bar(label: str) -> Progress:
         TimeRemainingColumn(),
         console=console,
         transient=True,
+        disable=not console.is_terminal,  # piped: no bar, so the verdict is the first line
     )
 
 

@@ -65,12 +65,15 @@ def summary_table(report: dict[str, Any], title: str) -> Table:
     ]
     for k, v in rows:
         t.add_row(k, v)
-    cov = s.get("coverage")
-    if cov:
-        t.add_row(
-            "first detected (true separation)", fmt(cov["first_detection_true_separation_m"], " m")
-        )
-        t.add_row("unseen while in sensor view", fmt(cov["unseen_in_view_s"], " s"))
+    cov = s.get("coverage") or {}
+    for key, label, unit in (
+        ("first_detection_true_separation_m", "first detected at (true separation)", " m"),
+        ("first_detection_measured_separation_m", "first detected at (measured)", " m"),
+        ("unseen_in_view_s", "unseen while in sensor view", " s"),
+        ("frames_with_a_person", "frames with a person", ""),
+    ):
+        if key in cov:
+            t.add_row(label, fmt(cov[key], unit))
     if s.get("braking_start_distance_m") is not None:
         t.add_row("braking start distance", fmt(s["braking_start_distance_m"], " m"))
     for a in s["assumption_violations"]:

@@ -411,6 +411,7 @@ def audit_report(
             },
             "violations": [v.as_dict() for v in result.violations],
             "stop_time": {
+                "joints": list(lim.names),
                 "per_joint_worst_case_s": [float(x) for x in per_joint],
                 "limiting_joint": lim.names[worst],
                 "worst_case_s": float(per_joint[worst]),

@@ -36,6 +36,7 @@ from svcctl.core.atomic import atomic_write_bytes, atomic_write_text
 
 __all__ = [
     "braking_onset_index",
+    "merge_chatter",
     "most_constrained_joint",
     "plot_compare",
     "plot_fig5",
@@ -470,27 +471,26 @@ def plot_compare(
 # --------------------------------------------------------------------------------------------
 # summary.md
 
-#: (key, label, unit, scale) for the summary table, in order; unknown extra keys follow.
-_SUMMARY_ROWS: tuple[tuple[str, str, str, float], ...] = (
-    ("compliant", "Compliant", "", 1.0),
-    ("complete", "Run complete", "", 1.0),
-    ("violations", "Violation periods", "cycles", 1.0),
-    ("first_violation_s", "First violation", "s", 1.0),
-    ("cycles", "Control cycles", "", 1.0),
-    ("duration_s", "Duration", "s", 1.0),
-    ("min_separation_m", "Min separation (true)", "m", 1.0),
-    ("min_time_to_collision_s", "Min time to collision", "s", 1.0),
-    ("max_stop_time_s", "Max stop time (Eq. 3)", "s", 1.0),
-    ("max_braking_rollout_s", "Max braking rollout", "s", 1.0),
-    ("task_completion", "Task completion", "%", 100.0),
-    ("task_time_s", "Task time", "s", 1.0),
-    ("nominal_task_time_s", "Nominal task time", "s", 1.0),
-    ("max_tracking_error_m", "Max tracking error", "mm", 1e3),
-    ("rms_tracking_error_m", "RMS tracking error", "mm", 1e3),
-    ("assumption_violations", "Assumption violations", "", 1.0),
-    ("rate_limiter_clipped_cycles", "Rate-limiter clipped cycles", "cycles", 1.0),
-    ("braking_fallbacks", "Braking fallbacks", "cycles", 1.0),
+#: (key, label, unit, scale, decimals) for the key-figures table, in order.
+_SUMMARY_ROWS: tuple[tuple[str, str, str, float, int], ...] = (
+    ("violations", "Violation periods", "periods", 1.0, 0),
+    ("first_violation_s", "First violation", "s", 1.0, 3),
+    ("complete", "Run complete", "", 1.0, 0),
+    ("duration_s", "Duration", "s", 1.0, 2),
+    ("cycles", "Control periods", "", 1.0, 0),
+    ("min_separation_m", "Min separation (true)", "m", 1.0, 3),
+    ("min_measured_separation_m", "Min separation (measured)", "m", 1.0, 3),
+    ("min_time_to_collision_s", "Min time to collision", "s", 1.0, 3),
+    ("max_stop_time_s", "Max stop time (Eq. 3, actual velocity)", "s", 1.0, 3),
+    ("max_braking_rollout_s", "Max braking roll-out (monitor)", "s", 1.0, 3),
+    ("max_tracking_error_m", "Max tracking error", "mm", 1e3, 2),
+    ("rms_tracking_error_m", "RMS tracking error", "mm", 1e3, 2),
+    ("rate_limiter_clipped_cycles", "Rate-limiter clipped periods", "periods", 1.0, 0),
+    ("braking_fallbacks", "Braking fallbacks", "periods", 1.0, 0),
+    ("out_of_order_skipped", "Out-of-order messages skipped", "", 1.0, 0),
 )
+#: Stop/resume events closer than this are chatter, merged into one summary.md row [s].
+CHATTER_S = 0.1
 
 
 def _fmt(value: Any, scale: float = 1.0) -> str:
@@ -542,91 +542,271 @@ def _verdict(summary: Mapping[str, Any]) -> list[str]:
     return lines + ([""] if reasons else [])
 
 
+def _num(value: Any, decimals: int, scale: float = 1.0) -> str:
+    """A number rounded to ``decimals`` places (n/a, ∞ kept)."""
+    if value is None or isinstance(value, bool):
+        return _fmt(value)
+    if isinstance(value, int | float | np.integer | np.floating):
+        x = float(value)
+        if not math.isfinite(x):
+            return _fmt(x)
+        return f"{x * scale:.{decimals}f}"
+    return _fmt(value)
+
+
+def merge_chatter(
+    events: Sequence[Mapping[str, Any]], within_s: float = CHATTER_S
+) -> list[dict[str, Any]]:
+    """Events with each run of ``stopped`` / ``resumed`` closer than ``within_s`` merged into
+    one ``stop/resume chatter`` event (first time, last time, count); the others unchanged."""
+    out: list[dict[str, Any]] = []
+    i = 0
+    evs = list(events)
+    while i < len(evs):
+        e = evs[i]
+        if e.get("kind") in ("stopped", "resumed"):
+            j = i
+            while (
+                j + 1 < len(evs)
+                and evs[j + 1].get("kind") in ("stopped", "resumed")
+                and float(evs[j + 1]["t_s"]) - float(evs[j]["t_s"]) < within_s
+            ):
+                j += 1
+            if j > i:
+                last = evs[j]
+                out.append(
+                    {
+                        "t_s": e["t_s"],
+                        "kind": f"{e['kind']}, then stop/resume chatter",
+                        "until_s": last["t_s"],
+                        "events": j - i + 1,
+                        "ends": last["kind"],
+                    }
+                )
+                i = j + 1
+                continue
+        out.append(dict(e))
+        i += 1
+    return out
+
+
+def _when(a: Mapping[str, Any]) -> str:
+    t0, t1 = a.get("start_s"), a.get("end_s")
+    if t0 is None:
+        return "n/a"
+    if t1 is None or abs(float(t1) - float(t0)) < 5e-4:
+        return f"{float(t0):.3f} s"
+    return f"{float(t0):.3f}–{float(t1):.3f} s"
+
+
 def write_summary_markdown(report: Mapping[str, Any], path: Path, plots: list[str]) -> None:
     """Write the human-readable ``summary.md`` for a report dict (see ``report.build_report``).
 
-    ``plots`` are image file names relative to ``path``'s folder, embedded in order.
+    The first line is the verdict; then what was run and judged against, the assumptions,
+    coverage, task usefulness, key figures (rounded, with units), sensing accuracy, events
+    (stop/resume chatter merged), the worst-case stop time per joint, and the plots
+    (``plots``: image file names relative to ``path``'s folder, embedded in order).
     """
     summary: Mapping[str, Any] = report.get("summary") or {}
     stop: Mapping[str, Any] = report.get("stop_time") or {}
     events: Sequence[Mapping[str, Any]] = report.get("events") or []
     workspace: Mapping[str, Any] = report.get("workspace") or {}
     pipeline: Mapping[str, Any] = report.get("pipeline") or {}
+    replay: Mapping[str, Any] = report.get("replay") or report.get("audit") or {}
 
     name = pipeline.get("name")
     lines = _verdict(summary)
     lines += [f"## svcctl run summary{f': {name}' if name else ''}", ""]
 
-    info = [
-        (label, _fmt(pipeline.get(key)))
-        for key, label in (
-            ("robot", "Robot"),
-            ("sensor", "Sensor"),
-            ("scenario", "Scenario"),
-            ("mode", "Controller mode"),
+    info: list[tuple[str, str]] = []
+    if replay:
+        bags = replay.get("bags") or [replay.get("source")]
+        info.append(("Recording", ", ".join(str(b) for b in bags)))
+        topic = replay.get("topic") or replay.get("cloud_topic")
+        info.append(("Cloud topic", _fmt(topic)))
+        if "joint_states_topic" in replay:
+            info.append(("Joint-state topic", _fmt(replay.get("joint_states_topic"))))
+        info.append(("Sensor profile", _fmt(replay.get("sensor_choice") or pipeline.get("sensor"))))
+        info.append(
+            (
+                "Judged against",
+                _fmt(
+                    replay.get("judged_against")
+                    or "the measured separation (no ground truth in a recording)"
+                ),
+            )
         )
-        if key in pipeline
-    ]
+    else:
+        for key, label in (("sensor", "Sensor profile"), ("scenario", "Scenario")):
+            if pipeline.get(key) is not None:
+                info.append((label, _fmt(pipeline.get(key))))
+        if "summary" in report and summary.get("coverage") is not None:
+            info.append(
+                (
+                    "Judged against",
+                    "the true separation of the scripted person (synthetic run)",
+                )
+            )
+    if pipeline.get("robot") is not None:
+        info.append(("Robot", _fmt(pipeline.get("robot"))))
+    if pipeline.get("mode") is not None:
+        info.append(("Controller mode", _fmt(pipeline.get("mode"))))
     if "dt_s" in pipeline:
-        info.append(("Control period Δt", f"{_fmt(pipeline.get('dt_s'), 1e3)} ms"))
+        info.append(("Control period Δt", f"{_num(pipeline.get('dt_s'), 1, 1e3)} ms"))
     if "t_acq_s" in pipeline:
-        info.append(("Sensor acquisition t_acq", f"{_fmt(pipeline.get('t_acq_s'), 1e3)} ms"))
+        info.append(("Sensor latency t_acq", f"{_num(pipeline.get('t_acq_s'), 1, 1e3)} ms"))
     if "v_h_m_s" in pipeline:
-        info.append(("Human speed v_h", f"{_fmt(pipeline.get('v_h_m_s'))} m/s"))
+        info.append(("Human speed v_h", f"{_num(pipeline.get('v_h_m_s'), 2)} m/s"))
     if workspace:
         c = workspace.get("center_xy")
         ctr = (
-            f"({_fmt(c[0])}, {_fmt(c[1])})"
+            f"({_num(c[0], 3)}, {_num(c[1], 3)})"
             if isinstance(c, list | tuple) and len(c) == 2
             else _fmt(c)
         )
         info.append(
-            ("Workspace circle", f"center {ctr} m, radius {_fmt(workspace.get('radius_m'))} m")
+            ("Workspace circle", f"center {ctr} m, radius {_num(workspace.get('radius_m'), 3)} m")
+        )
+    if summary.get("braking_start_distance_m") is not None:
+        info.append(
+            (
+                "Braking start distance (full speed)",
+                f"{_num(summary.get('braking_start_distance_m'), 3)} m",
+            )
         )
     if info:
-        lines += ["## Pipeline", "", *_table(("item", "value"), info), ""]
+        lines += ["### What was run", "", *_table(("item", "value"), info), ""]
 
-    rows = []
-    known = set()
-    for key, label, unit, scale in _SUMMARY_ROWS:
-        known.add(key)
+    lines += ["### Assumptions", ""]
+    assumptions = list(summary.get("assumptions") or [])
+    if assumptions:
+        a_rows = []
+        for a in assumptions:
+            unit = str(a.get("unit") or "")
+            a_rows.append(
+                (
+                    _fmt(a.get("kind")),
+                    _when(a),
+                    f"{_num(a.get('value'), 3)} {unit}".strip(),
+                    f"{_num(a.get('limit'), 3)} {unit}".strip(),
+                    _fmt(a.get("message")),
+                )
+            )
+        lines += _table(("assumption", "when", "observed", "assumed", "detail"), a_rows)
+    elif summary.get("assumption_violations"):
+        lines += [f"- {m}" for m in summary["assumption_violations"]]
+    else:
+        lines.append("Every assumption checked held.")
+    lines.append("")
+
+    cov = summary.get("coverage")
+    if isinstance(cov, Mapping) and cov:
+        lines += ["### Coverage", ""]
+        labels = {
+            "captures": ("Sensor captures", "", 0),
+            "captures_in_view": ("Captures with the person in reach and field of view", "", 0),
+            "unseen_in_view_s": ("Time unseen while in reach and field of view", "s", 3),
+            "first_in_view_s": ("First fully in view", "s", 3),
+            "first_detection_s": ("First detected", "s", 3),
+            "first_detection_true_separation_m": ("True separation at first detection", "m", 3),
+            "frames": ("Frames", "", 0),
+            "frames_with_a_person": ("Frames with a person", "", 0),
+            "first_detection_measured_separation_m": (
+                "Measured separation at first detection",
+                "m",
+                3,
+            ),
+        }
+        c_rows = [
+            (label, _num(cov[k], d), unit) for k, (label, unit, d) in labels.items() if k in cov
+        ]
+        lines += [*_table(("quantity", "value", "unit"), c_rows), ""]
+
+    task = summary.get("task_usefulness")
+    if isinstance(task, Mapping) and task:
+        lines += ["### Task", ""]
+        comp = task.get("task_completion")
+        t_rows = [
+            ("Task completion", _num(comp, 1, 100.0), "%"),
+            ("Task time", _num(task.get("task_time_s"), 2), "s"),
+            ("Nominal task time (nobody around)", _num(task.get("nominal_task_time_s"), 2), "s"),
+            ("Time lost", _num(task.get("time_lost_s"), 2), "s"),
+        ]
+        if "max_joint_speed_rad_s" in task:
+            t_rows.append(("Max joint speed", _num(task.get("max_joint_speed_rad_s"), 3), "rad/s"))
+        lines += _table(("quantity", "value", "unit"), t_rows)
+        if task.get("flag"):
+            lines += ["", f"**{task['flag']}**"]
+        lines.append("")
+
+    k_rows = []
+    for key, label, unit, scale, dec in _SUMMARY_ROWS:
         if key in summary:
-            rows.append((label, _fmt(summary[key], scale), unit))
-    rows += [(k, _fmt(v), "") for k, v in summary.items() if k not in known]
-    lines += ["## Summary", "", *_table(("quantity", "value", "unit"), rows), ""]
+            k_rows.append((label, _num(summary[key], dec, scale), unit))
+    if k_rows:
+        lines += ["### Key figures", "", *_table(("quantity", "value", "unit"), k_rows), ""]
 
-    lines += ["## Events", ""]
-    if events:
+    sensing = summary.get("sensing")
+    if isinstance(sensing, Mapping) and sensing:
+        lines += ["### Sensing accuracy (person within 1 m)", ""]
+        srows = [("Frames", _num(sensing.get("frames_within_1m"), 0), "")]
+        for key, label in (
+            ("median_abs_error_m", "Median absolute error"),
+            ("worst_abs_error_m", "Worst absolute error"),
+            ("worst_over_m", "Worst overstatement (measured above true)"),
+            ("tolerance_m", "Stated tolerance Z_d"),
+        ):
+            if key in sensing:
+                srows.append((label, _num(sensing[key], 3), "m"))
+        if "within_tolerance" in sensing:
+            srows.append(("Within tolerance", _fmt(sensing["within_tolerance"]), ""))
+        lines += [*_table(("quantity", "value", "unit"), srows), ""]
+
+    lines += ["### Events", ""]
+    merged = merge_chatter(events)
+    if merged:
         ev_rows = []
-        for ev in list(events)[:MAX_EVENT_ROWS]:
-            detail = ", ".join(f"{k}={_fmt(v)}" for k, v in ev.items() if k not in ("t_s", "kind"))
-            ev_rows.append((_fmt(ev.get("t_s")), _fmt(ev.get("kind")), detail))
+        for ev in merged[:MAX_EVENT_ROWS]:
+            detail = ", ".join(
+                f"{k}={_num(v, 3) if isinstance(v, float) else _fmt(v)}"
+                for k, v in ev.items()
+                if k not in ("t_s", "kind")
+            )
+            ev_rows.append((_num(ev.get("t_s"), 3), _fmt(ev.get("kind")), detail))
         lines += _table(("t [s]", "event", "details"), ev_rows)
-        if len(events) > MAX_EVENT_ROWS:
-            lines.append(f"\n… {len(events) - MAX_EVENT_ROWS} more events in report.json")
+        if len(merged) > MAX_EVENT_ROWS:
+            lines.append(f"\n… {len(merged) - MAX_EVENT_ROWS} more events in report.json")
+        lines += [
+            "",
+            "*braking_began*: the first period a safe bound (Eq. 5-6) limits the robot, as in "
+            "Fig. 5; stop/resume events closer than "
+            f"{CHATTER_S * 1e3:.0f} ms are merged (report.json lists each).",
+        ]
     else:
         lines.append("No events.")
     lines.append("")
 
-    lines += ["## Worst-case stop time (Eq. 3 at full speed)", ""]
+    lines += ["### Worst-case stop time (Eq. 3 at full speed)", ""]
     per_joint = stop.get("per_joint_worst_case_s")
     limiting = stop.get("limiting_joint")
+    joint_names = list(stop.get("joints") or [])
     if isinstance(per_joint, list | tuple) and per_joint:
-        worst = stop.get("worst_case_s")
         st_rows = []
         for i, v in enumerate(per_joint, start=1):
-            mark = " (limiting)" if v is not None and v == worst else ""
-            st_rows.append((f"{i}{mark}", _fmt(v)))
+            jn = joint_names[i - 1] if i - 1 < len(joint_names) else f"joint {i}"
+            limiting_here = jn == limiting if joint_names else v == stop.get("worst_case_s")
+            mark = " (limiting)" if limiting_here else ""
+            st_rows.append((f"{jn}{mark}", _num(v, 3)))
         lines += _table(("joint", "worst-case t_stop [s]"), st_rows)
         lines.append("")
     lines.append(
-        f"Limiting joint: {_fmt(limiting)}; worst case: {_fmt(stop.get('worst_case_s'))} s"
+        f"Limiting joint: {_fmt(limiting)}; worst case: {_num(stop.get('worst_case_s'), 3)} s"
     )
     lines.append("")
 
     if plots:
-        lines += ["## Plots", ""]
+        lines += ["### Plots", ""]
         for p in plots:
-            lines += [f"![]({p})", ""]
+            lines += [f"![{p}]({p})", ""]
 
     atomic_write_text(path, "\n".join(lines).rstrip("\n") + "\n")

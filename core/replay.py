@@ -554,8 +554,9 @@ def match_sensor(
         )
     raise bag_error(
         source,
-        f"topic {topic}: the clouds' frame {frame_id!r} is not the sensor profile "
-        f"{prof.name!r}'s frame {prof.frame_id!r}, and no bundled sensor profile has it: "
+        f"topic {topic}: the clouds are in frame {frame_id!r}, the sensor profile "
+        f"{prof.name!r} describes frame {prof.frame_id!r}, and no bundled sensor profile has "
+        "it: "
         "give the recording's sensor profile with --sensor (its rate, t_acq, range and Z_d "
         "are what the replay is judged with)",
     )

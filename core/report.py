@@ -88,6 +88,7 @@ def build_report(
             "schema_version": SCHEMA_VERSION,
             "summary": summary,
             "stop_time": {
+                "joints": list(lim.names),
                 "per_joint_worst_case_s": [float(x) for x in per_joint],
                 "limiting_joint": lim.names[worst],
                 "worst_case_s": float(per_joint[worst]),
@@ -136,7 +137,9 @@ def task_usefulness(
         else None
     )
     flag: str | None = None
-    cause = idle_cause(resolved, braking_start_m) if not moved or run.task_completion < 1 else None
+    cause = (
+        idle_cause(resolved, braking_start_m, run) if not moved or run.task_completion < 1 else None
+    )
     if not moved:
         flag = f"robot idle: the robot never moved in {duration:.1f} s"
     elif (
@@ -162,7 +165,9 @@ def task_usefulness(
     }
 
 
-def idle_cause(resolved: ResolvedPipeline, braking_start_m: float) -> str | None:
+def idle_cause(
+    resolved: ResolvedPipeline, braking_start_m: float, run: RunResult | None = None
+) -> str | None:
     """A sensor or controller setting that keeps the robot from moving, when there is one.
 
     With nobody in view the controller's separation is at most the clear distance less what
@@ -191,6 +196,14 @@ def idle_cause(resolved: ResolvedPipeline, braking_start_m: float) -> str | None
             f"with nobody in view the controller's separation stays below {max(free_m, 0):.2f} m "
             f"(sensor {sensor.name!r}: t_acq {sensor.t_acq_s:g} s, {sensor.rate_hz:g} Hz), under "
             f"the {need_m:.3f} m the robot needs to move at all"
+        )
+    if run is not None and run.fallbacks and run.cycles and run.fallbacks >= 0.5 * run.cycles:
+        reasons = sorted(
+            {str(e.detail.get("reason")) for e in run.events if e.kind == "braking_fallback"}
+        )
+        why.append(
+            f"the QP fell back to braking in {run.fallbacks} of {run.cycles} periods "
+            f"({'; '.join(reasons)})"
         )
     return "; ".join(why) if why else None
 

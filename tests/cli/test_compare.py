@@ -71,7 +71,8 @@ def test_compare_one_mode_and_bad_modes(tmp_path: Path, capsys: pytest.CaptureFi
     rc = main(["compare", str(_pipeline(tmp_path)), "--modes", "adaptive,warp", "--json"])
     captured = capsys.readouterr()
     assert rc == 2
-    assert captured.out == ""
+    (problem,) = json.loads(captured.out)["errors"]  # --json: the error as a document too
+    assert problem["field"] == "--modes"
     assert (
         "--modes: unknown controller mode 'warp'; known: adaptive, zones, iso-ssm" in captured.err
     )

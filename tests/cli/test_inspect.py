@@ -105,7 +105,12 @@ def test_broken_bags_exit_2_with_one_line(
     path = REALBAGS / bag
     assert main(["inspect", str(path), *(["--json"] if as_json else [])]) == 2
     out, err = capsys.readouterr()
-    assert out == ""
+    if as_json:  # one JSON document on stdout as well: the same problem, file and message
+        (problem,) = json.loads(out)["errors"]
+        assert problem["file"] == str(path)
+        assert problem["message"].startswith(what)
+    else:
+        assert out == ""
     lines = err.splitlines()
     assert len(lines) == 1
     assert lines[0].startswith(f"error: {path}: {what}")
@@ -131,7 +136,7 @@ def test_damage_found_mid_read_exits_2(tmp_path: Path, capsys: pytest.CaptureFix
     bad.write_bytes(bytes(data))
     assert main(["inspect", str(bad), "--json"]) == 2
     out, err = capsys.readouterr()
-    assert out == ""
+    assert [p["file"] for p in json.loads(out)["errors"]] == [str(bad)]
     assert err.splitlines() == [
         f"error: {bad}: cannot read messages: RuntimeError: LZ4F_decompress failed with code: ERROR_decompressionFailed"
     ]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from svcctl.cli import verify_limits
@@ -89,8 +91,13 @@ def test_exceptions_map_to_exit_codes(
     monkeypatch.delenv("SVCCTL_DEBUG", raising=False)
     monkeypatch.setattr(verify_limits, "check_robot_sheet", raising(exc))
     rc, out, err = run(capsys, "verify-limits", "franka-panda", "--json")
-    assert (rc, out) == (code, "")
+    assert rc == code
     assert err.splitlines() == ([] if match is None else [match])
+    if match is None:
+        assert out == ""
+    else:  # --json: the error is one JSON document on stdout too
+        (problem,) = json.loads(out)["errors"]
+        assert problem["message"] in match
     assert "Traceback" not in err
 
 

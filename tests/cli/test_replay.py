@@ -61,9 +61,21 @@ def test_replay_writes_the_report_and_prints_one_json_document(
     bag = _bag(tmp_path / "far.bag", 3.0)
     out = tmp_path / "out"
     rc = main(["replay", str(bag), "--pipeline", str(pipe), "--out", str(out), "--json"])
-    doc = json.loads(capsys.readouterr().out)
-    assert rc == 0
-    assert doc["summary"]["compliant"] is True
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    # A person seen 2 m away the whole time: braking was never tested, so nothing is proven.
+    assert rc == 1
+    assert doc["summary"]["verdict"] == "inconclusive"
+    assert "braking start distance" in doc["summary"]["verdict_reasons"][0]
+    assert captured.err.startswith("Verdict: INCONCLUSIVE")
+    assert doc["pipeline"]["scenario"] is None  # the bag is the scenario
+    assert doc["replay"]["sensor"] == "laser-scanner"
+    assert "base frame" in doc["replay"]["sensor_choice"]
+    summary_md = (out / "summary.md").read_text()
+    assert summary_md.startswith("# Verdict: INCONCLUSIVE")
+    assert "Scenario" not in summary_md
+    assert str(bag) in summary_md
+    assert "/scan_points" in summary_md
     assert doc["replay"]["topic"] == "/scan_points"  # the only cloud topic
     assert doc["replay"]["clouds_used"] == 25
     assert doc["summary"]["min_separation_m"] is None  # no ground truth in a replay
@@ -84,9 +96,50 @@ def test_audit_exits_1_with_the_planted_violation_and_0_without(
     assert rc == 1
     assert {(v["t_s"], v["joint"]) for v in doc["violations"]} == {(0.5, "panda_joint2")}
     assert json.loads((tmp_path / "a" / "report.json").read_text()) == doc
-    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + 0.25)
+    # the same person, joint 2 moving at 0.05 rad/s (inside its band): compliant
+    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + 0.25, planted_qd=0.05)
     assert main([*args, str(ok), "--out", str(tmp_path / "b"), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["summary"]["violations"] == 0
+    s = json.loads(capsys.readouterr().out)["summary"]
+    assert (s["violations"], s["verdict"]) == (0, "compliant")
+    # a robot at rest the whole recording tests nothing
+    rest = _bag(tmp_path / "rest.bag", 0.28 + 0.46 + 0.15 + 0.25)
+    assert main([*args, str(rest), "--out", str(tmp_path / "c"), "--json"]) == 1
+    s = json.loads(capsys.readouterr().out)["summary"]
+    assert (s["violations"], s["verdict"]) == (0, "inconclusive")
+    assert any("never moved" in r for r in s["verdict_reasons"])
+
+
+def test_a_replay_in_which_nobody_is_ever_detected_is_inconclusive(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pipe = _pipeline(tmp_path)
+    bag = _bag(tmp_path / "empty.bag", 30.0)  # beyond the scanner's 9 m: no valid return
+    out = tmp_path / "out"
+    rc = main(["replay", str(bag), "--pipeline", str(pipe), "--out", str(out), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 1
+    s = doc["summary"]
+    assert (s["verdict"], s["violations"], s["replay_detections"]) == ("inconclusive", 0, 0)
+    assert s["closest_approach_m"] is None
+    assert "no person was ever detected" in s["verdict_reasons"][0]
+
+
+def test_a_cloud_frame_of_another_sensor_picks_its_bundled_profile_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The default pipeline's sensor is the Kinect; the shipped laser recording's clouds are
+    in frame 'laser': the laser-scanner profile (its t_acq, rate, range) is used, and named."""
+    bag = Path(__file__).resolve().parents[2] / "recordings" / "paper-walk-in-laser.bag"
+    out = tmp_path / "out"
+    rc = main(["replay", str(bag), "--out", str(out), "--no-plots", "--json"])
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert rc in (0, 1)
+    assert doc["replay"]["sensor"] == "laser-scanner"
+    assert doc["pipeline"]["t_acq_s"] == 0.04
+    assert doc["replay"]["sensor_choice"].startswith("laser-scanner (picked: its frame_id 'laser'")
+    assert "sensor profile: laser-scanner (picked" in " ".join(captured.err.split())
+    assert "laser-scanner" in (out / "summary.md").read_text()
 
 
 def test_a_real_bag_replays_with_a_sensor_extrinsic_and_an_unplaced_frame_exits_2(
@@ -108,12 +161,14 @@ def test_a_real_bag_replays_with_a_sensor_extrinsic_and_an_unplaced_frame_exits_
     assert rc in (0, 1)
     assert doc["replay"]["clouds_used"] == 3
     assert doc["replay"]["frames"] == {"kinect2_tripodA_rgb_optical_frame": "sensor extrinsic"}
+    # Without --sensor: the pipeline's laser scanner does not describe that frame, and no
+    # bundled profile does: the replay asks for the recording's own sensor profile.
     rc = main(["replay", str(bag), "--pipeline", str(pipe), "--out", str(tmp_path / "p")])
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert "cloud frame 'kinect2_tripodA_rgb_optical_frame' cannot be placed" in err[0]
-    assert "known frames: 'laser', 'panda_link0'" in err[0]
+    assert "the clouds are in frame 'kinect2_tripodA_rgb_optical_frame'" in err[0]
+    assert "with --sensor" in err[0]
 
 
 def test_a_missing_topic_and_a_bag_without_clouds_exit_2_in_one_line(

@@ -153,7 +153,16 @@ def test_syntax_error_exits_2_with_line_and_column(
 ) -> None:
     f = syntax_error(tmp_path)
     rc, out, err = run(capsys, "verify-limits", str(f), "--json")
-    assert (rc, out) == (2, "")
+    assert rc == 2
+    assert json.loads(out)["errors"] == [  # --json: the error as one JSON document too
+        {
+            "file": str(f),
+            "joint": None,
+            "field": None,
+            "message": "TOML syntax error: Expected ']' at the end of a table declaration "
+            "(at line 2, column 7)",
+        }
+    ]
     assert err.splitlines() == [
         f"error: {f}: TOML syntax error: Expected ']' at the end of a table declaration "
         "(at line 2, column 7)"
@@ -229,6 +238,7 @@ def test_console_script(tmp_path: Path) -> None:
         timeout=120,
         check=False,
     )
-    assert (syn.returncode, syn.stdout) == (2, "")
+    assert syn.returncode == 2
+    assert "(at line 2, column 7)" in json.loads(syn.stdout)["errors"][0]["message"]
     assert "(at line 2, column 7)" in syn.stderr
     assert "Traceback" not in syn.stderr

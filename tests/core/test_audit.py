@@ -122,7 +122,9 @@ def test_a_compliant_recording_has_no_violation(tmp_path: Path) -> None:
     pipe = write_inputs(tmp_path)
     out = audit_bags([audit_bag(tmp_path / "ok.bag", {})], pipeline=pipe)
     assert out.result.violations == []
-    assert out.report["summary"]["compliant"] is True
+    # The recorded robot never moves: no violation, and nothing tested (inconclusive).
+    assert out.report["summary"]["verdict"] == "inconclusive"
+    assert out.report["summary"]["task_usefulness"]["moved"] is False
     assert out.report["summary"]["joint_states"] == 299
     assert out.report["summary"]["clouds_used"] == 300
 

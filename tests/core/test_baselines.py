@@ -25,6 +25,7 @@ from svcctl.core.errors import InputError
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import resolve_pipeline
 from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.verdict import expected_verdicts
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "recordings"
 LIM = load_robot_profile("franka-panda").arrays()
@@ -32,12 +33,15 @@ V_H, DT, T_ACQ = 1.6, 0.001, 0.03
 
 
 def _compliant_scenarios() -> list[Path]:
-    """Shipped scripts with a person that the adaptive controller is expected to pass (the
-    fault scripts whose ``expect`` says "not compliant" break the v_h assumption on purpose)."""
+    """Shipped scripts with a person whose ``expect`` states the verdict ``compliant`` with the
+    default sensor (the others break an assumption on purpose, or test nothing)."""
     out = []
+    default_sensor = resolve_pipeline(None).sensor.name
     for p in sorted(RECORDINGS.glob("*.toml")):
         doc = tomllib.loads(p.read_text())
-        if "human" in doc and str(doc.get("expect", "")).startswith("compliant"):
+        expect = str(doc.get("expect", ""))
+        stated = expected_verdicts(expect) if expect.startswith("verdict:") else {}
+        if "human" in doc and stated.get(default_sensor) == "compliant":
             out.append(p)
     return out
 

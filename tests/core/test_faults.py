@@ -285,7 +285,7 @@ def test_a_failed_qp_gives_the_fastest_admissible_deceleration() -> None:
     assert np.all(good.command <= good.upper + 1e-9)
 
 
-def test_a_run_whose_solver_always_fails_brakes_reports_it_and_stays_compliant(
+def test_a_run_whose_solver_always_fails_brakes_reports_it_and_stays_safe(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     solvers: list[FailingSolver] = []
@@ -304,8 +304,13 @@ def test_a_run_whose_solver_always_fails_brakes_reports_it_and_stays_compliant(
     assert events
     assert events[0].detail["reason"] == "failing: forced failure"
     assert run.monitor.violations == 0
-    assert _compliant(r, run)
     report = build_report(r, run, None)
+    # A robot that never moves tests nothing: inconclusive, flagged with the likely cause.
+    assert report["summary"]["verdict"] == "inconclusive"
+    task = report["summary"]["task_usefulness"]
+    assert task["moved"] is False
+    assert task["flag"].startswith("robot idle: the robot never moved")
+    assert "failing: forced failure" in task["likely_cause"]
     assert report["summary"]["braking_fallbacks"] == run.fallbacks
     assert any(e["kind"] == "braking_fallback" for e in report["events"])
 

@@ -213,19 +213,18 @@ def test_summary_markdown_compliant(tmp_path: Path) -> None:
     path = tmp_path / "summary.md"
     write_summary_markdown(_report(), path, ["fig5.png", "fig6.png"])
     text = path.read_text(encoding="utf-8")
-    assert "**Verdict: COMPLIANT**" in text
+    assert text.startswith("# Verdict: INCONCLUSIVE\n")  # no braking start distance given
     assert "NOT COMPLIANT" not in text
-    assert "incomplete run" not in text
-    assert "![](fig5.png)" in text
-    assert "![](fig6.png)" in text
+    assert "interrupted" not in text
+    assert "![fig5.png](fig5.png)" in text
+    assert "![fig6.png](fig6.png)" in text
     assert "braking_began" in text
     assert "sensor_stale" in text
     assert "qp\\|infeasible" in text  # pipes escaped inside a table cell
     assert "panda_joint2" in text
     assert "0.268" in text
-    assert "| Task completion | 95 | % |" in text
-    assert "| Max tracking error | 4.2 | mm |" in text
-    assert "| Task time | n/a | s |" in text
+    assert "| Max tracking error | 4.20 | mm |" in text
+    assert "| Min separation (true) | 0.100 | m |" in text
     assert "demo" in text
     assert "kinect" in text
 
@@ -245,13 +244,13 @@ def test_summary_markdown_not_compliant_incomplete_with_none_and_inf(tmp_path: P
     path = tmp_path / "summary.md"
     write_summary_markdown(report, path, [])
     text = path.read_text(encoding="utf-8")
-    assert "**Verdict: NOT COMPLIANT**" in text
-    assert "incomplete run" in text
-    assert "7 violation" in text
+    assert text.startswith("# Verdict: ASSUMPTIONS BROKEN\n")  # whatever the violations
+    assert "- human faster than v_h" in text
+    assert "| Violation periods | 7 | periods |" in text
+    assert "| Run complete | no |  |" in text
     assert "| Min separation (true) | n/a | m |" in text
     assert "| Min time to collision | ∞ | s |" in text
-    assert "| Max stop time (Eq. 3) | n/a | s |" in text
-    assert "human faster than v_h" in text
+    assert "| Max stop time (Eq. 3, actual velocity) | n/a | s |" in text
     assert "No events." in text
     assert "![" not in text
 
@@ -259,7 +258,9 @@ def test_summary_markdown_not_compliant_incomplete_with_none_and_inf(tmp_path: P
 def test_summary_markdown_minimal_report(tmp_path: Path) -> None:
     path = tmp_path / "summary.md"
     write_summary_markdown({"summary": {"compliant": None}}, path, [])
-    assert "NOT COMPLIANT" in path.read_text(encoding="utf-8")
+    assert path.read_text(encoding="utf-8").startswith(
+        "# Verdict: INCONCLUSIVE"
+    )  # nothing to judge
 
 
 # ---------------------------------------------------------------------------- atomic writes
@@ -317,3 +318,42 @@ def test_plot_failure_leaves_no_partial_file(tmp_path: Path) -> None:
     with pytest.raises(KeyError, match="t_stop_s"):
         plot_fig5(cols, path, t_acq_s=T_ACQ, dt_s=DT)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_summary_markdown_reads_as_a_report(tmp_path: Path) -> None:
+    """Verdict first, assumptions with when and by how much, joints by name, chatter merged."""
+    report = _report(
+        verdict="assumptions_broken",
+        verdict_reasons=["person walks at 2.50 m/s"],
+        assumptions=[
+            {"kind": "person_speed", "message": "person walks at 2.50 m/s", "start_s": 1.0,
+             "end_s": 2.04, "value": 2.5, "limit": 1.6, "excess": 0.9, "unit": "m/s"},
+        ],
+        braking_start_distance_m=0.5216,
+        coverage={"captures": 30, "unseen_in_view_s": 0.0, "first_detection_s": 1.2,
+                  "first_detection_true_separation_m": 1.47474},
+        task_usefulness={"moved": True, "task_completion": 0.5, "task_time_s": None,
+                         "nominal_task_time_s": 14.0, "time_lost_s": None,
+                         "flag": "robot idle: it completed 50% of its task"},
+    )  # fmt: skip
+    report["stop_time"]["joints"] = [f"panda_joint{i}" for i in range(1, 8)]
+    report["events"] = [
+        {"t_s": 5.46, "kind": "stopped"},
+        {"t_s": 8.403, "kind": "resumed"},
+        {"t_s": 8.413, "kind": "stopped"},
+        {"t_s": 8.437, "kind": "resumed"},
+        {"t_s": 8.462, "kind": "stopped"},
+        {"t_s": 8.47, "kind": "resumed"},
+    ]
+    path = tmp_path / "summary.md"
+    write_summary_markdown(report, path, [])
+    text = path.read_text(encoding="utf-8")
+    first, *_ = text.splitlines()
+    assert first == "# Verdict: ASSUMPTIONS BROKEN"
+    assert "| person_speed | 1.000–2.040 s | 2.500 m/s | 1.600 m/s |" in text
+    assert "| True separation at first detection | 1.475 | m |" in text
+    assert "**robot idle: it completed 50% of its task**" in text
+    assert "| panda_joint2 (limiting) | 0.268 |" in text
+    assert text.count("| stopped |") == 1  # 5.46 s alone; 8.403-8.47 s merged into one row
+    assert "resumed, then stop/resume chatter" in text
+    assert "until_s=8.470" in text

@@ -264,7 +264,7 @@ def test_tf_places_a_slashed_frame_and_an_unknown_frame_lists_the_known_ones(
     # the clouds hold the person's ring alone (no floor, no robot): taken as the whole scene
     out = replay_bags(
         [bag], pipeline=inputs / "pipe.toml",
-        overrides={"perception": {"unobserved_region": False}},
+        sensor="laser-scanner", overrides={"perception": {"unobserved_region": False}},
     )  # fmt: skip
     assert out.report["replay"]["frames"] == {"cam": "tf"}  # leading slash: the same frame
     # the person ring at x = 2 in /cam is at x = 3 in the base frame
@@ -275,7 +275,7 @@ def test_tf_places_a_slashed_frame_and_an_unknown_frame_lists_the_known_ones(
         match=r"cloud frame 'nowhere' cannot be placed in the robot base frame 'panda_link0'.*"
         r"known frames: 'cam', 'laser', 'panda_link0'",
     ):
-        replay_bags([bad], pipeline=inputs / "pipe.toml")
+        replay_bags([bad], pipeline=inputs / "pipe.toml", sensor="laser-scanner")
 
 
 def test_laserscan_messages_replay(inputs: Path, tmp_path: Path) -> None:
@@ -397,6 +397,10 @@ def test_real_bags_replay_with_a_sensor_extrinsic(
             overrides={"perception": {"min_cluster_points": 3, "unobserved_region": False}},
         )  # fmt: skip
         assert rerun.report["summary"]["min_measured_separation_m"] is None
+        # no person ever detected: nothing was tested, whatever the violations
+        s = out.report["summary"]
+        assert (s["verdict"], s["replay_detections"]) == ("inconclusive", 0)
+        assert "no person was ever detected" in " ".join(s["verdict_reasons"])
 
 
 def test_a_real_bags_frame_without_a_placement_names_the_known_frames(
@@ -404,6 +408,9 @@ def test_a_real_bags_frame_without_a_placement_names_the_known_frames(
 ) -> None:
     path = (REALBAGS / "pointcloudset_ouster_os1_points.bag").resolve()
     with pytest.raises(BagError, match=r"cloud frame 'os1_lidar' cannot be placed.*known frames: "):
+        replay_bags([path], pipeline=inputs / "pipe.toml", sensor="laser-scanner")
+    # Without --sensor the frame first says it is not the pipeline's laser scanner.
+    with pytest.raises(BagError, match=r"clouds are in frame 'os1_lidar'.*with --sensor"):
         replay_bags([path], pipeline=inputs / "pipe.toml")
 
 
