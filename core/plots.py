@@ -36,6 +36,7 @@ from svcctl.core.atomic import atomic_write_bytes, atomic_write_text
 
 __all__ = [
     "braking_onset_index",
+    "fig6_phases",
     "merge_chatter",
     "most_constrained_joint",
     "plot_compare",
@@ -267,11 +268,17 @@ def plot_fig5(
     t_acq_s: float,
     dt_s: float,
     title: str = "",
+    braking_began_s: Sequence[float] | None = None,
+    joint_names: Sequence[str] | None = None,
 ) -> None:
-    """The paper's Fig. 5: time to collision vs stop time, and the critical joint in its band.
+    r"""The paper's Fig. 5: time to collision vs stop time, and the critical joint in its band.
 
     ``joint`` is 1-based; None picks :func:`most_constrained_joint`. Needs ``t_s``, ``t_col_s``
-    and ``t_stop_s``; the bottom panel needs ``qd_j`` and ``qd_brake_j``.
+    and ``t_stop_s``; the bottom panel needs ``qd_j`` and ``qd_brake_j``. ``braking_began_s``:
+    the run's ``braking_began`` events (the first period a safe bound limits the robot), drawn
+    as the braking lines so the figure and the events agree; without them, the first sample
+    with :math:`t_{col} \le t_{stop} + \Delta t + t_{acq}` (:func:`braking_onset_index`).
+    ``joint_names`` label the joint by name.
     """
     t = _need(columns, "t_s")
     t_col = _need(columns, "t_col_s")
@@ -339,25 +346,106 @@ def plot_fig5(
     ax_q.grid(True, alpha=0.3)
     ax_q.set_xlabel("time [s]")
 
-    if onset is not None and math.isfinite(float(t[onset])):
-        t_on = float(t[onset])
+    if braking_began_s is not None:
+        onsets = [float(x) for x in braking_began_s if math.isfinite(float(x))]
+    elif onset is not None and math.isfinite(float(t[onset])):
+        onsets = [float(t[onset])]
+    else:
+        onsets = []
+    for n, t_on in enumerate(onsets):
         for k, ax in enumerate((ax_t, ax_q)):
-            ax.axvline(
-                t_on,
-                color="k",
-                linewidth=1.0,
-                label=f"braking begins (t = {t_on:.3f} s)" if k == 0 else None,
-            )
+            label = None
+            if k == 0 and n == 0:
+                first = f"braking began (t = {t_on:.3f} s"
+                label = first + (f", {len(onsets)} times)" if len(onsets) > 1 else ")")
+            ax.axvline(t_on, color="k", linewidth=1.0, label=label)
+    if joint is not None and joint_names is not None and joint - 1 < len(joint_names):
+        ax_q.set_ylabel(f"{joint_names[joint - 1]} velocity [rad/s]")
     _set_xlim(ax_t, t)
-    ax_t.legend(loc="upper right", fontsize=8)
-    ax_q.legend(loc="upper right", fontsize=8)
+    _outside_legend(ax_t)
+    _outside_legend(ax_q)
     _save(fig, path)
 
 
-def plot_fig6(columns: Mapping[str, NDArray[np.float64]], path: Path, *, title: str = "") -> None:
+def _outside_legend(ax: Axes, ncols: int = 1) -> None:
+    """The legend beside the axes (never over the data)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(
+            loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0,
+            ncols=ncols,
+        )  # fmt: skip
+
+
+#: A "full speed" phase shorter than this between two others is a pause, not a phase [s].
+MIN_PHASE_S = 1.0
+_COLOURS = {
+    "full speed": "#2ca02c",
+    "approach: braking": "#ff7f0e",
+    "stopped": "#d62728",
+    "close work, slowed": "#9467bd",
+}
+
+
+def fig6_phases(
+    events: Sequence[Mapping[str, Any]], t_end_s: float
+) -> list[tuple[float, float, str, str]]:
+    """The paper's phases (Fig. 6) from the run's events, as ``(start_s, end_s, label, colour)``:
+    full speed; ``approach: braking`` (the first braking after full speed); ``stopped``;
+    ``close work, slowed`` (resumed, or braking again, after a stop); full speed again once
+    braking is released. Stop/resume chatter (:func:`merge_chatter`) and full-speed pauses
+    shorter than ``MIN_PHASE_S`` do not open a phase."""
+    marks: list[tuple[float, str]] = [(0.0, "full speed")]
+    stopped_once = False
+    for ev in merge_chatter(events):
+        kind = str(ev.get("kind", ""))
+        t = float(ev.get("t_s", 0.0))
+        if kind.endswith("then stop/resume chatter"):
+            kind = str(ev.get("ends"))
+            t = float(ev.get("until_s", t))
+        if not 0.0 <= t <= t_end_s:
+            continue
+        label = {
+            "braking_began": "close work, slowed" if stopped_once else "approach: braking",
+            "stopped": "stopped",
+            "resumed": "close work, slowed",
+            "braking_released": "full speed",
+        }.get(kind)
+        if kind == "stopped":
+            stopped_once = True
+        if label is not None:
+            marks.append((t, label))
+    spans = [
+        (t0, marks[k + 1][0] if k + 1 < len(marks) else t_end_s, label)
+        for k, (t0, label) in enumerate(marks)
+    ]
+    kept: list[tuple[float, float, str]] = []
+    for k, (t0, t1, label) in enumerate(spans):
+        pause = label == "full speed" and 0 < k < len(spans) - 1 and t1 - t0 < MIN_PHASE_S
+        if t1 <= t0 or pause:
+            continue
+        if kept and (kept[-1][2] == label or kept[-1][1] < t0):
+            a, _, lab = kept.pop()
+            if lab == label:
+                kept.append((a, t1, label))
+                continue
+            kept.append((a, t0, lab))
+        kept.append((t0, t1, label))
+    return [(a, b, lab, _COLOURS[lab]) for a, b, lab in kept]
+
+
+def plot_fig6(
+    columns: Mapping[str, NDArray[np.float64]],
+    path: Path,
+    *,
+    title: str = "",
+    events: Sequence[Mapping[str, Any]] | None = None,
+    joint_names: Sequence[str] | None = None,
+) -> None:
     """The paper's Fig. 6: separation, v_des, tracking error, joints 1 and 3 in their bands.
 
-    Any missing column leaves its panel empty; slowed periods (``time_scale < 1``) are shaded.
+    Any missing column leaves its panel empty; slowed periods (``time_scale < 1``) are shaded;
+    with the run's ``events``, the paper's phases (:func:`fig6_phases`) are marked along the
+    top and by vertical lines.
     """
     t = _need(columns, "t_s")
     fig, (ax_s, ax_v, ax_e, ax_q) = _new_figure(4, title)
@@ -365,6 +453,18 @@ def plot_fig6(columns: Mapping[str, NDArray[np.float64]], path: Path, *, title: 
     for k, ax in enumerate((ax_s, ax_v, ax_e, ax_q)):
         _shade(ax, spans, label=k == 0)
         ax.grid(True, alpha=0.3)
+    ft = t[np.isfinite(t)]
+    if events and ft.size:
+        for k, (t0, t1, label, colour) in enumerate(fig6_phases(events, float(ft.max()))):
+            ax_s.axvspan(t0, t1, ymin=0.94, ymax=1.0, color=colour, alpha=0.6, linewidth=0)
+            if t1 - t0 >= 0.08 * (float(ft.max()) - float(ft.min())):
+                ax_s.text(
+                    0.5 * (t0 + t1), 1.02, label, transform=ax_s.get_xaxis_transform(),
+                    ha="center", va="bottom", fontsize=7,
+                )  # fmt: skip
+            if k:
+                for ax in (ax_s, ax_v, ax_e, ax_q):
+                    ax.axvline(t0, color=colour, linewidth=0.8, linestyle=":")
 
     sep = _col(columns, "separation_m")
     sep_true = _col(columns, "separation_true_m")
@@ -411,10 +511,11 @@ def plot_fig6(columns: Mapping[str, NDArray[np.float64]], path: Path, *, title: 
     ax_q.set_ylabel("joint velocity [rad/s]")
     ax_q.set_xlabel("time [s]")
 
+    if joint_names is not None and len(joint_names) >= 3:
+        ax_q.set_ylabel(f"{joint_names[0]}, {joint_names[2]}\nvelocity [rad/s]")
     _set_xlim(ax_s, t)
     for ax in (ax_s, ax_v, ax_e, ax_q):
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper right", fontsize=8, ncols=2 if ax is ax_q else 1)
+        _outside_legend(ax)
     _save(fig, path)
 
 

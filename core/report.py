@@ -256,14 +256,23 @@ def write_report(
         written.append(p)
     plots: list[str] = []
     if resolved.config.report.plots and run.cycles > 1:
+        names = resolved.robot.arrays().names
         plot_fig5(
             run.columns,
             out_dir / "fig5.png",
             t_acq_s=resolved.sensor.t_acq_s,
             dt_s=resolved.config.controller.dt_s,
             title=f"{resolved.config.name}: time to collision and stop time",
+            braking_began_s=[e.t_s for e in run.events if e.kind == "braking_began"],
+            joint_names=names,
         )
-        plot_fig6(run.columns, out_dir / "fig6.png", title=f"{resolved.config.name}")
+        plot_fig6(
+            run.columns,
+            out_dir / "fig6.png",
+            title=f"{resolved.config.name}",
+            events=[e.as_dict() for e in run.events],
+            joint_names=names,
+        )
         plots = ["fig5.png", "fig6.png"]
         written += [out_dir / p for p in plots]
     write_summary_markdown(report, out_dir / "summary.md", plots)

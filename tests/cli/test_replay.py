@@ -96,8 +96,9 @@ def test_audit_exits_1_with_the_planted_violation_and_0_without(
     assert rc == 1
     assert {(v["t_s"], v["joint"]) for v in doc["violations"]} == {(0.5, "panda_joint2")}
     assert json.loads((tmp_path / "a" / "report.json").read_text()) == doc
-    # the same person, joint 2 moving at 0.05 rad/s (inside its band): compliant
-    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + 0.25, planted_qd=0.05)
+    # a person 0.4 m + Z_d away (inside the 0.54 m braking start distance), joint 2 moving at
+    # 0.05 rad/s, well inside its band: compliant
+    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + 0.15 + 0.4, planted_qd=0.05)
     assert main([*args, str(ok), "--out", str(tmp_path / "b"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)["summary"]
     assert (s["violations"], s["verdict"]) == (0, "compliant")

@@ -16,6 +16,7 @@ from svcctl.core.plots import (
     DPI,
     FIGSIZE_IN,
     braking_onset_index,
+    fig6_phases,
     most_constrained_joint,
     plot_compare,
     plot_fig5,
@@ -357,3 +358,31 @@ def test_summary_markdown_reads_as_a_report(tmp_path: Path) -> None:
     assert text.count("| stopped |") == 1  # 5.46 s alone; 8.403-8.47 s merged into one row
     assert "resumed, then stop/resume chatter" in text
     assert "until_s=8.470" in text
+
+
+def test_fig6_phases_follow_the_events_and_ignore_chatter(tmp_path: Path) -> None:
+    events = [
+        {"t_s": 5.398, "kind": "braking_began"},
+        {"t_s": 5.46, "kind": "stopped"},
+        {"t_s": 8.403, "kind": "resumed"},
+        {"t_s": 8.413, "kind": "stopped"},
+        {"t_s": 8.437, "kind": "resumed"},
+        {"t_s": 10.649, "kind": "braking_released"},
+        {"t_s": 10.899, "kind": "braking_began"},  # a 0.25 s pause is no full-speed phase
+        {"t_s": 13.049, "kind": "braking_released"},
+    ]
+    phases = fig6_phases(events, 26.0)
+    assert [(round(a, 3), p) for a, _, p, _ in phases] == [
+        (0.0, "full speed"),
+        (5.398, "approach: braking"),
+        (5.46, "stopped"),
+        (8.437, "close work, slowed"),
+        (13.049, "full speed"),
+    ]
+    assert phases[-1][1] == 26.0
+    path = tmp_path / "fig6.png"
+    plot_fig6(_columns(), path, events=events, joint_names=[f"j{i}" for i in range(1, 8)])
+    _check_png(path)
+    path5 = tmp_path / "fig5.png"
+    plot_fig5(_columns(), path5, t_acq_s=T_ACQ, dt_s=DT, braking_began_s=[1.0, 2.0])
+    _check_png(path5)
