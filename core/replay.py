@@ -535,6 +535,11 @@ def match_sensor(
     frame = normalise_frame(frame_id)
     prof = resolved.sensor
     if given:
+        if frame != normalise_frame(prof.frame_id):
+            return resolved, (
+                f"{prof.name} (given with --sensor; it describes frame {prof.frame_id!r}, the "
+                f"clouds are in {frame_id!r})"
+            )
         return resolved, f"{prof.name} (given with --sensor)"
     root = base_frame(resolved.robot)
     bases = {root} | ({normalise_frame(prof.extrinsic.parent_frame)} if prof.extrinsic else set())

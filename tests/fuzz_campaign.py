@@ -275,8 +275,13 @@ def check_cli(target: str, rc: int, stdout: str, stderr: str) -> str | None:
             return f"exit 2 but stderr is not error lines: {stderr[:300]!r}"
         if target == "bag" and len(lines) != 1:
             return f"exit 2 with {len(lines)} stderr lines for one bag"
-        if stdout.strip():
-            return "exit 2 with output on stdout"
+        if stdout.strip():  # with --json: the same problems as one {"errors": [...]} document
+            try:
+                errors = json.loads(stdout)["errors"]
+            except (ValueError, KeyError, TypeError):
+                return f"exit 2 with stdout that is not an errors document: {stdout[:200]!r}"
+            if len(errors) != len(lines) or not all(e.get("message") for e in errors):
+                return f"exit 2: {len(errors)} JSON errors for {len(lines)} error lines"
         return None
     if rc == 0 or (rc == 1 and target != "bag"):
         try:
