@@ -267,7 +267,7 @@ def write_run_mcap(
                     data=bytes(ts.serialize_cdr(msg, msgtype)),
                 )
                 counts[topic] = counts.get(topic, 0) + 1
-            writer.finish()  # type: ignore[no-untyped-call]
+            writer.finish()  # type: ignore[no-untyped-call, unused-ignore]
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)

@@ -7,7 +7,7 @@ properties. ``SCHEMA_VERSION`` changes when a documented field changes meaning o
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -20,7 +20,11 @@ class _Open(BaseModel):
 
 
 class Summary(_Open):
-    compliant: bool = Field(description="the monitor found no violation and the run completed")
+    verdict: Literal["compliant", "not_compliant", "assumptions_broken", "inconclusive"] = Field(
+        description="svcctl.core.verdict.verdict_of(summary): exit 0 only for compliant"
+    )
+    verdict_reasons: list[str] = Field(default_factory=list, description="why, one per line")
+    compliant: bool = Field(description="verdict == 'compliant' (kept for older consumers)")
     complete: bool = Field(description="false when the run was interrupted (Ctrl-C)")
     violations: int = Field(description="control periods the monitor flagged")
     cycles: int = Field(description="control periods simulated")
@@ -35,6 +39,23 @@ class Summary(_Open):
     rms_tracking_error_m: float | None = Field(description="[m]")
     assumption_violations: list[str] = Field(
         description="short statements of the run's assumptions that did not hold"
+    )
+    assumptions: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="each broken assumption: kind, message, start_s, end_s [s], value, limit, "
+        "excess, unit",
+    )
+    braking_start_distance_m: float | None = Field(
+        None, description="v_h (max t_stop(qd_max) + dt + t_acq) [m]"
+    )
+    closest_approach_m: float | None = Field(
+        None, description="least true (synthetic) or measured (replay) separation [m]"
+    )
+    coverage: dict[str, Any] | None = Field(
+        None, description="time unseen while in view [s], first detection and its separation"
+    )
+    task_usefulness: dict[str, Any] | None = Field(
+        None, description="moved, task_completion, time_lost_s [s], flag ('robot idle: ...')"
     )
     rate_limiter_clipped_cycles: int = Field(description="periods the rate limiter clipped")
     braking_fallbacks: int = Field(description="periods on the fastest admissible deceleration")
