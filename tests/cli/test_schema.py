@@ -34,8 +34,9 @@ def test_a_real_report_matches_the_schema(
         ["simulate", "--sensor", "ideal", "--scenario", str(script), "--no-plots",
          "--set", "trajectory.repeat=1", "--out", str(tmp_path / "r"), "--json"]
     )  # fmt: skip
-    assert rc == 0
     report = json.loads(capsys.readouterr().out)
+    assert rc == 1  # 0.84 m away at most: braking not tested, inconclusive (issue 15)
+    assert report["summary"]["verdict"] == "inconclusive"
     assert report["schema_version"] == SCHEMA_VERSION
     assert json.loads((tmp_path / "r" / "report.json").read_text())["schema_version"] == (
         SCHEMA_VERSION
