@@ -8,9 +8,9 @@ What the report shows (the controller's own rules for unobserved space are perce
   the field of view *over their full width* (a margin of half the shoulder width on every
   side), inside the range limits and inside perception's crop box. A person who only grazes
   the edge of the image is not counted as in view;
-- **seen**: the capture's measurement (before Z_d) is no farther than the true separation
-  plus Z_d (the sensor's stated tolerance): the controller knew of someone at least that
-  close (a closer phantom counts: the controller was at least as cautious);
+- **seen**: the capture detected a person (a cluster, not an unobserved region) no farther
+  than the true separation plus Z_d (the sensor's stated tolerance), before Z_d (a closer
+  phantom counts: the controller was at least as cautious);
 - **unseen in view** [s]: the captures in view and not seen, times the sensor period; each
   such episode is a broken assumption (an occluded or missed person the controller did not
   know about);
@@ -158,8 +158,9 @@ def coverage(
     z_d_m: float,
     period_s: float,
 ) -> Coverage:
-    """Coverage from every capture used: time, measured (before Z_d) and true separation [m],
-    and whether the person was in view (:func:`in_view`)."""
+    """Coverage from every capture used: time, the nearest detected person's distance (before
+    Z_d; inf: nobody detected) and the true separation [m], and whether the person was in view
+    (:func:`in_view`)."""
     t = np.asarray(captured_s, dtype=np.float64)
     raw = np.asarray(raw_separation_m, dtype=np.float64)
     true = np.asarray(true_separation_m, dtype=np.float64)
@@ -190,6 +191,55 @@ def coverage(
         first_in_view_s=float(t[first_in[0]]) if first_in.size else None,
         seen_from_start=bool(first.size and first[0] == 0),
     )
+
+
+def _inside_polygon(xy: FloatArray, poly: FloatArray) -> BoolArray:
+    """(T,) whether each point of ``xy`` (T, 2) is inside the simple polygon ``poly`` (K, 2)."""
+    x, y = xy[:, 0][:, None], xy[:, 1][:, None]
+    x0, y0 = poly[:, 0][None, :], poly[:, 1][None, :]
+    x1, y1 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crosses = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / (y1 - y0) + x0)
+    return np.asarray(np.count_nonzero(crosses, axis=1) % 2 == 1, dtype=bool)
+
+
+def fence_assumptions(
+    resolved: ResolvedPipeline, spec: HumanSpec, t_s: FloatArray
+) -> list[Assumption]:
+    """A person inside a region the cell declares fenced (no person can come from there) is
+    a broken assumption: one per fence entered, with when and how deep (the person's
+    position inside the polygon, sampled at ``t_s``)."""
+    fences = getattr(getattr(resolved, "cell", None), "fences", ()) or ()
+    if not fences:
+        return []
+    t = np.asarray(t_s, dtype=np.float64)
+    ts = [w.t for w in spec.waypoints]
+    xy = np.column_stack(
+        [
+            np.interp(t, ts, [w.xy[0] for w in spec.waypoints]),
+            np.interp(t, ts, [w.xy[1] for w in spec.waypoints]),
+        ]
+    )
+    out = []
+    for fence in fences:
+        inside = _inside_polygon(xy, np.asarray(fence.polygon_xy_m, dtype=np.float64))
+        if inside.any():
+            idx = np.flatnonzero(inside)
+            a, b = float(t[idx[0]]), float(t[idx[-1]])
+            name = fence.name or "a fenced region"
+            out.append(
+                Assumption(
+                    "fence",
+                    f"the person is inside {name!r}, which the cell declares fenced, from "
+                    f"t = {a:.3f} to {b:.3f} s",
+                    a,
+                    b,
+                    b - a,
+                    0.0,
+                    "s",
+                )
+            )
+    return out
 
 
 def coverage_assumptions(cov: Coverage, braking_start_m: float) -> list[Assumption]:

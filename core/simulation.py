@@ -32,6 +32,7 @@ from svcctl.core.coverage import (
     braking_start_distance_m,
     coverage,
     coverage_assumptions,
+    fence_assumptions,
     in_view,
 )
 from svcctl.core.kinematics import Kinematics, Pose
@@ -303,6 +304,7 @@ def simulate(
     stale_after = 2.0 * period + t_acq + 1e-9
     q_samples: list[FloatArray] = []
     used: list[tuple[float, float, float, float, float]] = []
+    detected: list[float] = []  # per used measurement: nearest detected person [m] (coverage)
     last_extra: dict[str, Any] = {}
     k = 0
     interrupted = finished_early = False
@@ -328,6 +330,9 @@ def simulate(
                 events.append(Event(t, "sensor_valid"))
             estimate.update(m.separation_m, m.captured_s)
             last_extra = m.extra
+            detected.append(
+                float(m.extra.get("person_separation_m", m.extra.get("raw_separation_m", math.nan)))
+            )
             used.append(
                 (
                     m.captured_s,
@@ -430,13 +435,14 @@ def simulate(
         used_m = np.array(used, dtype=np.float64).reshape(-1, 5)
         cov = coverage(
             used_m[:, 0],
-            used_m[:, 3],
+            np.asarray(detected, dtype=np.float64),
             used_m[:, 4],
             in_view(resolved, spec, used_m[:, 0]),
             z_d_m=sensor.position_uncertainty_m,
             period_s=period,
         )
         assumptions += coverage_assumptions(cov, braking_start_distance_m(resolved))
+        assumptions += fence_assumptions(resolved, spec, truth.t_s[:done:10])
     if mon.first_violation_s is not None:
         events.append(Event(mon.first_violation_s, "violation", {"periods": mon.violations}))
     events.sort(key=lambda e: e.t_s)

@@ -226,6 +226,8 @@ class RenderedSource:
             "raw_separation_m": result.raw_separation_m,
             "unobserved_separation_m": result.unobserved_separation_m,
             "valid_fraction": result.valid_fraction,
+            # the nearest person actually detected, before Z_d (inf: none): coverage statistics
+            "person_separation_m": min((p.distance_m for p in result.people), default=math.inf),
         }
         if not result.valid:
             return Reading(math.nan, extra, valid=False)

@@ -121,7 +121,7 @@ def test_every_fault_script_gets_the_verdict_its_expect_states(
 
 
 def test_a_person_first_seen_inside_the_braking_distance_breaks_coverage() -> None:
-    r, run = _run("fault-outside-fov", "laser-scanner")
+    r, run = _run("fault-outside-fov", "laser-scanner-side")
     summary = build_report(r, run, None)["summary"]
     assert summary["verdict"] == "assumptions_broken"
     kinds = {a["kind"] for a in summary["assumptions"]}
@@ -130,7 +130,7 @@ def test_a_person_first_seen_inside_the_braking_distance_breaks_coverage() -> No
     start = summary["braking_start_distance_m"]
     assert cov["first_detection_true_separation_m"] < start
     assert "first detected" in summary["verdict_reasons"][0]
-    # The same walk seen by the Kinect on its tripod: detected far out, compliant.
+    # The same walk seen by the Kinect on the ceiling: detected far out, compliant.
     r2, run2 = _run("fault-outside-fov", "kinect-v2")
     s2 = build_report(r2, run2, None)["summary"]
     assert s2["coverage"]["first_detection_true_separation_m"] > start

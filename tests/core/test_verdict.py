@@ -8,7 +8,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from svcctl.core.coverage import braking_start_distance_m, coverage, coverage_assumptions, in_view
+from svcctl.core.coverage import (
+    braking_start_distance_m,
+    coverage,
+    coverage_assumptions,
+    fence_assumptions,
+    in_view,
+)
 from svcctl.core.pipeline import resolve_pipeline
 from svcctl.core.scenario import HumanSpec
 from svcctl.core.verdict import (
@@ -146,3 +152,18 @@ def test_in_view_follows_the_field_of_view_and_range() -> None:
     ideal = resolve_pipeline(None, {"sensor": "ideal"})
     spec = HumanSpec(model="cylinder", waypoints=[{"t": 0.0, "xy": (9.0, 9.0)}])  # type: ignore[list-item]
     assert in_view(ideal, spec, np.array([0.0, 1.0])).all()
+
+
+def test_a_person_inside_a_fenced_region_is_a_broken_assumption() -> None:
+    r = resolve_pipeline()  # the paper's cell: a wall behind the robot, x < -0.15 m
+    assert r.cell.fences
+    inside = HumanSpec(
+        model="cylinder",
+        waypoints=[{"t": 0.0, "xy": (1.5, 0.0)}, {"t": 1.0, "xy": (-1.0, 0.0)}],  # type: ignore[list-item]
+    )
+    found = fence_assumptions(r, inside, np.linspace(0.0, 1.0, 101))
+    assert [a.kind for a in found] == ["fence"]
+    assert found[0].start_s == pytest.approx(0.66, abs=0.011)  # x crosses -0.15 m at 0.66 s
+    assert found[0].end_s == pytest.approx(1.0)
+    outside = HumanSpec(model="cylinder", waypoints=[{"t": 0.0, "xy": (1.5, 0.0)}])  # type: ignore[list-item]
+    assert fence_assumptions(r, outside, np.linspace(0.0, 1.0, 11)) == []
