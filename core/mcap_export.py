@@ -10,6 +10,10 @@ built and serialised with rosbags' ROS 2 Humble typestore, the one svcctl's bags
 - ``/svcctl/markers`` (``visualization_msgs/MarkerArray``): the workspace circle, the
   person's body (synthetic runs: the scripted cylinder at its true position) and its
   footprint ellipse on the floor;
+- synthetic runs with a depth camera or laser scanner, at each capture (the frames are
+  rendered again, from the same seed, exactly as the run saw them): ``/svcctl/person_points``
+  (``sensor_msgs/PointCloud2``, base frame: the points perception clustered, after crop, floor
+  and self-filter, evenly thinned to at most 1500 for display) and ``/svcctl/ellipses`` (``MarkerArray``: every fitted ellipse);
 - ``/svcctl/signals/*`` (``std_msgs/Float64``): separation_m, separation_true_m, t_col_s,
   t_stop_available_s, t_stop_s, time_scale, tracking_error_m; ``/svcctl/qd_brake``
   (``sensor_msgs/JointState``, velocity = Eq. 5's band |qd_brake_i| [rad/s]).
@@ -29,13 +33,23 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from mcap.writer import CompressionType, Writer
 
 from svcctl.core.bags.messages import BagFormat, typestore_for
-from svcctl.core.bags.writer import FrameTransform, joint_state_message, tf_message
+from svcctl.core.bags.writer import (
+    FrameTransform,
+    joint_state_message,
+    pointcloud2_message,
+    tf_message,
+)
 from svcctl.core.errors import InputError
+from svcctl.core.perception.pipeline import Perception, PerceptionResult
 from svcctl.core.pipeline import ResolvedPipeline
+from svcctl.core.robot_body import Capsules
 from svcctl.core.simulation import RunResult
+
+FloatArray = npt.NDArray[np.float64]
 
 #: Topic -> ROS 2 type of every channel the file can hold.
 CHANNELS: dict[str, str] = {
@@ -44,7 +58,13 @@ CHANNELS: dict[str, str] = {
     "/joint_states": "sensor_msgs/msg/JointState",
     "/svcctl/markers": "visualization_msgs/msg/MarkerArray",
     "/svcctl/qd_brake": "sensor_msgs/msg/JointState",
+    "/svcctl/person_points": "sensor_msgs/msg/PointCloud2",
+    "/svcctl/ellipses": "visualization_msgs/msg/MarkerArray",
 }
+#: At most this many of a frame's clustered points go into ``/svcctl/person_points``.
+MAX_CLOUD_POINTS = 1500
+#: Channels of a synthetic run with a rendering sensor only.
+PERCEPTION_CHANNELS = ("/svcctl/person_points", "/svcctl/ellipses")
 #: The per-period columns published as ``/svcctl/signals/<name>`` (std_msgs/Float64).
 SIGNALS: tuple[str, ...] = (
     "separation_m",
@@ -85,6 +105,7 @@ def _marker(
     scale: tuple[float, float, float],
     rgba: tuple[float, float, float, float],
     shape: int = 3,  # CYLINDER
+    action: int = 0,  # ADD (3: DELETEALL)
 ) -> Any:
     t = ts.types
     from svcctl.core.bags.messages import make_header
@@ -95,7 +116,7 @@ def _marker(
         ns=ns,
         id=marker_id,
         type=shape,
-        action=0,
+        action=action,
         pose=t["geometry_msgs/msg/Pose"](
             position=t["geometry_msgs/msg/Point"](x=xyz[0], y=xyz[1], z=xyz[2]),
             orientation=t["geometry_msgs/msg/Quaternion"](
@@ -120,6 +141,75 @@ def _marker(
         ),
         mesh_use_embedded_materials=False,
     )
+
+
+class _PerceptionTap(Perception):
+    """The run's perception, keeping what each frame gave: the points it clustered (base
+    frame) and its result (the fitted ellipses)."""
+
+    def __init__(self, inner: Perception) -> None:
+        super().__init__(
+            inner.config, inner.base_T_sensor, inner.workspace, inner.position_uncertainty_m
+        )
+        self.frames: list[tuple[FloatArray, PerceptionResult]] = []
+        self._points: FloatArray = np.zeros((0, 3))
+
+    def filter_points(self, cloud: Any, robot_capsules: Capsules | None) -> Any:
+        out = super().filter_points(cloud, robot_capsules)
+        self._points = np.asarray(out[0], dtype=np.float64).reshape(-1, 3)
+        return out
+
+    def process(self, cloud: Any, robot_capsules: Capsules | None) -> PerceptionResult:
+        result = super().process(cloud, robot_capsules)
+        self.frames.append((self._points, result))
+        return result
+
+
+def _perception_frames(
+    resolved: ResolvedPipeline, run: RunResult
+) -> Iterator[tuple[float, FloatArray, PerceptionResult]]:
+    """(capture time [s], clustered points, result) of every frame of a synthetic run with a
+    rendering sensor, rendered again in the run's order from its seed (so the same frames)."""
+    from svcctl.core.simulation import ScheduledSensor
+    from svcctl.core.synthetic import RenderedSource, make_human
+
+    spec = resolved.scenario.human
+    sensor = resolved.sensor
+    if spec is None or sensor.kind == "ideal":
+        return
+    source = RenderedSource(resolved, make_human(spec), run.circle, resolved.config.seed)
+    tap = _PerceptionTap(source.perception)
+    source.perception = tap
+    schedule = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, resolved.scenario)
+    n = resolved.robot.n
+    q_all = np.column_stack([run.columns[f"q_{i + 1}"] for i in range(n)])
+    dt = resolved.config.controller.dt_s
+    for k in range(run.cycles):
+        for m in schedule.due(k * dt, q_all[k]):
+            points, result = tap.frames.pop(0)
+            yield m.captured_s, points, result
+        tap.frames.clear()  # frames a dropout fault discarded
+
+
+def _ellipse_markers(ts: Any, stamp: int, frame: str, result: PerceptionResult) -> Any:
+    t = ts.types
+    clear = _marker(
+        ts, stamp, frame, "fitted_ellipse", 0, xyz=(0.0, 0.0, 0.0), yaw=0.0,
+        scale=(0.0, 0.0, 0.0), rgba=(0.0, 0.0, 0.0, 0.0), action=3,
+    )  # fmt: skip
+    markers = [clear]
+    for i, person in enumerate(result.people):
+        e = person.ellipse
+        a, b = (float(v) for v in e.semi_axes)
+        markers.append(
+            _marker(
+                ts, stamp, frame, "fitted_ellipse", i + 1,
+                xyz=(float(e.center[0]), float(e.center[1]), 0.015), yaw=float(e.angle_rad),
+                scale=(2 * a, 2 * b, 0.03),
+                rgba=(1.0, 0.0, 0.6, 0.7) if i == result.nearest else (0.6, 0.0, 1.0, 0.5),
+            )
+        )  # fmt: skip
+    return t["visualization_msgs/msg/MarkerArray"](markers=markers)
 
 
 def _messages(
@@ -151,9 +241,25 @@ def _messages(
     radius = float(circle["radius_m"])
     synthetic = "replay" not in report
     human = resolved.scenario.human
+    frames = _perception_frames(resolved, run) if synthetic else iter(())
+    frame = next(frames, None)
     for k in range(0, n, step):
         t_s = float(cols["t_s"][k])
         stamp = round(t_s * 1e9)
+        while frame is not None and frame[0] <= t_s + 1e-12:
+            t_cap, points, result = frame
+            cap = max(0, round(t_cap * 1e9))
+            if len(points) > MAX_CLOUD_POINTS:  # for display: evenly thinned
+                points = points[:: math.ceil(len(points) / MAX_CLOUD_POINTS)]
+            yield (
+                "/svcctl/person_points",
+                cap,
+                pointcloud2_message(
+                    _FMT, points.astype(np.float32), stamp_ns=cap, frame_id=root, point_step=12
+                ),
+            )
+            yield "/svcctl/ellipses", cap, _ellipse_markers(ts, cap, root, result)
+            frame = next(frames, None)
         q = np.array([cols[f"q_{j + 1}"][k] for j in range(len(names))], dtype=np.float64)
         qd = np.array([cols[f"qd_{j + 1}"][k] for j in range(len(names))], dtype=np.float64)
         pin.framesForwardKinematics(model, data, q)

@@ -15,7 +15,7 @@ from support import cylinder_script
 
 import svcctl
 from svcctl.cli.main import main
-from svcctl.core.mcap_export import CHANNELS, SIGNALS
+from svcctl.core.mcap_export import CHANNELS, MAX_CLOUD_POINTS, PERCEPTION_CHANNELS, SIGNALS
 
 REPO = Path(__file__).resolve().parents[2]
 LINKS = [f"panda_link{i}" for i in range(1, 9)] + [
@@ -64,7 +64,9 @@ def test_simulate_mcap_channels_schemas_and_contents(
     report = json.loads(capsys.readouterr().out)
     assert rc in (0, 1)
     channels, msgs = read_back(path)
-    expected = {t: ty.replace("/msg/", "/") for t, ty in CHANNELS.items()}
+    expected = {
+        t: ty.replace("/msg/", "/") for t, ty in CHANNELS.items() if t not in PERCEPTION_CHANNELS
+    }  # the ideal sensor renders no frames
     expected.update({f"/svcctl/signals/{s}": "std_msgs/Float64" for s in SIGNALS})
     assert {t: s for t, (s, _) in channels.items()} == expected
     n = report["summary"]["cycles"] // 10  # 100 Hz of 1 kHz
@@ -90,6 +92,38 @@ def test_simulate_mcap_channels_schemas_and_contents(
     csv = np.genfromtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", names=True)
     sep = np.array([m.data for m in msgs["/svcctl/signals/separation_m"]])
     np.testing.assert_allclose(sep, csv["separation_m"][::10], rtol=1e-8, equal_nan=True)
+
+
+def test_a_depth_camera_run_has_its_clouds_and_fitted_ellipses(
+    tmp_path: Path, short_script: str
+) -> None:
+    path = tmp_path / "kinect.mcap"
+    run = svcctl.simulate(
+        sensor="kinect-v2", scenario=short_script, set={"trajectory.repeat": 1}, mcap=path
+    )
+    channels, msgs = read_back(path)
+    assert channels["/svcctl/person_points"][0] == "sensor_msgs/PointCloud2"
+    assert channels["/svcctl/ellipses"][0] == "visualization_msgs/MarkerArray"
+    # One of each per capture: at j / 30 Hz - t_acq for every j up to the end of the run.
+    period, t_acq = 1 / 30, 0.03
+    end = run.summary["cycles"] * 0.001
+    captures = sum(1 for j in range(1000) if j * period - t_acq <= end - 0.001 + 1e-12)
+    assert channels["/svcctl/person_points"][1] == captures
+    assert channels["/svcctl/ellipses"][1] == captures
+    seen = 0
+    for markers, cloud in zip(msgs["/svcctl/ellipses"], msgs["/svcctl/person_points"], strict=True):
+        assert markers.markers[0].action == 3  # DELETEALL: no ellipse outlives its frame
+        assert cloud.header.frame_id == "panda_link0"
+        assert cloud.width * cloud.height <= MAX_CLOUD_POINTS
+        people = markers.markers[1:]
+        if people:
+            seen += 1
+            p = people[0].pose.position
+            # The person walks from (1.2, 0.3) to (0.9, 0.3); the camera sees its near side.
+            assert 0.7 < p.x < 1.4
+            assert 0.0 < p.y < 0.6
+            assert 0.1 < people[0].scale.y <= people[0].scale.x < 1.0
+    assert seen >= captures - 2
 
 
 def test_replay_mcap_has_no_person_truth(tmp_path: Path) -> None:
