@@ -13,7 +13,8 @@ efficient human-robot workspace sharing* (IROS 2020). The public API::
     svcctl.braking_velocity_limits(t, profile)                   # Eq. 5 [rad/s]
 """
 
-from svcctl.core.api import CompareReport, RunReport, compare, replay, simulate, verify_limits
+from typing import TYPE_CHECKING, Any
+
 from svcctl.core.braking import (
     available_stop_time,
     braking_rollout,
@@ -25,6 +26,29 @@ from svcctl.core.robot_profile import RobotProfile, load_robot_profile
 from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
 
 __version__ = "0.1.0"
+
+if TYPE_CHECKING:
+    from svcctl.core.api import (
+        CompareReport,
+        RunReport,
+        compare,
+        replay,
+        simulate,
+        verify_limits,
+    )
+
+#: Loaded on first use: the run API pulls in the whole pipeline (perception, scipy, numba),
+#: which ``import svcctl`` (and the console script, before its Ctrl-C handler) should not pay.
+_LAZY = ("CompareReport", "RunReport", "compare", "replay", "simulate", "verify_limits")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        from svcctl.core import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'svcctl' has no attribute {name!r}")
+
 
 __all__ = [
     "CompareReport",
