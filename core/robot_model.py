@@ -13,6 +13,7 @@ SRDF's group state ``home`` (or ``default``).
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,10 +39,14 @@ def _short(msg: str) -> str:
     return " ".join(keep or lines)
 
 
-def build_model(urdf: Path, *, file: str | None = None, field: str = "model.urdf") -> pin.Model:
-    """``pinocchio.buildModelFromUrdf``; a URDF it cannot read is an InputError naming it."""
+#: A ``continuous`` joint is loaded as a revolute one with these limits [rad], so every profile
+#: joint has one position coordinate; the sheet's position_min / position_max bound it.
+CONTINUOUS_LIMIT_RAD = 1000.0
+
+
+def _parse(urdf: Path, file: str | None, field: str) -> ET.Element:
     try:
-        ET.parse(urdf)
+        return ET.parse(urdf).getroot()
     except ET.ParseError as exc:
         raise InputError(
             f"pinocchio cannot load the URDF: {urdf} is not valid XML ({exc})",
@@ -52,12 +57,48 @@ def build_model(urdf: Path, *, file: str | None = None, field: str = "model.urdf
         raise InputError(
             f"pinocchio cannot load the URDF: cannot read {urdf}: {exc}", file=file, field=field
         ) from exc
+
+
+def continuous_as_revolute(urdf: Path, root: ET.Element) -> str | None:
+    """The URDF's text with each ``continuous`` joint made ``revolute`` (limits
+    +-:data:`CONTINUOUS_LIMIT_RAD`) and each mesh filename made absolute (the text is loaded
+    from a string, without the file's folder); None when there is no continuous joint."""
+    joints = [j for j in root.iter("joint") if j.get("type") == "continuous"]
+    if not joints:
+        return None
+    for j in joints:
+        j.set("type", "revolute")
+        limit = j.find("limit")
+        if limit is None:
+            limit = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
+        limit.set("lower", repr(-CONTINUOUS_LIMIT_RAD))
+        limit.set("upper", repr(CONTINUOUS_LIMIT_RAD))
+    dirs = _search_dirs(urdf)
+    for mesh in root.iter("mesh"):
+        found = _resolve_uri(mesh.get("filename", ""), urdf, dirs)
+        if found is not None:
+            mesh.set("filename", str(found))
+    return ET.tostring(root, encoding="unicode")
+
+
+def build_model(urdf: Path, *, file: str | None = None, field: str = "model.urdf") -> pin.Model:
+    """``pinocchio.buildModelFromUrdf`` (continuous joints loaded as revolute ones,
+    :func:`continuous_as_revolute`); a URDF it cannot read is an InputError naming it."""
+    xml = continuous_as_revolute(urdf, _parse(urdf, file, field))
     try:
+        if xml is not None:
+            return pin.buildModelFromXML(xml)
         return pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError) as exc:
         raise InputError(
             f"pinocchio cannot load the URDF: {urdf}: {_short(str(exc))}", file=file, field=field
         ) from exc
+
+
+def _search_dirs(urdf: Path) -> list[str]:
+    """Where ``package://`` URIs are looked for: :func:`package_dirs` and ``ROS_PACKAGE_PATH``."""
+    extra = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(":") if p]
+    return package_dirs(urdf) + extra
 
 
 @dataclass(frozen=True)
@@ -88,13 +129,11 @@ def _resolve_uri(uri: str, urdf: Path, dirs: list[str]) -> Path | None:
 
 def collision_meshes(urdf: Path) -> list[MeshRef]:
     """Every collision mesh the URDF names, with the file it resolves to (None if missing)."""
-    import os
-
     try:
         root = ET.parse(urdf).getroot()
     except (ET.ParseError, OSError):
         return []  # build_model reports it
-    dirs = package_dirs(urdf) + [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(":") if p]
+    dirs = _search_dirs(urdf)
     out = []
     for link in root.iter("link"):
         for mesh in link.findall("./collision/geometry/mesh"):
@@ -116,7 +155,12 @@ def build_collision(
                 file=file,
                 field=field,
             )
+    xml = continuous_as_revolute(urdf, _parse(urdf, file, field))
     try:
+        if xml is not None:
+            return pin.buildGeomFromUrdfString(
+                model, xml, pin.COLLISION, package_dirs=package_dirs(urdf)
+            )
         return pin.buildGeomFromUrdf(
             model, str(urdf), pin.COLLISION, package_dirs=package_dirs(urdf)
         )

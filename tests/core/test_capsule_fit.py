@@ -22,6 +22,7 @@ ARMS = {
     "xarm7": [f"joint{i}" for i in range(1, 8)],
     "z1": [f"joint{i}" for i in range(1, 7)],
     "panda": [f"panda_joint{i}" for i in range(1, 8)],  # panda.urdf's own meshes
+    "kinova": [f"j2s6s200_joint_{i}" for i in range(1, 7)],  # DAE meshes, continuous joints
 }
 BUNDLED = ["franka-panda", "ur5", "xarm7", "z1"]
 

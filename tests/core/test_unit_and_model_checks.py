@@ -201,3 +201,16 @@ def test_simulate_on_bad_models_exits_2_naming_file_and_element(
     err = capsys.readouterr().err
     assert "unknown example-robot-data model 'ur55'" in err
     assert "ur5_robot" in err
+
+
+def test_continuous_joints_load_as_revolute_ones() -> None:
+    """The Kinova's joints 1, 4, 6 are continuous: one coordinate each, bounded by the sheet."""
+    from svcctl.core.kinematics import Kinematics
+    from svcctl.core.robot_profile import load_robot_profile
+
+    sheet = Path(__file__).parents[1] / "data" / "robots" / "kinova.toml"
+    r = check_robot_sheet(sheet, [])
+    assert r.valid, [p.line() for p in r.problems]
+    assert r.model.fitted_capsules == r.model.capsules == 11  # DAE meshes
+    kin = Kinematics(load_robot_profile(sheet))
+    assert kin.model.nq == kin.model.nv == 6
