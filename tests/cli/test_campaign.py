@@ -20,6 +20,9 @@ modes = ["adaptive"]
 chunk_cases = 1
 [overrides]
 trajectory = { repeat = 1 }
+# the generator places people all around the robot; the paper cell's wall behind it is fenced,
+# and a person inside a fence is a broken assumption (issue 15): an open floor here
+cell = "open-floor"
 [people]
 duration_s = 3.0
 start_distance_m = [1.6, 2.0]
