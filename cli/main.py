@@ -19,6 +19,7 @@ from svcctl.cli import compare as _compare  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
 from svcctl.cli import profiles as _profiles  # noqa: F401
 from svcctl.cli import record as _record  # noqa: F401
+from svcctl.cli import reference as _reference  # noqa: F401
 from svcctl.cli import replay as _replay  # noqa: F401
 from svcctl.cli import schema as _schema  # noqa: F401
 from svcctl.cli import simulate as _simulate  # noqa: F401

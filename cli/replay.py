@@ -98,6 +98,10 @@ def replay(
         bool,
         typer.Option("--audit", help="no simulation: check the recorded joint states instead"),
     ] = False,
+    reference: Annotated[
+        Path | None,
+        typer.Option(help="background reference (learn-reference): static returns are no people"),
+    ] = None,
     joint_states_topic: Annotated[
         str | None,
         typer.Option(
@@ -138,8 +142,8 @@ def replay(
             from svcctl.core.replay import replay_bags
 
             result = replay_bags(
-                bags, topic, pipeline, progress=progress, should_stop=stop,
-                overrides=overrides,
+                bags, topic, pipeline, reference=reference, progress=progress,
+                should_stop=stop, overrides=overrides,
             )  # fmt: skip
             report = result.report
             complete = result.run.complete

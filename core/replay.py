@@ -45,6 +45,11 @@ from svcctl.core.bags.messages import CLOUD_TYPES, normalise_frame, stamp_second
 from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
 from svcctl.core.bags.tf import TfTree
 from svcctl.core.errors import BagError, InputError
+from svcctl.core.perception.background import (
+    BackgroundCheck,
+    BackgroundReference,
+    load_reference,
+)
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
@@ -233,6 +238,8 @@ class StreamStats:
     used: int = 0
     out_of_order: int = 0
     zero_stamps: int = 0
+    view_changed: int = 0
+    first_view_changed_s: float | None = None
     captures: list[ReplayedCapture] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
 
@@ -255,8 +262,11 @@ class BagStream:
         z_d_m: float,
         t_acq_s: float,
         clock: CaptureClock,
+        reference: BackgroundReference | None = None,
     ) -> None:
         self._frames = frames
+        self.reference = reference
+        self._view_changed = False
         self._next: CloudFrame | None = None
         self._next_value = self._next_cap = math.inf  # _next's clock value and capture [s]
         self.placer, self.resolved, self.circle, self.body = placer, resolved, circle, body
@@ -310,7 +320,13 @@ class BagStream:
                 continue
             self._last_capture = t_cap
             T = self.placer.place(f.frame_id, value)
-            result = self._perception_for(T, f).process(f.points, self.body.capsules(q))
+            points = f.points
+            if self.reference is not None:
+                check = self.reference.check(f)
+                if self._view(check, t_s, t_cap):
+                    continue  # no measurement: the estimate ages, the robot brakes
+                points = check.foreground
+            result = self._perception_for(T, f).process(points, self.body.capsules(q))
             self.stats.used += 1
             self.stats.captures.append(
                 ReplayedCapture(
@@ -325,6 +341,23 @@ class BagStream:
                     {"people": len(result.people), "frame_id": f.frame_id},
                 )
             )
+
+    def _view(self, check: BackgroundCheck, t_s: float, t_cap: float) -> bool:
+        """Track the background check's verdict; True: the view changed, drop the frame.
+
+        Events on each change only (``view_changed`` with the counts, ``view_restored``)."""
+        if check.view_changed:
+            self.stats.view_changed += 1
+            if self.stats.first_view_changed_s is None:
+                self.stats.first_view_changed_s = t_cap
+            if not self._view_changed:
+                self.stats.events.append(
+                    Event(t_s, "view_changed", {"captured_s": round(t_cap, 6), **check.summary()})
+                )
+        elif self._view_changed:
+            self.stats.events.append(Event(t_s, "view_restored", {"captured_s": round(t_cap, 6)}))
+        self._view_changed = check.view_changed
+        return check.view_changed
 
 
 @dataclass(frozen=True)
@@ -373,6 +406,39 @@ def cloud_span(bags: BagSet, topic: str | None) -> tuple[CloudSpan, CloudFrame]:
     return CloudSpan(first.topic, max(count, len(tail)), origin, last), first
 
 
+#: A recording is slower than its profile when its measured rate is below this share of it.
+RATE_SHARE_MIN = 0.9
+
+
+@dataclass(frozen=True)
+class MeasuredRate:
+    """A topic's measured rate [Hz] (None: fewer than 2 clouds or no span), the period the
+    staleness check uses [s] (None: the profile's), and the broken assumption, if any."""
+
+    measured_hz: float | None
+    period_s: float | None
+    assumption: str | None
+
+
+def measured_rate(span: CloudSpan, sensor: SensorProfile) -> MeasuredRate:
+    """The recording's rate ``(count - 1) / span`` against the sensor profile's ``rate_hz``.
+
+    Slower than ``RATE_SHARE_MIN`` of the profile's rate: one assumption violation naming both,
+    and the staleness check runs at the measured period (not one stale/fresh event pair per
+    cloud)."""
+    if span.count < 2 or span.span_s <= 0.0:
+        return MeasuredRate(None, None, None)
+    hz = (span.count - 1) / span.span_s
+    if hz >= RATE_SHARE_MIN * sensor.rate_hz:
+        return MeasuredRate(hz, None, None)
+    return MeasuredRate(
+        hz,
+        1.0 / hz,
+        f"topic {span.topic} runs at {hz:.2f} Hz ({span.count} clouds over {span.span_s:.2f} s), "
+        f"slower than the sensor profile {sensor.name!r}'s {sensor.rate_hz:g} Hz",
+    )
+
+
 class ReplayOutcome(NamedTuple):
     """A replay's report document, its run, what the bag stream saw, and the pipeline."""
 
@@ -389,6 +455,7 @@ def replay_bags(
     *,
     sensor: str | Path | None = None,
     overrides: dict[str, Any] | PipelineOverrides | None = None,
+    reference: str | Path | BackgroundReference | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> ReplayOutcome:
@@ -401,6 +468,14 @@ def replay_bags(
     :func:`svcctl.core.report.write_report` and the outcome's ``resolved``. ``overrides`` are
     pipeline overrides as for :func:`~svcctl.core.pipeline.resolve_pipeline` (``sensor`` wins).
 
+    ``reference``: a background reference (:mod:`svcctl.core.perception.background`, or its
+    file): static returns are removed before perception, and a frame whose view changed is no
+    measurement (event ``view_changed``; the robot brakes as for a silent sensor; listed in
+    ``assumption_violations``). Rates: a recording slower than the sensor profile's rate
+    (measured as ``(clouds - 1) / span``) is one assumption violation naming both rates, and
+    the ``sensor_stale`` threshold follows the measured period (the estimate ages at v_h
+    between frames either way).
+
     Raises:
         InputError: a bad pipeline or sensor profile, a bag that cannot be read, no such
             topic, no clouds, or a cloud frame that cannot be placed in the base frame.
@@ -411,6 +486,8 @@ def replay_bags(
     given = sensor_given(sensor, overrides)
     if given:
         perception_config(resolved)  # an ideal sensor fails here, before the bag is read
+    if reference is not None and not isinstance(reference, BackgroundReference):
+        reference = load_reference(reference)
     with open_bags(list(paths)) as bags:
         span, first = cloud_span(bags, topic)
         resolved, sensor_choice = match_sensor(
@@ -441,7 +518,9 @@ def replay_bags(
             z_d_m=resolved.sensor.position_uncertainty_m,
             t_acq_s=t_acq,
             clock=CaptureClock(span.origin_s, t_acq),
+            reference=reference,
         )
+        rate = measured_rate(span, resolved.sensor)
         duration = span.span_s + dt
         script = ApproachScript(name=f"replay of {bags.source}", duration_s=duration)
         run = simulate(
@@ -452,9 +531,19 @@ def replay_bags(
             duration_s=duration,
             progress=progress,
             should_stop=should_stop,
+            sensor_period_s=rate.period_s,
         )
         source = bags.source
     stats = stream.stats
+    if rate.assumption:
+        run.assumption_violations.append(rate.assumption)
+    if stats.view_changed:
+        run.assumption_violations.append(
+            f"the sensor's view changed in {stats.view_changed} of {stats.used + stats.view_changed}"
+            f" clouds (first captured at {stats.first_view_changed_s:.3f} s): returns beyond or "
+            "missing from the background reference (sensor moved or covered?); those clouds "
+            "were no measurement"
+        )
     run.events.extend(stats.events)
     run.events.sort(key=lambda e: e.t_s)
     report = build_report(resolved, run, nominal_time)
@@ -483,6 +572,19 @@ def replay_bags(
         "frames": dict(placer.how),
         "base_frame": placer.root,
         "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
+        "rate": {
+            "profile_hz": resolved.sensor.rate_hz,
+            "measured_hz": rate.measured_hz,
+            "how": "(clouds - 1) / span",
+        },
+        "reference": None
+        if reference is None
+        else {
+            "file": reference.path,
+            "frame_id": reference.doc.frame_id,
+            "learned": reference.doc.learned,
+            "view_changed_clouds": stats.view_changed,
+        },
     }
     return ReplayOutcome(report, run, stats, resolved)
 

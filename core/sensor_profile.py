@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from svcctl.core.config_loading import read_toml, resolve_path, validate
 from svcctl.core.errors import InputError
+from svcctl.core.perception.legs import LegSettings
 
 FloatArray = NDArray[np.float64]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -124,6 +125,11 @@ class SensorProfile(_Strict):
     scanner: ScannerSpec | None = None
     extrinsic: Extrinsic | None = Field(
         None, description="sensor pose in the robot base frame (or taken from a bag's /tf)"
+    )
+    legs: LegSettings | None = Field(
+        None,
+        description="a scan at leg height: pair leg clusters into people (svcctl.core."
+        "perception.legs); no table: every cluster is one person",
     )
 
     @model_validator(mode="after")

@@ -226,12 +226,15 @@ def simulate(
     stream: MeasurementStream | None = None,
     duration_s: float | None = None,
     until_task_done: bool = False,
+    sensor_period_s: float | None = None,
 ) -> RunResult:
     """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False).
 
     ``stream`` replaces the synthetic sensor (replays); then there is no ground truth and the
     monitor checks against the measured separation. ``duration_s`` overrides the script's;
     ``until_task_done`` ends the run with the task (the nominal reference needs no more).
+    ``sensor_period_s``: the stream's measured period [s] where it differs from the profile's
+    (a slower recording); only the ``sensor_stale`` threshold uses it.
     """
     cfg = resolved.config
     ccfg = cfg.controller
@@ -290,7 +293,7 @@ def simulate(
     )
     i_err = col["tracking_error_m"]  # TAIL_COLUMNS follow it in order
 
-    period = sensor.period_s
+    period = sensor.period_s if sensor_period_s is None else sensor_period_s
     t_acq = sensor.t_acq_s
     pending: deque[Measurement] = deque()
     events: list[Event] = []

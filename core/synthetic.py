@@ -161,6 +161,7 @@ def perception_settings(
         cluster_tolerance_m=p.cluster_tolerance_m,
         min_cluster_points=p.min_cluster_points if sensor.camera is not None else 3,
         decimation=decimation,
+        legs=sensor.legs,
     )
 
 

@@ -44,6 +44,14 @@ def scan_valid_mask(msg: LaserScanLike) -> npt.NDArray[np.bool_]:
         return np.isfinite(r) & (r >= float(msg.range_min)) & (r <= float(msg.range_max))
 
 
+def scan_ranges(msg: LaserScanLike) -> Points:
+    """The beams' ranges [m] as float32 ``(n_beams,)``, NaN where :func:`scan_valid_mask` says
+    the beam has no return."""
+    r = np.asarray(msg.ranges, dtype=np.float32).copy()
+    r[~scan_valid_mask(msg)] = np.nan
+    return r
+
+
 def scan_to_points(msg: LaserScanLike) -> Points:
     """The returns of ``msg`` as float32 ``(M, 3)`` points [m] in the scan frame (z = 0)."""
     r = np.asarray(msg.ranges, dtype=np.float64)

@@ -32,7 +32,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from svcctl.core.bags.failures import READ_ERRORS, bag_error, describe
-from svcctl.core.bags.laserscan import scan_to_points
+from svcctl.core.bags.laserscan import scan_ranges, scan_to_points
 from svcctl.core.bags.messages import (
     CLOUD_TYPES,
     JOINTSTATE,
@@ -85,7 +85,9 @@ class CloudFrame:
     without a return are all-NaN rows (PointCloud2) or dropped (LaserScan). ``stride`` k > 1:
     only every k-th row and column of the organized cloud was decoded (``points`` is then
     ``(ceil(H / k), ceil(W / k), 3)``); ``n_recorded`` is the message's point count ``H * W``
-    (or N) whatever the stride.
+    (or N) whatever the stride. A LaserScan also keeps its beams: ``scan_ranges_m`` float32
+    ``(n_beams,)``, NaN where the beam has no return (the returns are ``points``, in beam order),
+    and ``scan_angles_rad`` = (angle_min, angle_increment) [rad].
     """
 
     topic: str
@@ -95,6 +97,8 @@ class CloudFrame:
     points: npt.NDArray[np.float32]
     stride: int = 1
     n_recorded: int = -1
+    scan_ranges_m: npt.NDArray[np.float32] | None = None
+    scan_angles_rad: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.n_recorded < 0:
@@ -440,6 +444,10 @@ class BagSet:
         for m in self.messages([name], CLOUD_TYPES):
             k, n_recorded = 1, -1
             decode: Callable[[Any], npt.NDArray[np.float32]] = scan_to_points
+            ranges, angles = None, None
+            if m.msgtype == LASERSCAN:
+                ranges = decode_message(m, scan_ranges)
+                angles = (float(m.msg.angle_min), float(m.msg.angle_increment))
             if m.msgtype == POINTCLOUD2:
                 h, w = int(m.msg.height), int(m.msg.width)
                 k = max(1, stride(h, w)) if stride is not None and h > 1 else 1
@@ -454,6 +462,8 @@ class BagSet:
                 points=points,
                 stride=k,
                 n_recorded=n_recorded,
+                scan_ranges_m=ranges,
+                scan_angles_rad=angles,
             )
 
     def iter_joint_states(self, topic: str | None = None) -> Iterator[JointStateFrame]:

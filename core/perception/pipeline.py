@@ -11,7 +11,10 @@ Steps, in this order (cheapest rejection first, so later steps see few points):
    ``z > floor_height_m + floor_margin_m``;
 5. self-filter: drop points within ``radius + self_filter_margin_m`` of a robot capsule;
 6. optional voxel thinning (one measured point kept per voxel);
-7. XY clustering into people (:mod:`svcctl.core.perception.clustering`);
+7. XY clustering (:mod:`svcctl.core.perception.clustering`); with ``legs`` (a scanner at leg
+   height), leg clusters within a step length are one person whose footprint holds both legs
+   and the body between them (:mod:`svcctl.core.perception.legs`), else one cluster is one
+   person;
 8. per person: minimum-area enclosing ellipse of the XY projection, and its exact distance to
    the workspace circle (:func:`ellipse_circle_distance`).
 
@@ -55,6 +58,7 @@ from svcctl.core.perception.ellipse import (
     ellipse_circle_distance,
     min_area_enclosing_ellipse,
 )
+from svcctl.core.perception.legs import LegSettings, cluster_members, group_legs
 from svcctl.core.perception.visibility import (
     FreeSpaceGrid,
     VisibilityConfig,
@@ -134,6 +138,9 @@ class PerceptionConfig(BaseModel):
     visibility: VisibilityConfig | None = Field(
         None, description="the unobserved-region rule; None: the cloud is the whole truth"
     )
+    legs: LegSettings | None = Field(
+        None, description="scans at leg height: pair leg clusters into people (perception.legs)"
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> PerceptionConfig:
@@ -151,7 +158,8 @@ class Person:
 
     ``distance_m`` = exact ellipse-to-circle distance before ``Z_d`` [m] (0 on overlap);
     ``closest_point_xy`` (2,) on the ellipse [m]; ``n_points``; ``centroid_xyz_m`` (3,) mean of
-    its points in the base frame [m].
+    its points in the base frame [m]; ``legs`` the leg clusters it was paired from (0 when
+    legs are not paired).
     """
 
     ellipse: Ellipse
@@ -159,6 +167,7 @@ class Person:
     closest_point_xy: FloatArray
     n_points: int
     centroid_xyz_m: FloatArray
+    legs: int = 0
 
 
 @dataclass(frozen=True)
@@ -353,11 +362,17 @@ class Perception:
         return np.concatenate([member[:, :2], hidden[:, :2]])
 
     def process(
-        self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
+        self,
+        cloud: NDArray[np.floating],
+        robot_capsules: Capsules | None,
+        candidates: NDArray[np.bool_] | None = None,
     ) -> PerceptionResult:
         """One frame: cloud (N, 3) or (H, W, 3) in the sensor frame [m] -> separation [m].
 
-        ``robot_capsules`` (base frame) drive the self-filter; None skips it.
+        ``robot_capsules`` (base frame) drive the self-filter; None skips it. ``candidates``
+        (N,) or (H, W): which points may be people (a background reference's check,
+        :mod:`svcctl.core.perception.background`); the others still count as observations
+        (validity, free space) but are never clustered. None: every point may be.
         """
         c, n_input = self._grid(cloud)
         n_rays, n_info = self._validity(c)
@@ -377,33 +392,38 @@ class Perception:
                 valid_fraction=fraction,
                 unobserved_separation_m=0.0,
             )
+        if candidates is not None:  # static structure: observed, never a person
+            if candidates.shape != cloud.shape[:-1]:
+                raise ValueError(
+                    f"candidates must have the cloud's shape {cloud.shape[:-1]}, "
+                    f"got {candidates.shape}"
+                )
+            cloud = np.where(candidates[..., None], cloud, np.nan).astype(cloud.dtype)
         pts, _, n_examined, n_valid = self.filter_points(cloud, robot_capsules)
         clusters = cluster_xy(pts, cfg.cluster_tolerance_m, 1)
         people: list[Person] = []
-        if clusters.n_clusters:
-            order = np.argsort(clusters.labels, kind="stable")
-            bounds = np.searchsorted(clusters.labels[order], np.arange(clusters.n_clusters + 1))
-            for k in range(clusters.n_clusters):
-                member = pts[order[bounds[k] : bounds[k + 1]]]
-                if not self._keep_cluster(member):
-                    continue
-                ell = min_area_enclosing_ellipse(
-                    self._footprint_xy(member),
-                    tol=cfg.ellipse_tolerance,
-                    min_semi_axis_m=cfg.min_semi_axis_m,
+        members = [m for m in cluster_members(pts, clusters) if self._keep_cluster(m)]
+        for member, body_xy, n_legs in group_legs(members, cfg.legs):
+            footprint = self._footprint_xy(member)
+            if body_xy.shape[0]:
+                footprint = np.concatenate([footprint, body_xy])
+            ell = min_area_enclosing_ellipse(
+                footprint, tol=cfg.ellipse_tolerance, min_semi_axis_m=cfg.min_semi_axis_m
+            )
+            dist = ellipse_circle_distance(ell, self.workspace)
+            if self._free is not None:
+                self._free.claim(member, self._t64, cfg.body_depth_m)
+            people.append(
+                Person(
+                    ellipse=ell,
+                    distance_m=dist.distance_m,
+                    closest_point_xy=dist.closest_point_xy,
+                    n_points=int(member.shape[0]),
+                    centroid_xyz_m=member.mean(axis=0),
+                    legs=n_legs,
                 )
-                dist = ellipse_circle_distance(ell, self.workspace)
-                if self._free is not None:
-                    self._free.claim(member, self._t64, cfg.body_depth_m)
-                people.append(
-                    Person(
-                        ellipse=ell,
-                        distance_m=dist.distance_m,
-                        closest_point_xy=dist.closest_point_xy,
-                        n_points=int(member.shape[0]),
-                        centroid_xyz_m=member.mean(axis=0),
-                    )
-                )
+            )
+        people.sort(key=lambda p: -p.n_points)  # stable: clusters already come by size
         d_u = self._free.nearest_unobserved_m() if self._free is not None else math.inf
         if people:
             k_near = int(np.argmin([p.distance_m for p in people]))

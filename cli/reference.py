@@ -1,0 +1,60 @@
+"""``svcctl learn-reference BAG... --out FILE``: the background reference of a cell (thin
+wrapper of svcctl.core.reference)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import typer
+
+from svcctl.cli.app import app
+from svcctl.cli.options import PipelineOption
+from svcctl.cli.output import console
+from svcctl.core.errors import InputError
+
+
+@app.command("learn-reference")
+def learn_reference(
+    bags: Annotated[
+        list[Path], typer.Argument(metavar="BAG...", help="recordings of the cell, one sensor")
+    ],
+    out: Annotated[Path, typer.Option(help="reference file to write (JSON)")],
+    topic: Annotated[
+        str | None, typer.Option(help="scan or cloud topic (default: the bag's only one)")
+    ] = None,
+    pipeline: PipelineOption = None,
+    sensor: Annotated[str | None, typer.Option(help="sensor profile (name or path)")] = None,
+    empty: Annotated[
+        bool,
+        typer.Option(
+            "--empty", help="the recording shows the empty cell: the median range per beam"
+        ),
+    ] = False,
+    percentile: Annotated[
+        float,
+        typer.Option(help="people move in the recording: this percentile of each beam's ranges"),
+    ] = 90.0,
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+) -> None:
+    """Learn the static background range of every beam or pixel and write it to --out.
+
+    Use it with `replay --reference` and `detect --reference`. Exit 2 on bad input.
+    """
+    from svcctl.core.perception.background import save_reference
+    from svcctl.core.reference import learn_from_bags
+
+    if out.exists() and not force:
+        raise InputError("exists; pass --force to overwrite it", file=str(out))
+    method: Literal["percentile", "empty"] = "empty" if empty else "percentile"
+    ref = learn_from_bags(
+        bags, topic, pipeline, sensor=sensor, method=method, percentile=percentile
+    )
+    save_reference(ref, out)
+    console.print(
+        f"{out}: {ref.n_referenced} of {ref.ranges_m.size} elements referenced "
+        f"({int(ref.solid.sum())} solid) from {ref.doc.learned['frames']} frames of "
+        f"{ref.doc.learned['topic']} (frame {ref.doc.frame_id!r}, {ref.doc.learned['statistic']})",
+        soft_wrap=True,
+        markup=False,
+    )

@@ -1,0 +1,372 @@
+"""The empty cell as reference: the static background range of every beam or pixel.
+
+A safety laser scanner keeps a reference contour of its empty field; so does svcctl. A
+reference holds, per *element* (a beam of a ``LaserScan``, a pixel of an organized
+``PointCloud2``), the range ``r_ref`` [m] of the static background seen along it, and the
+share of frames in which the element returned at all.
+
+Learning (:func:`learn_reference`), from the frames of one topic:
+
+- ``percentile`` (the default, for a recording in which people move): ``r_ref`` is the
+  ``percentile``-th percentile (90) of the element's returns over time. People only ever
+  stand *in front of* the background, so they shorten the ranges they occlude; the high
+  percentile is the background as long as the element sees it in more than
+  ``100 - percentile`` % of the frames (10 %);
+- ``empty`` (a recording of the empty cell): the median of the returns (``percentile`` 50).
+
+An element is *referenced* when it returned in at least ``return_share_min`` (50 %) of the
+frames, and *solid* when in at least ``solid_share_min`` (95 %); the others (open space beyond
+the range, glass, an edge that flickers) have no reference, and any return along them is a
+candidate.
+
+Checking one frame (:meth:`BackgroundReference.check`), with ``r`` an element's range (NaN: no
+return), the tolerance ``tol(r) = tolerance_m + tolerance_per_m * r`` (0.10 m + 1 %) and the
+band ``[lo, hi]`` = min and max of ``r_ref`` over the element and its neighbours (the two
+adjacent beams; the 3 x 3 pixels), which absorbs an edge's angular jitter:
+
+- ``lo - tol <= r <= hi + tol``: **static** structure, never a person;
+- ``r > hi + tol`` on a referenced element: **beyond** the reference (the background moved);
+- any other return: a **candidate** (in front of the background, or where there is none);
+- no return on a solid element: **lost**.
+
+``changed_share = (beyond + lost) / referenced``; above ``changed_share_max`` (20 %) the view
+has changed (the sensor was moved, turned, covered, or the reference belongs to another
+cell): the frame is no measurement, so the robot fails closed as for a silent sensor. A
+person within ``tol`` of the background (against a wall) is taken for it: that is the
+tolerance's stated cost.
+
+Files (:func:`save_reference`, :func:`load_reference`): JSON, ``format`` =
+``svcctl-background-reference/1``, with the sensor profile's name, the frame id, the element
+shape (and the scan geometry or the decoding stride), how it was learned, the check's
+settings (editable) and the per-element arrays (``null`` = no reference).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from svcctl.core.atomic import atomic_write_text
+from svcctl.core.bags.reader import CloudFrame
+from svcctl.core.config_loading import validate
+from svcctl.core.errors import InputError
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+FORMAT = "svcctl-background-reference/1"
+#: At most this many frames are used to learn (evenly spread over the recording).
+MAX_LEARN_FRAMES = 400
+#: The scan geometry of a frame and a reference agree to this much [rad].
+ANGLE_TOLERANCE_RAD = 1e-6
+
+Method = Literal["percentile", "empty"]
+
+
+class CheckSettings(BaseModel):
+    """How a frame is compared with the reference (module docstring)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    tolerance_m: float = Field(
+        0.10, ge=0.0, le=2.0, allow_inf_nan=False, description="static band, constant part [m]"
+    )
+    tolerance_per_m: float = Field(
+        0.01, ge=0.0, le=0.5, allow_inf_nan=False, description="static band, per metre [m/m]"
+    )
+    changed_share_max: float = Field(
+        0.2, gt=0.0, le=1.0, description="above this share of beyond + lost elements the view "
+        "has changed [-]",
+    )  # fmt: skip
+    return_share_min: float = Field(
+        0.5, gt=0.0, le=1.0, description="an element returning in fewer frames has no reference"
+    )
+    solid_share_min: float = Field(
+        0.95, gt=0.0, le=1.0, description="an element returning in this share of frames is solid"
+    )
+
+
+class ReferenceFile(BaseModel):
+    """The JSON document of a reference (validated on load)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    format: Literal["svcctl-background-reference/1"]
+    sensor: str = Field(description="the sensor profile it was learned with")
+    frame_id: str = Field(min_length=1)
+    kind: Literal["scan", "organized"]
+    shape: list[int] = Field(min_length=1, max_length=2)
+    scan_angles_rad: tuple[float, float] | None = Field(
+        None, description="scans: (angle_min, angle_increment) [rad]"
+    )
+    stride: int = Field(1, ge=1, description="organized clouds: decoded every k-th row/column")
+    learned: dict[str, Any] = Field(description="bags, topic, frames, method, percentile")
+    settings: CheckSettings = Field(default_factory=CheckSettings)
+    ranges_m: list[float | None]
+    return_share: list[float]
+
+    @model_validator(mode="after")
+    def _sizes(self) -> ReferenceFile:
+        n = math.prod(self.shape)
+        if any(s < 1 for s in self.shape):
+            raise ValueError(f"shape must be positive, got {self.shape}")
+        if len(self.ranges_m) != n or len(self.return_share) != n:
+            raise ValueError(
+                f"ranges_m ({len(self.ranges_m)}) and return_share ({len(self.return_share)}) "
+                f"must have shape {self.shape} ({n} values)"
+            )
+        if any(r is not None and not (math.isfinite(r) and r > 0.0) for r in self.ranges_m):
+            raise ValueError("ranges_m must be finite and > 0 (null: no reference)")
+        if self.kind == "scan" and (len(self.shape) != 1 or self.scan_angles_rad is None):
+            raise ValueError("a scan reference has a 1-D shape and scan_angles_rad")
+        if self.kind == "organized" and len(self.shape) != 2:
+            raise ValueError("an organized reference has shape [height, width]")
+        return self
+
+
+@dataclass(frozen=True)
+class BackgroundCheck:
+    """One frame against the reference: element masks and the verdict.
+
+    ``static``, ``candidate``, ``beyond``, ``lost`` are element masks (the reference's shape);
+    ``changed_share`` = (beyond + lost) / referenced; ``view_changed`` when above the
+    reference's ``changed_share_max``; ``foreground`` is the frame's cloud with only the
+    candidates left (scans: the candidate returns (M, 3); organized: static pixels set to NaN).
+    """
+
+    static: BoolArray
+    candidate: BoolArray
+    beyond: BoolArray
+    lost: BoolArray
+    changed_share: float
+    view_changed: bool
+    foreground: NDArray[np.float32]
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "static": int(self.static.sum()),
+            "candidates": int(self.candidate.sum()),
+            "beyond": int(self.beyond.sum()),
+            "lost": int(self.lost.sum()),
+            "changed_share": round(self.changed_share, 4),
+        }
+
+
+def element_ranges(frame: CloudFrame, source: str = "") -> FloatArray:
+    """A frame's range per element [m], NaN where no return: a scan's beams, or the norm of each
+    point of an organized cloud (H, W).
+
+    Raises:
+        InputError: an unorganized PointCloud2 (its points are no fixed beams or pixels).
+    """
+    if frame.scan_ranges_m is not None:
+        return np.asarray(frame.scan_ranges_m, dtype=np.float64)
+    pts = frame.points
+    if pts.ndim != 3:
+        raise InputError(
+            f"topic {frame.topic}: an unorganized PointCloud2 (height 1) has no fixed beams or "
+            "pixels: a background reference needs a LaserScan or an organized cloud",
+            file=source or None,
+        )
+    with np.errstate(invalid="ignore", over="ignore"):
+        r: FloatArray = np.sqrt(np.sum(np.asarray(pts, dtype=np.float64) ** 2, axis=2))
+    r[~np.isfinite(r) | (r <= 0.0)] = np.nan
+    return r
+
+
+def _band(ref: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(lo, hi): min and max of ``ref`` over each element and its neighbours, NaN ignored."""
+    pad = np.pad(ref, 1, mode="constant", constant_values=np.nan)
+    if ref.ndim == 1:
+        views = [pad[i : i + ref.shape[0]] for i in range(3)]
+    else:
+        h, w = ref.shape
+        views = [pad[i : i + h, j : j + w] for i in range(3) for j in range(3)]
+    stack = np.stack(views)
+    lo: FloatArray = np.fmin.reduce(stack, axis=0)
+    hi: FloatArray = np.fmax.reduce(stack, axis=0)
+    return lo, hi
+
+
+class BackgroundReference:
+    """A loaded or learned reference (module docstring); :meth:`check` classifies a frame."""
+
+    def __init__(self, doc: ReferenceFile, path: str | None = None) -> None:
+        self.doc = doc
+        self.path = path
+        self.shape = tuple(doc.shape)
+        self.ranges_m = np.array(
+            [np.nan if r is None else r for r in doc.ranges_m], dtype=np.float64
+        ).reshape(self.shape)
+        self.return_share = np.asarray(doc.return_share, dtype=np.float64).reshape(self.shape)
+        self.referenced = np.isfinite(self.ranges_m)
+        self.solid = self.referenced & (self.return_share >= doc.settings.solid_share_min)
+        self.n_referenced = int(self.referenced.sum())
+        self.lo, self.hi = _band(self.ranges_m)
+
+    @property
+    def settings(self) -> CheckSettings:
+        return self.doc.settings
+
+    def _where(self) -> str:
+        return self.path or "background reference"
+
+    def _matches(self, frame: CloudFrame, r: FloatArray) -> None:
+        doc = self.doc
+        problems: list[str] = []
+        if frame.frame_id != doc.frame_id:
+            problems.append(f"frame {frame.frame_id!r}, the reference's is {doc.frame_id!r}")
+        if r.shape != self.shape:
+            what = "beams" if doc.kind == "scan" else "pixels (H, W)"
+            problems.append(f"{r.shape} {what}, the reference has {self.shape}")
+        if doc.kind == "scan" and frame.scan_angles_rad is None:
+            problems.append("a PointCloud2, the reference is for a LaserScan")
+        if doc.kind == "scan" and frame.scan_angles_rad is not None and doc.scan_angles_rad:
+            a0, da = frame.scan_angles_rad
+            b0, db = doc.scan_angles_rad
+            if abs(a0 - b0) > ANGLE_TOLERANCE_RAD or abs(da - db) > ANGLE_TOLERANCE_RAD:
+                problems.append(
+                    f"angle_min/increment ({a0:.6f}, {da:.6f}) rad, the reference's are "
+                    f"({b0:.6f}, {db:.6f})"
+                )
+        if doc.kind == "organized" and frame.stride != doc.stride:
+            problems.append(f"decoded at stride {frame.stride}, the reference at {doc.stride}")
+        if problems:
+            raise InputError(
+                f"topic {frame.topic} does not fit this reference: its cloud has "
+                + "; ".join(problems),
+                file=self._where(),
+            )
+
+    def check(self, frame: CloudFrame) -> BackgroundCheck:
+        """Classify the frame's elements and say whether the view has changed.
+
+        Raises:
+            InputError: the frame is not of the reference's sensor (frame id, beams, pixels,
+                scan angles, decoding stride).
+        """
+        r = element_ranges(frame, self._where())
+        self._matches(frame, r)
+        s = self.doc.settings
+        has = np.isfinite(r)
+        with np.errstate(invalid="ignore"):
+            tol = s.tolerance_m + s.tolerance_per_m * r
+            static = has & (r >= self.lo - tol) & (r <= self.hi + tol)
+            beyond = has & self.referenced & (r > self.hi + tol)
+        candidate = has & ~static & ~beyond
+        lost = ~has & self.solid
+        share = float(beyond.sum() + lost.sum()) / max(1, self.n_referenced)
+        if frame.scan_ranges_m is not None:
+            fg = frame.points[candidate[has]]
+        else:
+            fg = frame.points.copy()
+            fg[~candidate] = np.nan
+        return BackgroundCheck(
+            static=static,
+            candidate=candidate,
+            beyond=beyond,
+            lost=lost,
+            changed_share=share,
+            view_changed=self.n_referenced > 0 and share > s.changed_share_max,
+            foreground=fg,
+        )
+
+
+def learn_reference(
+    frames: Iterable[CloudFrame],
+    *,
+    sensor: str,
+    method: Method = "percentile",
+    percentile: float = 90.0,
+    settings: CheckSettings | None = None,
+    learned: dict[str, Any] | None = None,
+    source: str = "",
+) -> BackgroundReference:
+    """Learn a reference from ``frames`` of one topic (module docstring: the statistic).
+
+    ``method`` ``empty`` uses the median, whatever ``percentile`` says; ``learned`` (bags,
+    topic) is stored with it. The caller thins long recordings (:data:`MAX_LEARN_FRAMES`).
+
+    Raises:
+        InputError: no frames, frames of different sensors or sizes, unorganized clouds, or a
+            percentile outside (0, 100].
+    """
+    if not 0.0 < percentile <= 100.0:
+        raise InputError(f"percentile must be in (0, 100], got {percentile}", field="percentile")
+    q = 50.0 if method == "empty" else percentile
+    settings = settings or CheckSettings()
+    rows: list[NDArray[np.float32]] = []
+    first: CloudFrame | None = None
+    for f in frames:
+        r = element_ranges(f, source)
+        if first is None:
+            first = f
+        elif r.shape != rows[0].shape or f.frame_id != first.frame_id:
+            raise InputError(
+                f"topic {f.topic}: frames of different sensors ({first.frame_id!r} "
+                f"{rows[0].shape}, then {f.frame_id!r} {r.shape}): learn one sensor at a time",
+                file=source or None,
+            )
+        rows.append(r.astype(np.float32))
+    if first is None:
+        raise InputError("no frames to learn a background reference from", file=source or None)
+    stack = np.stack(rows)
+    share = np.isfinite(stack).mean(axis=0)
+    ranges = np.full(stack.shape[1:], np.nan)
+    keep = share >= settings.return_share_min
+    if keep.any():
+        ranges[keep] = np.nanpercentile(stack[:, keep].astype(np.float64), q, axis=0)
+    kind: Literal["scan", "organized"] = "scan" if first.scan_ranges_m is not None else "organized"
+    doc = ReferenceFile(
+        format=FORMAT,
+        sensor=sensor,
+        frame_id=first.frame_id,
+        kind=kind,
+        shape=list(stack.shape[1:]),
+        scan_angles_rad=first.scan_angles_rad,
+        stride=first.stride,
+        learned={
+            **(learned or {}),
+            "frames": len(rows),
+            "method": method,
+            "percentile": q,
+            "statistic": f"per element: the {q:g}th percentile of its returns over the frames",
+        },
+        settings=settings,
+        ranges_m=[None if not math.isfinite(v) else round(float(v), 4) for v in ranges.ravel()],
+        return_share=[round(float(v), 4) for v in share.ravel()],
+    )
+    return BackgroundReference(doc)
+
+
+def save_reference(ref: BackgroundReference, path: Path) -> None:
+    """Write the reference as JSON, atomically."""
+    atomic_write_text(path, json.dumps(ref.doc.model_dump(mode="json"), indent=1) + "\n")
+
+
+def load_reference(path: str | Path) -> BackgroundReference:
+    """Read a reference written by :func:`save_reference`.
+
+    Raises:
+        InputError: a missing or unreadable file, not JSON, or invalid fields (named).
+    """
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("no such background reference file", file=str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read background reference: {exc}", file=str(p)) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not a JSON background reference: {exc}", file=str(p)) from None
+    if not isinstance(data, dict):
+        raise InputError("a background reference is a JSON object", file=str(p))
+    return BackgroundReference(validate(ReferenceFile, data, p), str(p))
