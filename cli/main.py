@@ -16,6 +16,7 @@ import typer
 from svcctl.cli import bench as _bench  # noqa: F401
 from svcctl.cli import campaign as _campaign  # noqa: F401
 from svcctl.cli import compare as _compare  # noqa: F401
+from svcctl.cli import detect as _detect  # noqa: F401
 from svcctl.cli import inspect as _inspect  # noqa: F401
 from svcctl.cli import profiles as _profiles  # noqa: F401
 from svcctl.cli import record as _record  # noqa: F401

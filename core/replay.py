@@ -435,7 +435,7 @@ def measured_rate(span: CloudSpan, sensor: SensorProfile) -> MeasuredRate:
         hz,
         1.0 / hz,
         f"topic {span.topic} runs at {hz:.2f} Hz ({span.count} clouds over {span.span_s:.2f} s), "
-        f"slower than the sensor profile {sensor.name!r}'s {sensor.rate_hz:g} Hz",
+        f"slower than the {sensor.rate_hz:g} Hz of sensor profile {sensor.name!r}",
     )
 
 

@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
 #: Folders of third-party data copied into the repository, each with a SHA256SUMS.
-DATA_SETS = ("realbags", "realpeople")
+DATA_SETS = ("realbags", "realpeople", "realpeople-derived")
 #: Documentation beside the data that the checksums do not cover.
 UNLISTED = {"README.md", "SHA256SUMS", "LICENSE.leg_tracker"}
 

@@ -14,10 +14,21 @@ Learning (:func:`learn_reference`), from the frames of one topic:
   ``100 - percentile`` % of the frames (10 %);
 - ``empty`` (a recording of the empty cell): the median of the returns (``percentile`` 50).
 
-An element is *referenced* when it returned in at least ``return_share_min`` (50 %) of the
-frames, and *solid* when in at least ``solid_share_min`` (95 %); the others (open space beyond
-the range, glass, an edge that flickers) have no reference, and any return along them is a
-candidate.
+An element is *referenced* only when its learned range is the background's, i.e. when both
+hold (with the tolerance ``tol`` below):
+
+- *agreement*: at least ``agreement_min`` (30 %) of the frames return within ``tol`` of it
+  (a beam that sees open space beyond its range, glass, or only the people passing through
+  it, has no consistent range);
+- *never seen through*: in fewer than ``seen_through_frames`` (2) frames did the element and
+  all its neighbours return beyond it by more than ``tol`` (a background cannot be seen
+  through; something that stood still while learning, such as a person who waits, can).
+
+Elements without a reference are open: any return along them is a candidate. An element is
+*solid* (its loss of return counts, below) when it returned in at least ``solid_share_min``
+(95 %) of the frames. The limit of learning from a populated recording: a person who stands
+still during more than ``100 - percentile`` % of it, and is never seen through, is learned
+as background; a recording of the empty cell (``empty``) has no such limit.
 
 Checking one frame (:meth:`BackgroundReference.check`), with ``r`` an element's range (NaN: no
 return), the tolerance ``tol(r) = tolerance_m + tolerance_per_m * r`` (0.10 m + 1 %) and the
@@ -25,12 +36,16 @@ band ``[lo, hi]`` = min and max of ``r_ref`` over the element and its neighbours
 adjacent beams; the 3 x 3 pixels), which absorbs an edge's angular jitter:
 
 - ``lo - tol <= r <= hi + tol``: **static** structure, never a person;
-- ``r > hi + tol`` on a referenced element: **beyond** the reference (the background moved);
-- any other return: a **candidate** (in front of the background, or where there is none);
+- any other return: a **candidate** (in front of the background, where there is none, or
+  beyond it);
+- ``r > hi + tol`` on a referenced element: also **beyond** the reference (the background is
+  not where it was: moved, or it was something that stood still while learning);
 - no return on a solid element: **lost**.
 
-``changed_share = (beyond + lost) / referenced``; above ``changed_share_max`` (20 %) the view
-has changed (the sensor was moved, turned, covered, or the reference belongs to another
+``changed_share = (beyond + lost) / referenced`` above ``changed_share_max`` (20 %), or
+``matched_share`` = (referenced elements that are static) / referenced below
+``matched_share_min`` (50 %): the view has changed (the sensor was moved, turned, covered --
+also by a person right in front of it -- or the reference belongs to another
 cell): the frame is no measurement, so the robot fails closed as for a silent sensor. A
 person within ``tol`` of the background (against a wall) is taken for it: that is the
 tolerance's stated cost.
@@ -86,9 +101,18 @@ class CheckSettings(BaseModel):
         0.2, gt=0.0, le=1.0, description="above this share of beyond + lost elements the view "
         "has changed [-]",
     )  # fmt: skip
-    return_share_min: float = Field(
-        0.5, gt=0.0, le=1.0, description="an element returning in fewer frames has no reference"
-    )
+    matched_share_min: float = Field(
+        0.5, ge=0.0, lt=1.0, description="below this share of referenced elements at their "
+        "reference the view has changed [-]",
+    )  # fmt: skip
+    agreement_min: float = Field(
+        0.3, gt=0.0, le=1.0, description="an element whose learned range fewer frames agree "
+        "with (within the static band) has no reference [-]",
+    )  # fmt: skip
+    seen_through_frames: int = Field(
+        2, ge=1, description="learning: an element seen beyond its learned range, with its "
+        "neighbours, in this many frames has no reference (what it learned moved) [-]",
+    )  # fmt: skip
     solid_share_min: float = Field(
         0.95, gt=0.0, le=1.0, description="an element returning in this share of frames is solid"
     )
@@ -137,8 +161,9 @@ class BackgroundCheck:
     """One frame against the reference: element masks and the verdict.
 
     ``static``, ``candidate``, ``beyond``, ``lost`` are element masks (the reference's shape);
-    ``changed_share`` = (beyond + lost) / referenced; ``view_changed`` when above the
-    reference's ``changed_share_max``; ``foreground`` is the frame's cloud with only the
+    ``changed_share`` = (beyond + lost) / referenced; ``matched_share`` = referenced elements
+    that are static / referenced; ``view_changed`` when the first is above the reference's
+    ``changed_share_max`` or the second below its ``matched_share_min``; ``foreground`` is the frame's cloud with only the
     candidates left (scans: the candidate returns (M, 3); organized: static pixels set to NaN).
     """
 
@@ -147,6 +172,7 @@ class BackgroundCheck:
     beyond: BoolArray
     lost: BoolArray
     changed_share: float
+    matched_share: float
     view_changed: bool
     foreground: NDArray[np.float32]
 
@@ -157,6 +183,7 @@ class BackgroundCheck:
             "beyond": int(self.beyond.sum()),
             "lost": int(self.lost.sum()),
             "changed_share": round(self.changed_share, 4),
+            "matched_share": round(self.matched_share, 4),
         }
 
 
@@ -261,9 +288,11 @@ class BackgroundReference:
             tol = s.tolerance_m + s.tolerance_per_m * r
             static = has & (r >= self.lo - tol) & (r <= self.hi + tol)
             beyond = has & self.referenced & (r > self.hi + tol)
-        candidate = has & ~static & ~beyond
+        candidate = has & ~static  # beyond included: what is there now is not known static
         lost = ~has & self.solid
-        share = float(beyond.sum() + lost.sum()) / max(1, self.n_referenced)
+        n_ref = max(1, self.n_referenced)
+        share = float(beyond.sum() + lost.sum()) / n_ref
+        matched = float((static & self.referenced).sum()) / n_ref
         if frame.scan_ranges_m is not None:
             fg = frame.points[candidate[has]]
         else:
@@ -275,7 +304,9 @@ class BackgroundReference:
             beyond=beyond,
             lost=lost,
             changed_share=share,
-            view_changed=self.n_referenced > 0 and share > s.changed_share_max,
+            matched_share=matched,
+            view_changed=self.n_referenced > 0
+            and (share > s.changed_share_max or matched < s.matched_share_min),
             foreground=fg,
         )
 
@@ -318,12 +349,25 @@ def learn_reference(
         rows.append(r.astype(np.float32))
     if first is None:
         raise InputError("no frames to learn a background reference from", file=source or None)
-    stack = np.stack(rows)
+    stack = np.stack(rows).astype(np.float64)
     share = np.isfinite(stack).mean(axis=0)
     ranges = np.full(stack.shape[1:], np.nan)
-    keep = share >= settings.return_share_min
-    if keep.any():
-        ranges[keep] = np.nanpercentile(stack[:, keep].astype(np.float64), q, axis=0)
+    some = share > 0.0
+    if some.any():
+        ranges[some] = np.nanpercentile(stack[:, some], q, axis=0)
+    with np.errstate(invalid="ignore"):
+        tol = settings.tolerance_m + settings.tolerance_per_m * ranges
+        agreement = (np.abs(stack - ranges) <= tol).mean(axis=0)
+    ranges[~(agreement >= settings.agreement_min)] = np.nan
+    # Seen through: an element returning beyond its neighbourhood's learned range (by more than
+    # the tolerance) in a few frames learned something that moved, not the background.
+    _, hi = _band(ranges)
+    with np.errstate(invalid="ignore"):
+        tol = settings.tolerance_m + settings.tolerance_per_m * stack
+        beyond = (stack > hi + tol).astype(np.float64)
+    # with all its neighbours (one beam flickering at an edge is not seen through)
+    seen_beyond = np.stack([_band(b)[0] for b in beyond]).sum(axis=0)
+    ranges[seen_beyond >= settings.seen_through_frames] = np.nan
     kind: Literal["scan", "organized"] = "scan" if first.scan_ranges_m is not None else "organized"
     doc = ReferenceFile(
         format=FORMAT,

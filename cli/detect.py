@@ -1,0 +1,85 @@
+"""``svcctl detect BAG...``: perception alone, frame by frame (thin wrapper of
+svcctl.core.detect)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from svcctl.cli.app import app
+from svcctl.cli.options import PipelineOption
+from svcctl.cli.output import console, print_json
+from svcctl.core.errors import InputError
+
+
+@app.command("detect")
+def detect(
+    bags: Annotated[list[Path], typer.Argument(metavar="BAG...", help="ROS 1 / ROS 2 bags")],
+    topic: Annotated[
+        str | None, typer.Option(help="cloud or scan topic (default: the bag's only one)")
+    ] = None,
+    sensor: Annotated[
+        str | None, typer.Option(help="sensor profile: range, legs, extrinsic (name or path)")
+    ] = None,
+    pipeline: PipelineOption = None,
+    reference: Annotated[
+        Path | None,
+        typer.Option(help="background reference (learn-reference): static returns are no people"),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="one JSON document on stdout: the frames and people")
+    ] = False,
+    plot: Annotated[
+        Path | None, typer.Option(help="PNG picture of the frames from --start to --end")
+    ] = None,
+    start: Annotated[
+        float, typer.Option(help="picture: first frame [s from the first frame's stamp]")
+    ] = 0.0,
+    end: Annotated[
+        float | None, typer.Option(help="picture: last frame [s] (default: --start, one frame)")
+    ] = None,
+) -> None:
+    """Detect the people in every frame, as replay's perception sees them.
+
+    Exit 0 on success, 2 on bad input (one line naming the file).
+    """
+    from svcctl.core.detect import detect_bags, plot_detections
+
+    stop = start if end is None else end
+    if not (math.isfinite(start) and math.isfinite(stop) and stop >= start):
+        raise InputError(f"--end ({stop}) must not be before --start ({start})", field="end")
+    eps = 1e-6
+    keep = None
+    if plot is not None:
+        first_after: list[float] = []
+
+        def keep(t_s: float) -> bool:
+            if end is None:  # one frame: the first at or after --start
+                if first_after or t_s < start - eps:
+                    return False
+                first_after.append(t_s)
+                return True
+            return start - eps <= t_s <= stop + eps
+
+    out = detect_bags(bags, topic, pipeline, sensor=sensor, reference=reference, keep_points=keep)
+    s = out.doc["summary"]
+    table = Table(title=f"detect {out.doc['topic']} ({out.doc['frame_id']})")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_row("frames", str(s["frames"]))
+    table.add_row("mean people per frame", f"{s['mean_people_per_frame']:.2f}")
+    for n, count in enumerate(s["people_per_frame"]):
+        if count:
+            table.add_row(f"frames with {n} people", str(count))
+    table.add_row("view changed (no measurement)", str(s["view_changed_frames"]))
+    table.add_row("placed", ", ".join(f"{k}: {v}" for k, v in out.doc["placed"].items()))
+    console.print(table)
+    if plot is not None:
+        n = plot_detections(out.frames, plot, frame_id=out.plot_frame, title=out.doc["source"])
+        console.print(f"picture: {plot} ({n} frame(s))", markup=False)
+    if as_json:
+        print_json(out.doc)

@@ -1,0 +1,292 @@
+"""``svcctl detect``: perception alone, frame by frame, to check what svcctl sees in a recording.
+
+For each cloud or scan of the topic: its stamp, the background check when a reference is
+given (:mod:`svcctl.core.perception.background`; a frame whose view changed has no people: it
+is no measurement), and the people perception finds, each as its footprint ellipse
+(``center_xy_m``, semi-axes ``axes_m``, ``angle_rad`` of the major axis from +X, ``points``,
+``legs`` paired) in two frames:
+
+- the cloud's own frame (its XY plane: a scan's plane), when the cloud is placed in the robot
+  base frame by a rotation about z only (a scanner mounted level) or cannot be placed at all.
+  Perception then runs in the cloud's frame with the pipeline's settings for the sensor but
+  no crop box, floor or self-filter (there is no robot here): every return within range is
+  considered;
+- the robot base frame (``base``), where the cloud can be placed (tf or the sensor profile's
+  extrinsic, as in ``replay``): the same ellipse moved rigidly. A cloud placed otherwise (a
+  tilted depth camera) is detected in the base frame with the replay's crop box and floor,
+  and its cloud-frame fields are null.
+
+The picture (:func:`plot_detections`) draws the frames of a time span in the cloud's frame
+(the base frame when the cloud-frame XY is not a footprint plane): static returns grey,
+candidate returns coloured, the ellipses.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from svcctl.core.bags.failures import bag_error
+from svcctl.core.bags.reader import open_bags
+from svcctl.core.errors import BagError
+from svcctl.core.perception.background import BackgroundReference, load_reference
+from svcctl.core.perception.ellipse import Ellipse
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig, Person
+from svcctl.core.perception.workspace import Circle
+from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.replay import FramePlacer, clock_value, decode_stride, perception_config
+
+FloatArray = NDArray[np.float64]
+
+#: A placement is planar when its rotation's (z, z) entry is within this of 1.
+PLANAR_TOLERANCE = 1e-6
+
+
+@dataclass
+class FrameDetection:
+    """One frame's detection; ``points_xy``/``static`` only for frames kept for the picture."""
+
+    t_s: float
+    stamp_s: float
+    people: list[dict[str, Any]]
+    background: dict[str, Any] | None
+    view_changed: bool
+    ellipses: list[Ellipse] = field(default_factory=list)
+    points_xy: FloatArray | None = None
+    static: NDArray[np.bool_] | None = None
+
+
+@dataclass
+class DetectOutcome:
+    """The ``--json`` document and the frames (for the picture)."""
+
+    doc: dict[str, Any]
+    frames: list[FrameDetection]
+    plot_frame: str
+
+
+def _ellipse_doc(e: Ellipse) -> dict[str, Any]:
+    return {
+        "center_xy_m": [round(float(v), 4) for v in e.center],
+        "axes_m": [round(float(v), 4) for v in e.semi_axes],
+        "angle_rad": round(float(e.angle_rad), 4),
+    }
+
+
+def _planar(T: FloatArray) -> bool:
+    return abs(float(T[2, 2]) - 1.0) <= PLANAR_TOLERANCE
+
+
+def _move(e: Ellipse, T: FloatArray) -> Ellipse:
+    """The ellipse moved by the planar part of ``T`` (a rotation about z and a translation)."""
+    yaw = math.atan2(float(T[1, 0]), float(T[0, 0]))
+    center = T[:2, :2] @ e.center + T[:2, 3]
+    return Ellipse.from_axes(center, e.semi_axes, e.angle_rad + yaw)
+
+
+def _cloud_frame_config(resolved: ResolvedPipeline, shape: tuple[int, ...]) -> PerceptionConfig:
+    """The sensor's perception settings without crop box or floor (module docstring)."""
+    cfg = perception_config(resolved, shape)
+    big = cfg.range_max_m + 1.0
+    return cfg.model_copy(
+        update={
+            "roi_min_xyz_m": (-big, -big, -big),
+            "roi_max_xyz_m": (big, big, big),
+            "floor_height_m": -big,
+            "floor_margin_m": 0.0,
+        }
+    )
+
+
+def detect_bags(
+    paths: Sequence[Path],
+    topic: str | None = None,
+    pipeline: str | Path | None = None,
+    *,
+    sensor: str | Path | None = None,
+    reference: str | Path | BackgroundReference | None = None,
+    keep_points: Callable[[float], bool] | None = None,
+) -> DetectOutcome:
+    """Detect the people of every frame of ``topic`` (module docstring).
+
+    ``keep_points(t_s)`` -> whether to keep the frame's points for the picture (``t_s`` from
+    the first frame's stamp).
+
+    Raises:
+        InputError: bad pipeline, sensor or reference, unreadable bag, no such topic, or a
+            frame that does not fit the reference.
+    """
+    overrides: dict[str, Any] = {} if sensor is None else {"sensor": str(sensor)}
+    resolved = resolve_pipeline(pipeline, overrides)
+    perception_config(resolved)  # an ideal sensor fails here
+    if reference is not None and not isinstance(reference, BackgroundReference):
+        reference = load_reference(reference)
+    z_d = resolved.sensor.position_uncertainty_m
+    no_circle = Circle((0.0, 0.0), 0.0)
+    frames: list[FrameDetection] = []
+    cache: dict[tuple[bytes, tuple[int, ...], str], Perception] = {}
+    placed: dict[str, str] = {}
+    frame_id = base_frame = ""
+    in_base = False  # some frame was detected in the base frame (a tilted sensor)
+    origin: float | None = None
+    with open_bags(list(paths)) as bags:
+        first = next(bags.iter_clouds(topic), None)
+        if first is None:
+            raise bag_error(bags.source, f"topic {topic or '?'} has no messages")
+        name = first.topic
+        placer = FramePlacer(bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, name)
+        base_frame = placer.root
+        for f in bags.iter_clouds(name, stride=decode_stride(resolved)):
+            value = clock_value(f.stamp_s, f.bag_time_s)
+            origin = value if origin is None else origin
+            t_rel = round(value - origin, 9)
+            frame_id = frame_id or f.frame_id
+            try:
+                T: FloatArray | None = placer.place(f.frame_id, value)
+            except BagError:
+                T = None
+            placed.setdefault(
+                f.frame_id, "not placed" if T is None else placer.how.get(f.frame_id, "?")
+            )
+            points = f.points
+            bg: dict[str, Any] | None = None
+            view_changed = False
+            static: NDArray[np.bool_] | None = None
+            if reference is not None:
+                check = reference.check(f)
+                bg, view_changed = check.summary(), check.view_changed
+                points = check.foreground
+                has = np.isfinite(
+                    f.scan_ranges_m if f.scan_ranges_m is not None else f.points[..., 0]
+                )
+                static = check.static[has].ravel()
+            in_cloud = T is None or _planar(T)
+            in_base = in_base or not in_cloud
+            shape = f.points.shape if f.points.ndim == 3 else ()
+            key = (
+                b"" if in_cloud or T is None else T.tobytes(),
+                shape,
+                "cloud" if in_cloud else "base",
+            )
+            perception = cache.get(key)
+            if perception is None:
+                if in_cloud:
+                    cfg = _cloud_frame_config(resolved, f.points.shape)
+                    M = np.eye(4)
+                else:
+                    assert T is not None
+                    cfg, M = perception_config(resolved, f.points.shape), T
+                if f.stride > 1:
+                    cfg = cfg.model_copy(update={"decimation": 1})
+                perception = cache[key] = Perception(cfg, M, no_circle, z_d)
+            people: list[Person] = (
+                [] if view_changed else list(perception.process(points, None).people)
+            )
+            docs: list[dict[str, Any]] = []
+            ellipses: list[Ellipse] = []
+            for p in people:
+                if in_cloud:
+                    base = None if T is None else _ellipse_doc(_move(p.ellipse, T))
+                    docs.append(
+                        {
+                            **_ellipse_doc(p.ellipse),
+                            "points": p.n_points,
+                            "legs": p.legs,
+                            "base": base,
+                        }
+                    )
+                else:
+                    docs.append(
+                        {"center_xy_m": None, "axes_m": None, "angle_rad": None,
+                         "points": p.n_points, "legs": p.legs, "base": _ellipse_doc(p.ellipse)}
+                    )  # fmt: skip
+                ellipses.append(p.ellipse)
+            det = FrameDetection(t_rel, value, docs, bg, view_changed, ellipses)
+            if keep_points is not None and keep_points(t_rel):
+                raw = np.asarray(f.points, dtype=np.float64).reshape(-1, 3)
+                ok = np.all(np.isfinite(raw), axis=1)
+                if in_cloud:
+                    xy = raw[ok, :2]
+                else:
+                    assert T is not None
+                    xy = (raw[ok] @ T[:3, :3].T + T[:3, 3])[:, :2]
+                det.points_xy = xy
+                det.static = static if static is not None else np.zeros(xy.shape[0], dtype=bool)
+            frames.append(det)
+        source = bags.source
+    counts = [len(fr.people) for fr in frames]
+    doc: dict[str, Any] = {
+        "frame_id": frame_id,
+        "base_frame": base_frame,
+        "placed": placed,
+        "source": source,
+        "topic": name,
+        "sensor": resolved.sensor.name,
+        "reference": None if reference is None else reference.path,
+        "summary": {
+            "frames": len(frames),
+            "people_per_frame": np.bincount(counts).tolist() if counts else [],
+            "mean_people_per_frame": round(float(np.mean(counts)), 3) if counts else 0.0,
+            "view_changed_frames": sum(1 for fr in frames if fr.view_changed),
+        },
+        "frames": [
+            {
+                "stamp_s": round(fr.stamp_s, 9),
+                "t_s": fr.t_s,
+                "view_changed": fr.view_changed,
+                "background": fr.background,
+                "people": fr.people,
+            }
+            for fr in frames
+        ],
+    }
+    doc["detected_in"] = "base frame" if in_base else "cloud frame"
+    return DetectOutcome(doc, frames, base_frame if in_base else frame_id)
+
+
+def plot_detections(
+    frames: Sequence[FrameDetection], path: Path, *, frame_id: str, title: str = ""
+) -> int:
+    """Draw the frames that kept their points: static returns grey, the others coloured by
+    time, and every ellipse; written atomically as PNG. -> the number of frames drawn."""
+    from svcctl.core.plots import _new_figure, _save
+
+    shown = [fr for fr in frames if fr.points_xy is not None]
+    fig, (ax,) = _new_figure(1, title)
+    if shown:
+        t0, t1 = shown[0].t_s, shown[-1].t_s
+        import matplotlib as mpl
+
+        colors = mpl.colormaps["viridis"]
+        for fr in shown:
+            assert fr.points_xy is not None
+            assert fr.static is not None
+            xy, st = fr.points_xy, fr.static
+            c = colors(0.0 if t1 <= t0 else (fr.t_s - t0) / (t1 - t0))
+            ax.scatter(xy[st, 0], xy[st, 1], s=1.5, color="0.75", linewidths=0)
+            ax.scatter(xy[~st, 0], xy[~st, 1], s=3.0, color=c, linewidths=0)
+            theta = np.linspace(0.0, 2.0 * math.pi, 64)
+            for e in fr.ellipses:
+                a, b = e.semi_axes
+                ca, sa = math.cos(e.angle_rad), math.sin(e.angle_rad)
+                x = e.center[0] + a * np.cos(theta) * ca - b * np.sin(theta) * sa
+                y = e.center[1] + a * np.cos(theta) * sa + b * np.sin(theta) * ca
+                ax.plot(x, y, color=c, linewidth=0.8)
+        ax.set_title(
+            f"{len(shown)} frame(s), t = {t0:.2f}-{t1:.2f} s: static grey, candidates and "
+            "people's footprints coloured by time",
+            fontsize=9,
+        )
+    ax.plot([0.0], [0.0], marker="^", color="k")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"x [m] ({frame_id})")
+    ax.set_ylabel(f"y [m] ({frame_id})")
+    ax.grid(True, linewidth=0.3)
+    _save(fig, path)
+    return len(shown)

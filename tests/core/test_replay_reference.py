@@ -1,0 +1,59 @@
+"""Replay with a background reference and a recording slower than its profile (issue 22)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from svcctl.core.perception.background import BackgroundReference
+from svcctl.core.reference import learn_from_bags
+from svcctl.core.replay import CloudSpan, measured_rate, replay_bags
+from svcctl.core.sensor_profile import load_sensor_profile
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+DEMO = DATA / "realpeople" / "demo_stationary_simple_environment.bag"
+TURNED = DATA / "realpeople-derived" / "demo_turned_at_5s.bag"
+NO_PLOTS = {"report": {"plots": False}}
+
+
+@pytest.fixture(scope="module")
+def reference() -> BackgroundReference:
+    return learn_from_bags([DEMO], sensor="laser-scanner")
+
+
+def test_measured_rate_names_a_slow_recording_once() -> None:
+    sensor = load_sensor_profile("laser-scanner")
+    slow = measured_rate(CloudSpan("/scan", 101, 0.0, 10.0), sensor)
+    assert slow.measured_hz == pytest.approx(10.0)
+    assert slow.period_s == pytest.approx(0.1)
+    assert slow.assumption is not None
+    assert "10.00 Hz" in slow.assumption
+    assert "25 Hz" in slow.assumption
+    fast = measured_rate(CloudSpan("/scan", 251, 0.0, 10.0), sensor)
+    assert fast.assumption is None
+    assert fast.period_s is None  # the profile's period
+    assert measured_rate(CloudSpan("/scan", 1, 0.0, 0.0), sensor).measured_hz is None
+
+
+def test_turned_scanner_fails_closed_with_one_event(reference: BackgroundReference) -> None:
+    out = replay_bags([TURNED], sensor="laser-scanner", reference=reference, overrides=NO_PLOTS)
+    events = out.report["events"]
+    kinds = [e["kind"] for e in events]
+    assert kinds.count("view_changed") == 1
+    changed = next(e for e in events if e["kind"] == "view_changed")
+    assert changed["captured_s"] == pytest.approx(5.0, abs=0.06)
+    assert changed["matched_share"] < 0.5 or changed["changed_share"] > 0.2
+    # the first 50 scans are measurements, the other 50 none: the estimate ages, the robot stops
+    assert out.stats.used == 50
+    assert out.stats.view_changed == 50
+    assert kinds.count("sensor_stale") == 1  # after the turn only: not one per 10 Hz scan
+    stale = next(e for e in events if e["kind"] == "sensor_stale")
+    assert stale["t_s"] > changed["t_s"]
+    assert "stopped" in kinds[kinds.index("view_changed") :]
+    problems = out.report["summary"]["assumption_violations"]
+    assert sum("Hz" in a for a in problems) == 1  # 10 Hz against 25 Hz, named once
+    assert any("view changed in 50 of 100 clouds" in a for a in problems)
+    rep = out.report["replay"]
+    assert rep["rate"]["measured_hz"] == pytest.approx(10.0, abs=0.1)
+    assert rep["reference"]["view_changed_clouds"] == 50
