@@ -16,6 +16,8 @@ from svcctl.core.bags.writer import BagItem, joint_state_message, pointcloud2_me
 REALBAGS = Path(__file__).resolve().parents[1] / "data" / "realbags"
 NAMES = [f"panda_joint{i}" for i in range(1, 8)]
 Q0 = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
+#: The body disc of a lone leg (laser-scanner's [legs], svcctl.core.perception.legs), as fitted.
+BODY_R = 0.20 / math.cos(math.pi / 12)
 
 
 def _pipeline(tmp: Path) -> Path:
@@ -88,8 +90,11 @@ def test_audit_exits_1_with_the_planted_violation_and_0_without(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pipe = _pipeline(tmp_path)
-    # a person 0.1 m + Z_d (0.15 m, the laser scanner's) from the circle: joint 2 at 2 rad/s
-    bad = _bag(tmp_path / "bad.bag", 0.28 + 0.46 + 0.15 + 0.25, planted_qd=2.0)
+    # a person 0.1 m + Z_d (0.15 m, the laser scanner's) from the circle: joint 2 at 2 rad/s.
+    # The scanner's leg pairing gives the ring (one leg-sized cluster) the body disc of
+    # BODY_R around its centre: that is the footprint's radius.
+    x0 = 0.28 + 0.46 + 0.15 + 0.1 + BODY_R
+    bad = _bag(tmp_path / "bad.bag", x0, planted_qd=2.0)
     args = ["replay", "--audit", "--pipeline", str(pipe), "--joint-states-topic", "/joint_states"]
     rc = main([*args, str(bad), "--out", str(tmp_path / "a"), "--json"])
     doc = json.loads(capsys.readouterr().out)
@@ -98,7 +103,7 @@ def test_audit_exits_1_with_the_planted_violation_and_0_without(
     assert json.loads((tmp_path / "a" / "report.json").read_text()) == doc
     # a person 0.4 m + Z_d away (inside the 0.54 m braking start distance), joint 2 moving at
     # 0.05 rad/s, well inside its band: compliant
-    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + 0.15 + 0.4, planted_qd=0.05)
+    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + BODY_R + 0.4, planted_qd=0.05)
     assert main([*args, str(ok), "--out", str(tmp_path / "b"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)["summary"]
     assert (s["violations"], s["verdict"]) == (0, "compliant")

@@ -267,8 +267,10 @@ def test_tf_places_a_slashed_frame_and_an_unknown_frame_lists_the_known_ones(
         sensor="laser-scanner", overrides={"perception": {"unobserved_region": False}},
     )  # fmt: skip
     assert out.report["replay"]["frames"] == {"cam": "tf"}  # leading slash: the same frame
-    # the person ring at x = 2 in /cam is at x = 3 in the base frame
-    assert out.stats.captures[0].separation_m == pytest.approx(3.0 - 0.15 - 0.74 - 0.15, abs=0.02)
+    # the person ring at x = 2 in /cam is at x = 3 in the base frame; the scanner's leg
+    # pairing makes its footprint the body disc (0.2 m, circumscribed by a 12-gon) around it
+    body_r = 0.2 / math.cos(math.pi / 12)
+    assert out.stats.captures[0].separation_m == pytest.approx(3.0 - body_r - 0.74 - 0.15, abs=0.02)
     bad = _clouds_bag(tmp_path / "bad.bag", [5.0], frame="nowhere", tf=tf)
     with pytest.raises(
         BagError,
