@@ -11,30 +11,36 @@ import typer
 from rich.table import Table
 
 from svcctl.cli.app import app
-from svcctl.cli.options import PipelineOption
+from svcctl.cli.options import JsonOut, PipelineOption, Robot, Sensor, Sets, pipeline_overrides
 from svcctl.cli.output import console, print_json
 from svcctl.core.errors import InputError
 
 
 @app.command("detect")
 def detect(
-    bags: Annotated[list[Path], typer.Argument(metavar="BAG...", help="ROS 1 / ROS 2 bags")],
+    bags: Annotated[
+        list[Path],
+        typer.Argument(metavar="BAG", help="ROS 1 .bag files or ROS 2 bag folders"),
+    ],
     topic: Annotated[
-        str | None, typer.Option(help="cloud or scan topic (default: the bag's only one)")
-    ] = None,
-    sensor: Annotated[
-        str | None, typer.Option(help="sensor profile: range, legs, extrinsic (name or path)")
+        str | None,
+        typer.Option(metavar="TOPIC", help="cloud or scan topic (default: the bag's only one)"),
     ] = None,
     pipeline: PipelineOption = None,
+    robot: Robot = None,
+    sensor: Sensor = None,
+    sets: Sets = None,
     reference: Annotated[
         Path | None,
-        typer.Option(help="background reference (learn-reference): static returns are no people"),
+        typer.Option(
+            metavar="FILE",
+            help="background reference (learn-reference): static returns are no people",
+        ),
     ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="one JSON document on stdout: the frames and people")
-    ] = False,
+    as_json: JsonOut = False,
     plot: Annotated[
-        Path | None, typer.Option(help="PNG picture of the frames from --start to --end")
+        Path | None,
+        typer.Option(metavar="PNG", help="picture of the frames from --start to --end"),
     ] = None,
     start: Annotated[
         float, typer.Option(help="picture: first frame [s from the first frame's stamp]")
@@ -65,7 +71,10 @@ def detect(
                 return True
             return start - eps <= t_s <= stop + eps
 
-    out = detect_bags(bags, topic, pipeline, sensor=sensor, reference=reference, keep_points=keep)
+    overrides = pipeline_overrides(robot=robot, sensor=sensor, sets=sets)
+    out = detect_bags(
+        bags, topic, pipeline, overrides=overrides, reference=reference, keep_points=keep
+    )
     s = out.doc["summary"]
     table = Table(title=f"detect {out.doc['topic']} ({out.doc['frame_id']})")
     table.add_column("quantity")

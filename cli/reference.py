@@ -9,7 +9,7 @@ from typing import Annotated, Literal
 import typer
 
 from svcctl.cli.app import app
-from svcctl.cli.options import PipelineOption
+from svcctl.cli.options import PipelineOption, Robot, Sensor, Sets, pipeline_overrides
 from svcctl.cli.output import console
 from svcctl.core.errors import InputError
 
@@ -17,14 +17,17 @@ from svcctl.core.errors import InputError
 @app.command("learn-reference")
 def learn_reference(
     bags: Annotated[
-        list[Path], typer.Argument(metavar="BAG...", help="recordings of the cell, one sensor")
+        list[Path], typer.Argument(metavar="BAG", help="recordings of the cell, one sensor")
     ],
-    out: Annotated[Path, typer.Option(help="reference file to write (JSON)")],
+    out: Annotated[Path, typer.Option(metavar="FILE", help="reference file to write (JSON)")],
     topic: Annotated[
-        str | None, typer.Option(help="scan or cloud topic (default: the bag's only one)")
+        str | None,
+        typer.Option(metavar="TOPIC", help="scan or cloud topic (default: the bag's only one)"),
     ] = None,
     pipeline: PipelineOption = None,
-    sensor: Annotated[str | None, typer.Option(help="sensor profile (name or path)")] = None,
+    robot: Robot = None,
+    sensor: Sensor = None,
+    sets: Sets = None,
     empty: Annotated[
         bool,
         typer.Option(
@@ -47,8 +50,9 @@ def learn_reference(
     if out.exists() and not force:
         raise InputError("exists; pass --force to overwrite it", file=str(out))
     method: Literal["percentile", "empty"] = "empty" if empty else "percentile"
+    overrides = pipeline_overrides(robot=robot, sensor=sensor, sets=sets)
     ref = learn_from_bags(
-        bags, topic, pipeline, sensor=sensor, method=method, percentile=percentile
+        bags, topic, pipeline, overrides=overrides, method=method, percentile=percentile
     )
     save_reference(ref, out)
     console.print(

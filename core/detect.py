@@ -39,8 +39,14 @@ from svcctl.core.perception.background import BackgroundReference, load_referenc
 from svcctl.core.perception.ellipse import Ellipse
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig, Person
 from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.replay import FramePlacer, clock_value, decode_stride, perception_config
+from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
+from svcctl.core.replay import (
+    FramePlacer,
+    clock_value,
+    decode_stride,
+    overrides_with_sensor,
+    perception_config,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -110,11 +116,13 @@ def detect_bags(
     pipeline: str | Path | None = None,
     *,
     sensor: str | Path | None = None,
+    overrides: dict[str, Any] | PipelineOverrides | None = None,
     reference: str | Path | BackgroundReference | None = None,
     keep_points: Callable[[float], bool] | None = None,
 ) -> DetectOutcome:
     """Detect the people of every frame of ``topic`` (module docstring).
 
+    ``overrides``: pipeline overrides (``sensor`` wins), as for ``replay_bags``.
     ``keep_points(t_s)`` -> whether to keep the frame's points for the picture (``t_s`` from
     the first frame's stamp).
 
@@ -122,8 +130,7 @@ def detect_bags(
         InputError: bad pipeline, sensor or reference, unreadable bag, no such topic, or a
             frame that does not fit the reference.
     """
-    overrides: dict[str, Any] = {} if sensor is None else {"sensor": str(sensor)}
-    resolved = resolve_pipeline(pipeline, overrides)
+    resolved = resolve_pipeline(pipeline, overrides_with_sensor(overrides, sensor))
     perception_config(resolved)  # an ideal sensor fails here
     if reference is not None and not isinstance(reference, BackgroundReference):
         reference = load_reference(reference)

@@ -22,8 +22,8 @@ from svcctl.core.perception.background import (
     Method,
     learn_reference,
 )
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.replay import decode_stride, perception_config
+from svcctl.core.pipeline import PipelineOverrides, resolve_pipeline
+from svcctl.core.replay import decode_stride, overrides_with_sensor, perception_config
 
 
 def learn_from_bags(
@@ -32,6 +32,7 @@ def learn_from_bags(
     pipeline: str | Path | None = None,
     *,
     sensor: str | Path | None = None,
+    overrides: dict[str, Any] | PipelineOverrides | None = None,
     method: Method = "percentile",
     percentile: float = 90.0,
     settings: CheckSettings | None = None,
@@ -43,8 +44,7 @@ def learn_from_bags(
         InputError: bad pipeline or sensor, unreadable bag, no such topic, an unorganized
             cloud topic, or frames of different sensors.
     """
-    overrides: dict[str, Any] = {} if sensor is None else {"sensor": str(sensor)}
-    resolved = resolve_pipeline(pipeline, overrides)
+    resolved = resolve_pipeline(pipeline, overrides_with_sensor(overrides, sensor))
     perception_config(resolved)  # an ideal sensor has no beams or pixels
     with open_bags(list(paths)) as bags:
         first = next(bags.iter_clouds(topic), None)

@@ -482,7 +482,7 @@ def replay_bags(
     """
     from svcctl.core.report import build_report
 
-    resolved = resolve_pipeline(pipeline, _overrides(overrides, sensor))
+    resolved = resolve_pipeline(pipeline, overrides_with_sensor(overrides, sensor))
     given = sensor_given(sensor, overrides)
     if given:
         perception_config(resolved)  # an ideal sensor fails here, before the bag is read
@@ -654,7 +654,7 @@ def match_sensor(
         )
     match = bundled_sensor_frames().get(frame)
     if match is not None:
-        again = resolve_pipeline(pipeline, _overrides(overrides, match))
+        again = resolve_pipeline(pipeline, overrides_with_sensor(overrides, match))
         return again, (
             f"{match} (picked: its frame_id {frame!r} is the clouds' frame; the pipeline's "
             f"{prof.name!r} expects {prof.frame_id!r})"
@@ -731,9 +731,10 @@ def judge_measured(
         )  # fmt: skip
 
 
-def _overrides(
+def overrides_with_sensor(
     overrides: dict[str, Any] | PipelineOverrides | None, sensor: str | Path | None
 ) -> PipelineOverrides:
+    """``overrides`` as :class:`PipelineOverrides`, with ``sensor`` (when given) winning."""
     out = (
         overrides
         if isinstance(overrides, PipelineOverrides)
