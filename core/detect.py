@@ -9,12 +9,16 @@ is no measurement), and the people perception finds, each as its footprint ellip
 - the cloud's own frame (its XY plane: a scan's plane), when the cloud is placed in the robot
   base frame by a rotation about z only (a scanner mounted level) or cannot be placed at all.
   Perception then runs in the cloud's frame with the pipeline's settings for the sensor but
-  no crop box, floor or self-filter (there is no robot here): every return within range is
-  considered;
+  no crop box or floor: every return within range is considered;
 - the robot base frame (``base``), where the cloud can be placed (tf or the sensor profile's
   extrinsic, as in ``replay``): the same ellipse moved rigidly. A cloud placed otherwise (a
   tilted depth camera) is detected in the base frame with the replay's crop box and floor,
   and its cloud-frame fields are null.
+
+Self-filter: when the bags hold one ``JointState`` topic naming the robot's joints and the
+cloud is placed, the robot's own returns (within its capsules + margin, posed at the latest
+recorded joint state) are removed as in ``replay``; otherwise the robot, if in view, counts
+as a person (``self_filter`` in the JSON says which).
 
 The picture (:func:`plot_detections`) draws the frames of a time span in the cloud's frame
 (the base frame when the cloud-frame XY is not a footprint plane): static returns grey,
@@ -23,6 +27,7 @@ candidate returns coloured, the ellipses.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -33,7 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.reader import open_bags
+from svcctl.core.bags.messages import JOINTSTATE
+from svcctl.core.bags.reader import BagSet, open_bags
 from svcctl.core.errors import BagError
 from svcctl.core.perception.background import BackgroundReference, load_reference
 from svcctl.core.perception.ellipse import Ellipse
@@ -47,6 +53,7 @@ from svcctl.core.replay import (
     overrides_with_sensor,
     perception_config,
 )
+from svcctl.core.robot_body import RobotBody
 
 FloatArray = NDArray[np.float64]
 
@@ -110,6 +117,31 @@ def _cloud_frame_config(resolved: ResolvedPipeline, shape: tuple[int, ...]) -> P
     )
 
 
+def _joint_states(
+    bags: BagSet, resolved: ResolvedPipeline
+) -> tuple[tuple[FloatArray, FloatArray] | None, str]:
+    """The recorded robot for the self-filter: (clock values (M,) [s], q (M, n) [rad]) sorted by
+    time, or None, and a sentence saying which."""
+    topics = [t.name for t in bags.topics() if JOINTSTATE in t.msgtypes]
+    if len(topics) != 1:
+        why = "no JointState topic" if not topics else f"several JointState topics ({topics})"
+        return None, f"none: {why}; the robot, if in view, counts as a person"
+    names = resolved.robot.joint_names
+    ts: list[float] = []
+    qs: list[FloatArray] = []
+    for f in bags.iter_joint_states(topics[0]):
+        if all(n in f.names for n in names):
+            ts.append(clock_value(f.stamp_s, f.bag_time_s))
+            qs.append(f.position[[f.names.index(n) for n in names]])
+    if not ts:
+        return None, f"none: {topics[0]} does not name the robot's joints"
+    order = np.argsort(ts, kind="stable")
+    return (
+        (np.asarray(ts)[order], np.asarray(qs)[order]),
+        f"the robot at its latest joint state of {topics[0]}",
+    )
+
+
 def detect_bags(
     paths: Sequence[Path],
     topic: str | None = None,
@@ -143,6 +175,8 @@ def detect_bags(
     in_base = False  # some frame was detected in the base frame (a tilted sensor)
     origin: float | None = None
     with open_bags(list(paths)) as bags:
+        states, self_filter = _joint_states(bags, resolved)
+        body = RobotBody(resolved.robot) if states is not None else None
         first = next(bags.iter_clouds(topic), None)
         if first is None:
             raise bag_error(bags.source, f"topic {topic or '?'} has no messages")
@@ -192,8 +226,17 @@ def detect_bags(
                 if f.stride > 1:
                     cfg = cfg.model_copy(update={"decimation": 1})
                 perception = cache[key] = Perception(cfg, M, no_circle, z_d)
+            capsules = None
+            if states is not None and body is not None and T is not None:
+                k = max(0, int(np.searchsorted(states[0], value, side="right")) - 1)
+                capsules = body.capsules(states[1][k])
+                if in_cloud:  # the capsules in the cloud's frame: R^T (p - t)
+                    R, t = T[:3, :3], T[:3, 3]
+                    capsules = dataclasses.replace(
+                        capsules, a=(capsules.a - t) @ R, b=(capsules.b - t) @ R
+                    )
             people: list[Person] = (
-                [] if view_changed else list(perception.process(points, None).people)
+                [] if view_changed else list(perception.process(points, capsules).people)
             )
             docs: list[dict[str, Any]] = []
             ellipses: list[Ellipse] = []
@@ -236,6 +279,7 @@ def detect_bags(
         "topic": name,
         "sensor": resolved.sensor.name,
         "reference": None if reference is None else reference.path,
+        "self_filter": self_filter,
         "summary": {
             "frames": len(frames),
             "people_per_frame": np.bincount(counts).tolist() if counts else [],

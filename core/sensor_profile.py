@@ -17,7 +17,6 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from svcctl.core.config_loading import read_toml, resolve_path, validate
 from svcctl.core.errors import InputError
-from svcctl.core.perception.legs import LegSettings
 
 FloatArray = NDArray[np.float64]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -102,6 +101,25 @@ class ScannerSpec(_Strict):
     @property
     def n_beams(self) -> int:
         return round((self.angle_max_deg - self.angle_min_deg) / self.angle_increment_deg) + 1
+
+
+class LegSettings(BaseModel):
+    """Leg pairing of a scanner at leg height (the rule: :mod:`svcctl.core.perception.legs`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    step_length_max_m: float = Field(
+        0.8, gt=0.0, le=3.0, allow_inf_nan=False,
+        description="two leg clusters whose centroids are at most this far apart are one person [m]",
+    )  # fmt: skip
+    leg_width_max_m: float = Field(
+        0.30, gt=0.0, le=2.0, allow_inf_nan=False,
+        description="a cluster spanning more than this is not one leg [m]",
+    )  # fmt: skip
+    torso_radius_m: float = Field(
+        0.20, ge=0.0, le=1.0, allow_inf_nan=False,
+        description="radius of the body disc around the middle of the legs [m]",
+    )  # fmt: skip
 
 
 class SensorProfile(_Strict):

@@ -28,34 +28,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+
+from svcctl.core.sensor_profile import LegSettings
 
 if TYPE_CHECKING:
     from svcctl.core.perception.clustering import Clusters
 
 FloatArray = NDArray[np.float64]
 
+__all__ = ["DISC_VERTICES", "LegSettings", "disc_points", "pair_legs", "person_footprints"]
+
 #: Vertices of the polygon circumscribed about the torso disc.
 DISC_VERTICES = 12
-
-
-class LegSettings(BaseModel):
-    """Leg pairing of a scanner at leg height (module docstring: the rule)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    step_length_max_m: float = Field(
-        0.8, gt=0.0, le=3.0, allow_inf_nan=False,
-        description="two leg clusters whose centroids are at most this far apart are one person [m]",
-    )  # fmt: skip
-    leg_width_max_m: float = Field(
-        0.30, gt=0.0, le=2.0, allow_inf_nan=False,
-        description="a cluster spanning more than this is not one leg [m]",
-    )  # fmt: skip
-    torso_radius_m: float = Field(
-        0.20, ge=0.0, le=1.0, allow_inf_nan=False,
-        description="radius of the body disc around the middle of the legs [m]",
-    )  # fmt: skip
 
 
 def disc_points(center_xy: FloatArray, radius_m: float) -> FloatArray:
