@@ -37,6 +37,14 @@ def detect(
             help="background reference (learn-reference): static returns are no people",
         ),
     ] = None,
+    labels: Annotated[
+        str | None,
+        typer.Option(
+            metavar="TOPIC",
+            help="PoseArray topic of annotated positions (e.g. /leg_cluster_positions): the "
+            "share inside a detected person's footprint",
+        ),
+    ] = None,
     as_json: JsonOut = False,
     plot: Annotated[
         Path | None,
@@ -73,8 +81,9 @@ def detect(
 
     overrides = pipeline_overrides(robot=robot, sensor=sensor, sets=sets)
     out = detect_bags(
-        bags, topic, pipeline, overrides=overrides, reference=reference, keep_points=keep
-    )
+        bags, topic, pipeline, overrides=overrides, reference=reference, keep_points=keep,
+        labels=labels,
+    )  # fmt: skip
     s = out.doc["summary"]
     table = Table(title=f"detect {out.doc['topic']} ({out.doc['frame_id']})")
     table.add_column("quantity")
@@ -86,6 +95,16 @@ def detect(
             table.add_row(f"frames with {n} people", str(count))
     table.add_row("view changed (no measurement)", str(s["view_changed_frames"]))
     table.add_row("placed", ", ".join(f"{k}: {v}" for k, v in out.doc["placed"].items()))
+    lab = out.doc.get("labels")
+    if lab is not None and lab["positions"]:
+        table.add_row(
+            f"labels {lab['topic']} inside a footprint",
+            f"{lab['inside']} of {lab['positions']} ({100 * lab['share_inside']:.2f} %)",
+        )
+        table.add_row(
+            "labels / people per labelled frame",
+            f"{lab['labels_per_labelled_frame']:.2f} / {lab['people_per_labelled_frame']:.2f}",
+        )
     console.print(table)
     if plot is not None:
         n = plot_detections(out.frames, plot, frame_id=out.plot_frame, title=out.doc["source"])

@@ -41,6 +41,7 @@ from svcctl.core.bags.failures import bag_error
 from svcctl.core.bags.messages import JOINTSTATE
 from svcctl.core.bags.reader import BagSet, open_bags
 from svcctl.core.errors import BagError
+from svcctl.core.labels import assign_labels, read_labels, score
 from svcctl.core.perception.background import BackgroundReference, load_reference
 from svcctl.core.perception.ellipse import Ellipse
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig, Person
@@ -71,6 +72,7 @@ class FrameDetection:
     background: dict[str, Any] | None
     view_changed: bool
     ellipses: list[Ellipse] = field(default_factory=list)
+    bag_time_s: float = 0.0
     points_xy: FloatArray | None = None
     static: NDArray[np.bool_] | None = None
 
@@ -151,16 +153,20 @@ def detect_bags(
     overrides: dict[str, Any] | PipelineOverrides | None = None,
     reference: str | Path | BackgroundReference | None = None,
     keep_points: Callable[[float], bool] | None = None,
+    labels: str | None = None,
 ) -> DetectOutcome:
     """Detect the people of every frame of ``topic`` (module docstring).
 
     ``overrides``: pipeline overrides (``sensor`` wins), as for ``replay_bags``.
+    ``labels``: a PoseArray topic of annotated positions, scored against the footprints
+    (:mod:`svcctl.core.labels`; the document gets ``labels`` and each frame its positions).
     ``keep_points(t_s)`` -> whether to keep the frame's points for the picture (``t_s`` from
     the first frame's stamp).
 
     Raises:
-        InputError: bad pipeline, sensor or reference, unreadable bag, no such topic, or a
-            frame that does not fit the reference.
+        InputError: bad pipeline, sensor or reference, unreadable bag, no such topic, a
+            frame that does not fit the reference, or labels in another frame than the
+            detections.
     """
     resolved = resolve_pipeline(pipeline, overrides_with_sensor(overrides, sensor))
     perception_config(resolved)  # an ideal sensor fails here
@@ -258,6 +264,7 @@ def detect_bags(
                     )  # fmt: skip
                 ellipses.append(p.ellipse)
             det = FrameDetection(t_rel, value, docs, bg, view_changed, ellipses)
+            det.bag_time_s = f.bag_time_s
             if keep_points is not None and keep_points(t_rel):
                 raw = np.asarray(f.points, dtype=np.float64).reshape(-1, 3)
                 ok = np.all(np.isfinite(raw), axis=1)
@@ -270,6 +277,7 @@ def detect_bags(
                 det.static = static if static is not None else np.zeros(xy.shape[0], dtype=bool)
             frames.append(det)
         source = bags.source
+        label_doc, label_frames = _labels(bags, labels, frames, in_base, frame_id)
     counts = [len(fr.people) for fr in frames]
     doc: dict[str, Any] = {
         "frame_id": frame_id,
@@ -293,12 +301,42 @@ def detect_bags(
                 "view_changed": fr.view_changed,
                 "background": fr.background,
                 "people": fr.people,
+                **extra,
             }
-            for fr in frames
+            for fr, extra in zip(frames, label_frames, strict=True)
         ],
     }
+    if label_doc is not None:
+        doc["labels"] = label_doc
     doc["detected_in"] = "base frame" if in_base else "cloud frame"
     return DetectOutcome(doc, frames, base_frame if in_base else frame_id)
+
+
+def _labels(
+    bags: BagSet,
+    topic: str | None,
+    frames: Sequence[FrameDetection],
+    in_base: bool,
+    frame_id: str,
+) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
+    """Score the labels of ``topic`` (None: no labels) against the frames' footprints."""
+    if topic is None:
+        return None, [{} for _ in frames]
+    msgs = read_labels(bags, topic)
+    frames_of = {m.frame_id for m in msgs if m.xy.size}
+    if in_base or frames_of - {frame_id}:
+        where = "the base frame" if in_base else repr(frame_id)
+        raise bag_error(
+            bags.source,
+            f"--labels {topic}: positions in {sorted(frames_of)}, the people in {where}: "
+            "labels must be in the cloud's frame",
+        )
+    owned = assign_labels(
+        msgs,
+        np.array([fr.stamp_s for fr in frames]),
+        np.array([fr.bag_time_s for fr in frames]),
+    )
+    return score(owned, [fr.ellipses for fr in frames], [len(fr.people) for fr in frames], topic)
 
 
 def plot_detections(

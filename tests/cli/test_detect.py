@@ -98,6 +98,8 @@ def test_detect_bad_inputs_exit_2(
     err = capsys.readouterr().err
     assert str(reference) in err
     assert "does not fit" in err
+    assert main(["detect", str(DEMO_10S), "--labels", "/scan"]) == 2
+    assert "not geometry_msgs/PoseArray" in capsys.readouterr().err
     assert main(["detect", str(DEMO_10S), "--reference", str(tmp_path / "none.json")]) == 2
     assert "no such background reference" in capsys.readouterr().err
     assert (

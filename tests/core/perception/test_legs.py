@@ -96,7 +96,10 @@ def cell_reference():  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("bag", POSITIVE, ids=lambda p: p.name)
 def test_annotated_legs_lie_inside_a_detected_footprint(cell_reference, bag: Path) -> None:  # type: ignore[no-untyped-def]
-    out = detect_bags([bag], "/training_scan", sensor="laser-scanner", reference=cell_reference)
+    out = detect_bags(
+        [bag], "/training_scan", sensor="laser-scanner", reference=cell_reference,
+        labels="/leg_cluster_positions",
+    )  # fmt: skip
     frames = out.doc["frames"]
     legs = _annotations(bag)
     assert len(frames) == len(legs)
@@ -111,6 +114,9 @@ def test_annotated_legs_lie_inside_a_detected_footprint(cell_reference, bag: Pat
             hit += any(bool(inside(e, xy)[0]) for e in ells)
     assert total > 100
     assert hit / total >= 0.99
+    # detect --labels pairs by bag time (nearest cloud) and counts the same
+    assert (out.doc["labels"]["inside"], out.doc["labels"]["positions"]) == (hit, total)
+    assert sum(f["labels_inside"] is not None for f in frames) == len(frames)
     # static structure: no place holds a detected person in most scans (people move)
     cells: dict[tuple[int, int], int] = {}
     for f in frames:
