@@ -201,14 +201,14 @@ def detect_bags(
             placed.setdefault(
                 f.frame_id, "not placed" if T is None else placer.how.get(f.frame_id, "?")
             )
-            points = f.points
+            candidates = None
             bg: dict[str, Any] | None = None
             view_changed = False
             static: NDArray[np.bool_] | None = None
             if reference is not None:
                 check = reference.check(f)
                 bg, view_changed = check.summary(), check.view_changed
-                points = check.foreground
+                candidates = check.candidates
                 has = np.isfinite(
                     f.scan_ranges_m if f.scan_ranges_m is not None else f.points[..., 0]
                 )
@@ -242,7 +242,9 @@ def detect_bags(
                         capsules, a=(capsules.a - t) @ R, b=(capsules.b - t) @ R
                     )
             people: list[Person] = (
-                [] if view_changed else list(perception.process(points, capsules).people)
+                []
+                if view_changed
+                else list(perception.process(f.points, capsules, candidates).people)
             )
             docs: list[dict[str, Any]] = []
             ellipses: list[Ellipse] = []

@@ -93,10 +93,13 @@ class _CloudTap(Perception):
         self.clouds: list[NDArray[np.floating]] = []
 
     def process(
-        self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
+        self,
+        cloud: NDArray[np.floating],
+        robot_capsules: Capsules | None,
+        candidates: NDArray[np.bool_] | None = None,
     ) -> PerceptionResult:
         self.clouds.append(cloud)
-        return super().process(cloud, robot_capsules)
+        return super().process(cloud, robot_capsules, candidates)
 
 
 @dataclass(frozen=True)

@@ -320,13 +320,13 @@ class BagStream:
                 continue
             self._last_capture = t_cap
             T = self.placer.place(f.frame_id, value)
-            points = f.points
+            candidates = None
             if self.reference is not None:
                 check = self.reference.check(f)
                 if self._view(check, t_s, t_cap):
                     continue  # no measurement: the estimate ages, the robot brakes
-                points = check.foreground
-            result = self._perception_for(T, f).process(points, self.body.capsules(q))
+                candidates = check.candidates
+            result = self._perception_for(T, f).process(f.points, self.body.capsules(q), candidates)
             self.stats.used += 1
             self.stats.captures.append(
                 ReplayedCapture(

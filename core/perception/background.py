@@ -163,8 +163,10 @@ class BackgroundCheck:
     ``static``, ``candidate``, ``beyond``, ``lost`` are element masks (the reference's shape);
     ``changed_share`` = (beyond + lost) / referenced; ``matched_share`` = referenced elements
     that are static / referenced; ``view_changed`` when the first is above the reference's
-    ``changed_share_max`` or the second below its ``matched_share_min``; ``foreground`` is the frame's cloud with only the
-    candidates left (scans: the candidate returns (M, 3); organized: static pixels set to NaN).
+    ``changed_share_max`` or the second below its ``matched_share_min``; ``candidates`` is
+    ``candidate`` aligned with the frame's ``points`` (a scan's returning beams (M,), an
+    organized cloud's pixels (H, W)), as :meth:`Perception.process` takes it: static points
+    still count as observations there, but are never clustered into people.
     """
 
     static: BoolArray
@@ -174,7 +176,7 @@ class BackgroundCheck:
     changed_share: float
     matched_share: float
     view_changed: bool
-    foreground: NDArray[np.float32]
+    candidates: BoolArray
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -293,11 +295,8 @@ class BackgroundReference:
         n_ref = max(1, self.n_referenced)
         share = float(beyond.sum() + lost.sum()) / n_ref
         matched = float((static & self.referenced).sum()) / n_ref
-        if frame.scan_ranges_m is not None:
-            fg = frame.points[candidate[has]]
-        else:
-            fg = frame.points.copy()
-            fg[~candidate] = np.nan
+        # aligned with frame.points: a scan's points are its returning beams, in order
+        points_mask = candidate[has] if frame.scan_ranges_m is not None else candidate
         return BackgroundCheck(
             static=static,
             candidate=candidate,
@@ -307,7 +306,7 @@ class BackgroundReference:
             matched_share=matched,
             view_changed=self.n_referenced > 0
             and (share > s.changed_share_max or matched < s.matched_share_min),
-            foreground=fg,
+            candidates=points_mask,
         )
 
 

@@ -36,7 +36,14 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["DISC_VERTICES", "LegSettings", "disc_points", "pair_legs", "person_footprints"]
+__all__ = [
+    "DISC_VERTICES",
+    "LegSettings",
+    "cluster_members",
+    "disc_points",
+    "group_legs",
+    "pair_legs",
+]
 
 #: Vertices of the polygon circumscribed about the torso disc.
 DISC_VERTICES = 12

@@ -50,7 +50,9 @@ def test_turned_scanner_fails_closed_with_one_event(reference: BackgroundReferen
     assert kinds.count("sensor_stale") == 1  # after the turn only: not one per 10 Hz scan
     stale = next(e for e in events if e["kind"] == "sensor_stale")
     assert stale["t_s"] > changed["t_s"]
-    assert "stopped" in kinds[kinds.index("view_changed") :]
+    rest = [k for k in kinds if k in ("stopped", "resumed")]
+    assert rest
+    assert rest[-1] == "stopped"  # at rest when the recording ends, never resumed after the turn
     problems = out.report["summary"]["assumption_violations"]
     assert sum("Hz" in a for a in problems) == 1  # 10 Hz against 25 Hz, named once
     assert any("view changed in 50 of 100 clouds" in a for a in problems)

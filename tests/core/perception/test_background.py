@@ -87,7 +87,8 @@ def test_check_static_candidate_beyond_lost(ref: BackgroundReference) -> None:
     assert not c.beyond.any()
     assert not c.lost.any()
     assert not c.view_changed
-    assert c.foreground.shape == (7, 3)  # only the candidates go on to perception
+    assert c.candidates.shape == (93,)  # over the frame's returns, in beam order
+    assert c.candidates.sum() == 7  # only the candidates are clustered
     r2 = wall()
     r2[10:12] = 3.5  # beyond the wall: a candidate and counted
     r2[20:23] = np.nan  # lost
@@ -198,8 +199,9 @@ def test_organized_cloud_per_pixel() -> None:
     person[2:4, 3:5, 2] = 1.0
     c = ref.check(CloudFrame("/c", 1.0, 1.0, "cam", person))
     assert c.candidate.sum() == 4
-    assert np.isnan(c.foreground[0, 0]).all()  # static pixels become no return
-    assert np.isfinite(c.foreground[2, 3]).all()
+    assert c.candidates.shape == (h, w)
+    assert not c.candidates[0, 0]
+    assert c.candidates[2, 3]
     unorganized = CloudFrame("/c", 1.0, 1.0, "cam", pts.reshape(-1, 3))
     with pytest.raises(InputError, match="unorganized"):
         ref.check(unorganized)
