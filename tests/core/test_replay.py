@@ -268,9 +268,12 @@ def test_tf_places_a_slashed_frame_and_an_unknown_frame_lists_the_known_ones(
     )  # fmt: skip
     assert out.report["replay"]["frames"] == {"cam": "tf"}  # leading slash: the same frame
     # the person ring at x = 2 in /cam is at x = 3 in the base frame; the scanner's leg
-    # pairing makes its footprint the body disc (0.2 m, circumscribed by a 12-gon) around it
+    # pairing adds the body disc (0.2 m, circumscribed by a 12-gon) around it, and the
+    # min-area ellipse of disc and body depth (0.35 m beyond, along the rays) reaches about
+    # 0.04 m nearer than the disc: a tf error would move it by a metre
     body_r = 0.2 / math.cos(math.pi / 12)
-    assert out.stats.captures[0].separation_m == pytest.approx(3.0 - body_r - 0.74 - 0.15, abs=0.02)
+    sep = out.stats.captures[0].separation_m
+    assert 3.0 - body_r - 0.74 - 0.15 - 0.06 < sep < 3.0 - body_r - 0.74 - 0.15 + 0.01
     bad = _clouds_bag(tmp_path / "bad.bag", [5.0], frame="nowhere", tf=tf)
     with pytest.raises(
         BagError,
