@@ -159,8 +159,10 @@ class _PerceptionTap(Perception):
         self._points = np.asarray(out[0], dtype=np.float64).reshape(-1, 3)
         return out
 
-    def process(self, cloud: Any, robot_capsules: Capsules | None) -> PerceptionResult:
-        result = super().process(cloud, robot_capsules)
+    def process(
+        self, cloud: Any, robot_capsules: Capsules | None, candidates: Any = None
+    ) -> PerceptionResult:
+        result = super().process(cloud, robot_capsules, candidates)
         self.frames.append((self._points, result))
         return result
 
