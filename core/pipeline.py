@@ -45,7 +45,16 @@ class ControllerConfig(_Strict):
         "adaptive", description="adaptive: the paper's controller; zones / iso-ssm: baselines"
     )
     dt_s: PositiveFloat = Field(0.001, description="control period Delta t [s]")
-    v_h_m_s: PositiveFloat = Field(1.6, description="assumed maximum human speed v_h [m/s]")
+    v_h_m_s: PositiveFloat = Field(
+        1.6, description="assumed maximum speed of a person's body (trunk) v_h [m/s]"
+    )
+    limb_reach_m: NonNegFloat = Field(
+        0.85,
+        le=3.0,
+        description="intrusion distance C: a limb may reach this far beyond the body at any "
+        "speed (ISO 13855:2010, C = 850 mm for detection capability above 40 mm; ISO/TS 15066 "
+        "S_p's C) [m]; the separation is reduced by it",
+    )
     k_p: tuple[float, float, float, float, float, float] = Field(
         (20.0, 20.0, 20.0, 40.0, 40.0, 40.0), description="Eq. 7 gains (linear, angular) [1/s]"
     )

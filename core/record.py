@@ -57,7 +57,7 @@ from svcctl.core.replay import base_frame
 from svcctl.core.robot_body import Capsules
 from svcctl.core.scenario import human_heading, human_xy
 from svcctl.core.simulation import RunResult, ScheduledSensor, simulate, workspace_circle
-from svcctl.core.synthetic import RenderedSource, make_human
+from svcctl.core.synthetic import RenderedSource, make_people
 
 FloatArray = NDArray[np.float64]
 
@@ -158,7 +158,7 @@ def _messages(
     assert sensor.extrinsic is not None
     dt, period, t_acq = cfg.controller.dt_s, sensor.period_s, sensor.t_acq_s
     spec = script.human
-    source = RenderedSource(resolved, make_human(spec) if spec else None, circle, cfg.seed)
+    source = RenderedSource(resolved, make_people(script.people), circle, cfg.seed)
     tap = _CloudTap(source.perception)
     source.perception = tap
     schedule = ScheduledSensor(source, period, t_acq, script)

@@ -8,6 +8,11 @@ model = "urdf"          # "urdf" (example-robot-data human, posed) | "cylinder"
 [[human.waypoints]]
 t = 0.0
 xy = [3.0, 0.0]         # robot base frame [m]
+[[humans]]              # more people (issue 13), each a table like [human]
+model = "cylinder"
+[[humans.waypoints]]
+t = 0.0
+xy = [2.0, 1.0]
 [[faults]]
 kind = "dropout"        # dropout | latency | nan_points | clutter
 start_s = 5.0
@@ -108,7 +113,16 @@ class ApproachScript(_Strict):
         le=3600.0, description="length of the run [s], at most an hour (stored at 1 kHz)"
     )
     human: HumanSpec | None = Field(None, description="no [human] table: nobody comes")
+    humans: list[HumanSpec] = Field(
+        default_factory=list,
+        description="[[humans]]: more people, each a table like [human] (which is person 1)",
+    )
     faults: list[Fault] = Field(default_factory=list)
+
+    @property
+    def people(self) -> list[HumanSpec]:
+        """Everyone in the script: ``[human]`` first, then each ``[[humans]]`` table."""
+        return ([self.human] if self.human is not None else []) + list(self.humans)
 
     def faults_at(self, t_s: float, kind: str) -> list[Fault]:
         return [f for f in self.faults if f.kind == kind and f.active(t_s)]

@@ -43,7 +43,14 @@ from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_sim import KinematicRobot
 from svcctl.core.scenario import ApproachScript, HumanSpec
 from svcctl.core.separation import SeparationEstimate
-from svcctl.core.synthetic import GroundTruth, IdealSource, Reading, RenderedSource, make_human
+from svcctl.core.synthetic import (
+    BODY_SPEED_WINDOW_S,
+    GroundTruth,
+    IdealSource,
+    Reading,
+    RenderedSource,
+    make_people,
+)
 from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
 from svcctl.core.verdict import Assumption
 
@@ -246,9 +253,11 @@ def simulate(
     q0 = _start_configuration(kin, resolved, traj)
     if circle is None:
         circle = Circle((0.0, 0.0), 0.0)
-    spec = resolved.scenario.human if with_person else None
+    specs = resolved.scenario.people if with_person else []
+    spec = specs[0] if specs else None  # person 1: coverage and fence checks
     sensor = resolved.sensor
-    human = make_human(spec) if spec is not None else None
+    humans = make_people(specs)
+    human = humans or None
     script = resolved.scenario
     n_cycles = round((duration_s if duration_s is not None else script.duration_s) / dt)
     truth = GroundTruth(human, circle, np.arange(n_cycles, dtype=np.float64) * dt)
@@ -256,7 +265,7 @@ def simulate(
     if stream is None:
         source: MeasurementSource
         if sensor.kind == "ideal" or human is None:
-            source = IdealSource(truth, sensor.position_uncertainty_m)
+            source = IdealSource(truth, sensor.position_uncertainty_m, ccfg.limb_reach_m)
         else:
             source = RenderedSource(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
@@ -499,8 +508,8 @@ def run_assumptions(
     v_h = ccfg.v_h_m_s
     t_acq = resolved.sensor.t_acq_s
     out: list[Assumption] = []
-    if spec is not None:
-        w = spec.waypoints
+    for person in resolved.scenario.people if spec is not None else []:
+        w = person.waypoints
         fast = [
             (w[k - 1].t, w[k].t, float(np.hypot(*np.subtract(w[k].xy, w[k - 1].xy)))
              / (w[k].t - w[k - 1].t))
@@ -522,19 +531,24 @@ def run_assumptions(
                     "m/s",
                 )
             )
-    d = truth.samples[:done]
+    # The person model (ISO 13855 / ISO/TS 15066, issue 13): the body (trunk and head) at
+    # <= v_h, judged over BODY_SPEED_WINDOW_S; a limb up to C beyond it at any speed.
     t = truth.t_s[:done]
-    if d.size >= 2 and np.isfinite(d).any():
+    k = max(1, round(BODY_SPEED_WINDOW_S / ccfg.dt_s))
+    for d_all in truth.torso_per_person:
+        d = d_all[:done]
+        if d.size <= k or not np.isfinite(d).any():
+            continue
         with np.errstate(invalid="ignore"):
-            v = -np.diff(d) / np.diff(t)
+            v = (d[:-k] - d[k:]) / (t[k:] - t[:-k])
             over = np.isfinite(v) & (v > v_h + 1e-6)
         if over.any():
             vmax = float(v[over].max())
-            a, b = _spans(t[1:], over)
+            a, b = _spans(t[k:], over)
             out.append(
                 Assumption(
                     "closing_speed",
-                    f"the person's body closes in at up to {vmax:.2f} m/s (limbs included), "
+                    f"the person's body (trunk) closes in at up to {vmax:.2f} m/s, "
                     f"faster than v_h = {v_h:.2f} m/s (by {vmax - v_h:.2f} m/s, "
                     f"{a:.3f}-{b:.3f} s)",
                     a,
@@ -542,6 +556,27 @@ def run_assumptions(
                     vmax,
                     v_h,
                     "m/s",
+                )
+            )
+    c = ccfg.limb_reach_m
+    if truth.people and done:
+        gap = truth.torso_per_person[:, :done] - truth.per_person[:, :done]
+        with np.errstate(invalid="ignore"):
+            beyond = np.isfinite(gap) & (gap > c + 1e-6)
+        if beyond.any():
+            reach = float(gap[beyond].max())
+            when: NDArray[np.bool_] = np.asarray(beyond.any(axis=0), dtype=bool)
+            a, b = _spans(t, when)
+            out.append(
+                Assumption(
+                    "limb_reach",
+                    f"a limb reaches {reach:.2f} m beyond the person's body, more than "
+                    f"C = {c:.2f} m (by {reach - c:.2f} m, {a:.3f}-{b:.3f} s)",
+                    a,
+                    b,
+                    reach,
+                    c,
+                    "m",
                 )
             )
     if measurements.size:

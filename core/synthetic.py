@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,35 +33,75 @@ from svcctl.core.sensor_profile import SensorProfile
 
 FloatArray = NDArray[np.float64]
 
+#: The body's speed is judged over this window [s]: the URDF human's pose blends from walking
+#: to standing within one period when a walk ends (a 2 cm step of the trunk in 1 ms, no motion
+#: a person or a sensor could make); over 50 ms that step counts at 0.4 m/s.
+BODY_SPEED_WINDOW_S = 0.05
 
-def make_human(spec: HumanSpec) -> UrdfHuman | CylinderHuman:
+
+Human = UrdfHuman | CylinderHuman
+#: One person, several (issue 13: ``[[humans]]``), or nobody.
+People = Human | Sequence[Human] | None
+
+
+def make_human(spec: HumanSpec) -> Human:
     return UrdfHuman(spec) if spec.model == "urdf" else CylinderHuman(spec)
 
 
-class GroundTruth:
-    """True separation [m] of the scripted person's body from the workspace circle.
+def make_people(specs: Sequence[HumanSpec]) -> list[Human]:
+    """Everyone of a script (:attr:`ApproachScript.people`), each posed on their own."""
+    return [make_human(s) for s in specs]
 
-    The exact floor distance from the posed body (its capsules' projections) to the disc,
-    evaluated at every control period by vectorised forward kinematics
-    (``body_clearance``); other times (sensor captures) are evaluated on demand.
+
+def as_people(people: People) -> list[Human]:
+    if people is None:
+        return []
+    if isinstance(people, UrdfHuman | CylinderHuman):
+        return [people]
+    return list(people)
+
+
+class GroundTruth:
+    """True separation [m] of the scripted people's bodies from the workspace circle.
+
+    The exact floor distance from each posed body (its capsules' projections) to the disc,
+    evaluated at every control period by vectorised forward kinematics (``body_clearance``),
+    and the nearest person's at each time; other times (sensor captures) are evaluated on
+    demand. ``per_person`` (P, T) keeps each person's, for their closing speeds.
     """
 
     def __init__(
         self,
-        human: UrdfHuman | CylinderHuman | None,
+        human: People,
         circle: Circle,
         t_s: FloatArray,
     ) -> None:
-        self.human = human
+        self.people = as_people(human)
+        self.human = self.people[0] if self.people else None
         self.center = np.array(circle.center_xy, dtype=np.float64)
         self.radius = circle.radius_m
         self.t_s = np.asarray(t_s, dtype=np.float64)
-        self.samples = self._eval(self.t_s)
+        self.per_person = self._eval_each(self.t_s) if self.people else np.zeros((0, t_s.size))
+        #: (P, T) each person's trunk and head alone (the model's body, moving at <= v_h)
+        tt = np.maximum(self.t_s, 0.0)
+        self.torso_per_person = np.array(
+            [h.torso_clearance(tt, self.center, self.radius) for h in self.people]
+        ).reshape(len(self.people), self.t_s.size)
+        self.samples = (
+            self.per_person.min(axis=0) if self.people else np.full(self.t_s.shape, math.inf)
+        )
+
+    def _eval_each(self, t: FloatArray) -> FloatArray:
+        """(P, T) each person's clearance [m]."""
+        tt = np.maximum(t, 0.0)
+        rows = [h.body_clearance(tt, self.center, self.radius) for h in self.people]
+        return np.array(rows).reshape(len(rows), t.shape[0])
 
     def _eval(self, t: FloatArray) -> FloatArray:
-        if self.human is None:
+        if not self.people:
             return np.full(t.shape, math.inf)
-        return self.human.body_clearance(np.maximum(t, 0.0), self.center, self.radius)
+        out: FloatArray = self._eval_each(t).min(axis=0)
+        return out
 
     def at(self, t_s: float) -> float:
         """True separation at time ``t_s`` [m] (a control period's sample when it is one)."""
@@ -71,14 +112,31 @@ class GroundTruth:
                 return float(self.samples[k])
         return float(self._eval(np.array([t_s]))[0])
 
-    def closing_speed_max(self) -> float:
-        """The fastest the body ever closes in on the circle [m/s] (the v_h assumption)."""
-        d = self.samples
-        if d.size < 2 or not np.isfinite(d).any():
+    def reach_max_m(self) -> float:
+        """The farthest any limb ever reaches beyond its body toward the circle [m]: the
+        largest ``torso clearance - body clearance`` (the person model's C assumption)."""
+        if not self.people:
             return 0.0
-        v = -np.diff(d) / np.diff(self.t_s)
-        v = v[np.isfinite(v)]
-        return float(v.max()) if v.size else 0.0
+        gap = self.torso_per_person - self.per_person
+        gap = gap[np.isfinite(gap)]
+        return float(gap.max()) if gap.size else 0.0
+
+    def closing_speed_max(self, window_s: float = BODY_SPEED_WINDOW_S) -> float:
+        """The fastest any body (trunk and head: the limbs are the reach C) ever closes in on
+        the circle [m/s] (the v_h assumption), as the distance closed over ``window_s``."""
+        best = 0.0
+        if self.t_s.size < 2:
+            return best
+        dt = float(self.t_s[1] - self.t_s[0])
+        k = max(1, round(window_s / dt))
+        for d in self.torso_per_person:
+            if d.size <= k or not np.isfinite(d).any():
+                continue
+            v = (d[:-k] - d[k:]) / (k * dt)
+            v = v[np.isfinite(v)]
+            if v.size:
+                best = max(best, float(v.max()))
+        return best
 
 
 @dataclass(frozen=True)
@@ -93,23 +151,24 @@ class Reading:
 class IdealSource:
     """The scripted footprint's exact (conservative) distance, less Z_d."""
 
-    def __init__(self, truth: GroundTruth, z_d_m: float) -> None:
-        self.truth, self.z_d = truth, z_d_m
+    def __init__(self, truth: GroundTruth, z_d_m: float, limb_reach_m: float = 0.0) -> None:
+        self.truth, self.z_d, self.c = truth, z_d_m, limb_reach_m
 
     def read(self, t_capture_s: float, q: FloatArray) -> Reading:
         d = self.truth.at(t_capture_s)
-        sep = max(0.0, d - self.z_d) if math.isfinite(d) else math.inf
+        sep = max(0.0, d - self.z_d - self.c) if math.isfinite(d) else math.inf
         return Reading(sep, {"raw_separation_m": d, "people": int(math.isfinite(d))})
 
 
 def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) -> float:
     """How far from the workspace circle a person at v_h makes a robot at full speed start
-    braking: ``v_h (t_stop(qd_max) + dt + t_acq) + Z_d`` [m] (Eq. 3, 4; DESIGN.md's check
-    figure is 0.5216 m before Z_d for the Panda and the Kinect v2)."""
+    braking: ``v_h (t_stop(qd_max) + dt + t_acq) + Z_d + C`` [m] (Eq. 3, 4; DESIGN.md's check
+    figure is 0.5216 m before Z_d and the limb reach C for the Panda and the Kinect v2)."""
     lim = resolved.robot.arrays()
     c = resolved.config.controller
     t_stop = stopping_time(lim.qd_max, lim)
-    return c.v_h_m_s * (t_stop + c.dt_s + sensor.t_acq_s) + sensor.position_uncertainty_m
+    start = c.v_h_m_s * (t_stop + c.dt_s + sensor.t_acq_s)
+    return start + sensor.position_uncertainty_m + c.limb_reach_m
 
 
 def visibility_settings(
@@ -146,6 +205,7 @@ def perception_settings(
     p = resolved.config.perception
     return PerceptionConfig(
         min_valid_fraction=p.min_valid_fraction,
+        limb_reach_m=resolved.config.controller.limb_reach_m,
         keep_small_clusters_within_m=braking_start_distance_m(resolved, sensor),
         body_depth_m=p.body_depth_m,
         extend_footprints=resolved.config.controller.sabotage != "no-body-depth",
@@ -171,7 +231,7 @@ class RenderedSource:
     def __init__(
         self,
         resolved: ResolvedPipeline,
-        human: UrdfHuman | CylinderHuman | None,
+        human: People,
         circle: Circle,
         seed: int,
     ) -> None:
@@ -205,9 +265,9 @@ class RenderedSource:
 
     def read(self, t_capture_s: float, q: FloatArray) -> Reading:
         robot = self.body.capsules(q)
-        bodies: list[Any] = [robot]
-        if self.human is not None:
-            bodies.insert(0, self.human.capsules(max(t_capture_s, 0.0)))
+        # every person (they hide each other and the robot), then the robot
+        bodies: list[Any] = [h.capsules(max(t_capture_s, 0.0)) for h in as_people(self.human)]
+        bodies.append(robot)
         a = np.concatenate([b.a for b in bodies])
         b_ = np.concatenate([b.b for b in bodies])
         r = np.concatenate([b.radius for b in bodies])

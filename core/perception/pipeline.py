@@ -18,8 +18,9 @@ Steps, in this order (cheapest rejection first, so later steps see few points):
 8. per person: minimum-area enclosing ellipse of the XY projection, and its exact distance to
    the workspace circle (:func:`ellipse_circle_distance`).
 
-The separation is ``d_s = max(0, min(min_people dist(E_person, workspace), d_u) - Z_d)``, with
-``Z_d`` the sensor's position uncertainty [m] (ISO/TS 15066, measurement error only) and ``d_u``
+The separation is ``d_s = max(0, min(min_people dist(E_person, workspace), d_u) - Z_d - C)``,
+with ``Z_d`` the sensor's position uncertainty [m] (ISO/TS 15066, measurement error only), ``C``
+the limb reach (``limb_reach_m``, ISO 13855's intrusion distance) and ``d_u``
 the distance to the nearest floor region the frame did not observe (:mod:`.visibility`, when
 ``visibility`` is set; +inf otherwise); ``+inf`` when nobody is left and everything was seen.
 Malformed input (shape, dtype) raises ``ValueError``.
@@ -128,6 +129,12 @@ class PerceptionConfig(BaseModel):
         0.0,
         description="clusters below min_cluster_points with a point this close to the "
         "workspace circle are people, not noise (the pipeline sets the braking start distance) [m]",
+    )
+    limb_reach_m: NonNeg = Field(
+        0.0,
+        le=3.0,
+        description="intrusion distance C (ISO 13855): a limb may reach this far beyond the "
+        "body at any speed; taken off the separation like Z_d [m]",
     )
     body_depth_m: NonNeg = Field(
         0.0, le=2.0, description="depth of a body beyond its visible surface along the ray [m]"
@@ -431,7 +438,8 @@ class Perception:
             raw = min(people[k_near].distance_m, d_u)
         else:
             nearest, raw = None, d_u
-        sep = max(0.0, raw - self.position_uncertainty_m) if math.isfinite(raw) else math.inf
+        margin = self.position_uncertainty_m + cfg.limb_reach_m  # Z_d and the reach C
+        sep = max(0.0, raw - margin) if math.isfinite(raw) else math.inf
         return PerceptionResult(
             separation_m=sep,
             raw_separation_m=raw,

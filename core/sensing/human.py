@@ -390,6 +390,18 @@ class _ScriptedPerson:
         A, B, r = self.capsules_batch(ts)
         return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
 
+    #: Indices of the capsules that are the body proper (trunk and head), not limbs; None: all.
+    torso_capsules: tuple[int, ...] | None = None
+
+    def torso_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
+        """:meth:`body_clearance` of the trunk and head alone (the person model's body, issue
+        13: it moves at no more than v_h; the limbs may reach up to C beyond it)."""
+        A, B, r = self.capsules_batch(ts)
+        k = self.torso_capsules
+        if k is not None:
+            A, B, r = A[:, list(k)], B[:, list(k)], r[list(k)]
+        return _stadium_disc_distance(A[..., :2], B[..., :2], r, center_xy, radius)
+
 
 class CylinderHuman(_ScriptedPerson):
     """The person as one vertical capsule from the floor to ``height_m``.
@@ -506,6 +518,9 @@ class UrdfHuman(_ScriptedPerson):
             raise InputError(f"human URDF not found: {path}", file=path)
         self.model, self._links = _fitted_human(str(path.resolve()))
         self.data = self.model.createData()
+        self.torso_capsules = tuple(
+            k for k, c in enumerate(self._links) if c.name.startswith("middle_")
+        )
         self._link_joints = [c.joint for c in self._links]
         self._link_ends = np.array([[c.a, c.b] for c in self._links])  # (K, 2, 3)
         self._link_radius = np.array([c.radius for c in self._links])
