@@ -14,7 +14,7 @@ model = "cylinder"
 t = 0.0
 xy = [2.0, 1.0]
 [[faults]]
-kind = "dropout"        # dropout | latency | nan_points | clutter
+kind = "dropout"        # dropout | latency | nan_points | clutter | absorbing
 start_s = 5.0
 end_s = 6.0
 ```
@@ -88,7 +88,10 @@ class HumanSpec(_Strict):
 class Fault(_Strict):
     """A sensor fault between ``start_s`` and ``end_s``."""
 
-    kind: Literal["dropout", "latency", "nan_points", "clutter"]
+    kind: Literal["dropout", "latency", "nan_points", "clutter", "absorbing"] = Field(
+        description="absorbing: the people's surfaces return nothing (black clothing a "
+        "time-of-flight sensor gets no return from): their points read NaN"
+    )
     start_s: NonNegFloat
     end_s: NonNegFloat
     latency_s: NonNegFloat = Field(0.0, description="extra delay of each message (latency) [s]")

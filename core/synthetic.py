@@ -263,6 +263,24 @@ class RenderedSource:
         self.script: ApproachScript = resolved.scenario
         self.rng = np.random.default_rng(seed + 1)
 
+    def _absorbed(
+        self, cloud: NDArray[np.floating], robot: Any, a: FloatArray, b: FloatArray, r: FloatArray
+    ) -> NDArray[np.floating]:
+        """The ``absorbing`` fault: every return the people made reads NaN (what they hide
+        stays hidden): the rays whose noise-free return differs from the robot's alone."""
+        if self.camera is not None:
+            seen = self.camera.render(a, b, r, noise=False)
+            alone = self.camera.render(robot.a, robot.b, robot.radius, noise=False)
+        else:
+            assert self.scanner is not None
+            seen = self.scanner.scan_rays(a, b, r, floor=False, noise=False)
+            alone = self.scanner.scan_rays(robot.a, robot.b, robot.radius, floor=False, noise=False)
+        with np.errstate(invalid="ignore"):
+            same = (seen == alone) | (np.isnan(seen) & np.isnan(alone))
+        out = cloud.copy()
+        out[~np.all(same, axis=-1)] = np.nan
+        return out
+
     def read(self, t_capture_s: float, q: FloatArray) -> Reading:
         robot = self.body.capsules(q)
         # every person (they hide each other and the robot), then the robot
@@ -277,6 +295,8 @@ class RenderedSource:
             assert self.scanner is not None
             cloud = self.scanner.scan_rays(a, b_, r, floor=False)
         t = max(t_capture_s, 0.0)
+        if len(bodies) > 1 and self.script.faults_at(t, "absorbing"):
+            cloud = self._absorbed(cloud, robot, a, b_, r)
         for f in self.script.faults_at(t, "nan_points"):
             cloud = drop_points(cloud, f.fraction, self.rng)
         for f in self.script.faults_at(t, "clutter"):

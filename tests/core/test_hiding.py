@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from support import cylinder_script
 
-from svcctl.core.pipeline import resolve_pipeline
+from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.report import build_report
-from svcctl.core.simulation import nominal_reference, simulate
+from svcctl.core.simulation import RunResult, nominal_reference, simulate
 
 WALK_IN = [(0.0, (3.5, 0.4)), (1.0, (3.5, 0.4)), (3.06, (0.84, 0.2)), (6.0, (0.84, 0.2))]
 
@@ -79,3 +80,55 @@ def test_a_person_waiting_in_the_scanners_blind_sector_is_braked_for(tmp_path: P
     assert run.columns["separation_m"][500] < first  # the blind sector counts, not 4 m
     assert run.monitor.violations == 0
     assert run.assumption_violations == []
+
+
+def _run_shipped(scenario: str, **over: Any) -> tuple[ResolvedPipeline, RunResult]:
+    r = resolve_pipeline(None, {"scenario": scenario, "report": {"plots": False}, **over})
+    _, circle = nominal_reference(r)
+    return r, simulate(r, circle=circle)
+
+
+def test_a_person_the_camera_gets_no_return_from_is_braked_for_and_the_mutation_is_caught() -> None:
+    """fault-dark-clothes: no person is ever detected; the floor the NaN pixels cover is
+    unobserved, so the robot stops. Ignoring the unobserved region fails (mutation)."""
+    r, run = _run_shipped("fault-dark-clothes")
+    c = run.columns
+    assert np.nanmax(c["people"]) == 0  # never detected
+    close = c["separation_true_m"] < 0.3
+    assert close.sum() > 1000
+    qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
+    assert np.abs(qd[close]).max() < 0.05  # (nearly) at rest while the person is close
+    assert run.monitor.violations == 0
+    assert build_report(r, run, None)["summary"]["compliant"]
+    r2, blind = _run_shipped("fault-dark-clothes", controller={"sabotage": "ignore-unobserved"})
+    assert blind.monitor.violations > 100
+    assert not build_report(r2, blind, None)["summary"]["compliant"]
+
+
+@pytest.mark.parametrize("sensor", ["kinect-v2", "laser-scanner"])
+def test_two_people_are_rendered_and_perceived_together(sensor: str) -> None:
+    r, run = _run_shipped("two-people", sensor=sensor)
+    assert len(r.scenario.people) == 2
+    c = run.columns
+    assert np.nanmax(c["people"]) == 2
+    # the nearer person is the truth: B at the workspace at 4.6-8 s
+    t = c["t_s"]
+    assert c["separation_true_m"][(t > 5.0) & (t < 7.5)].max() < 0.15
+    assert run.monitor.violations == 0
+    assert run.assumption_violations == []
+
+
+def test_the_urdf_human_walking_and_reaching_stays_inside_the_person_model() -> None:
+    """paper-walk-in-urdf: feet and hands close in faster than v_h, the trunk never does and
+    no limb reaches beyond C: no broken assumption, no violation (ideal sensor here; the
+    kinect-v2 run is in the baselines' shipped-scenario test)."""
+    _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal")
+    assert run.assumption_violations == []
+    assert run.monitor.violations == 0
+    assert run.task_completion == 1.0
+
+
+def test_a_reach_beyond_c_is_a_broken_assumption() -> None:
+    """With C = 0.1 m the same run's reach gestures (about 0.44 m) break the person model."""
+    _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal", controller={"limb_reach_m": 0.1})
+    assert any("beyond the person's body" in a for a in run.assumption_violations)
