@@ -49,11 +49,13 @@ class ControllerConfig(_Strict):
         1.6, description="assumed maximum speed of a person's body (trunk) v_h [m/s]"
     )
     limb_reach_m: NonNegFloat = Field(
-        0.85,
+        0.0,
         le=3.0,
-        description="intrusion distance C: a limb may reach this far beyond the body at any "
-        "speed (ISO 13855:2010, C = 850 mm for detection capability above 40 mm; ISO/TS 15066 "
-        "S_p's C) [m]; the separation is reduced by it",
+        description="intrusion distance C: a limb may reach this far beyond the body (trunk) "
+        "at any speed; the separation is reduced by it and a reach beyond it is a broken "
+        "assumption [m]. 0 suits the rigid cylinder person; for people with limbs use ISO "
+        "13855:2010's C = 0.85 m (detection capability above 40 mm, the arm's reach; the C of "
+        "ISO/TS 15066's S_p), as paper-experiment-limbs does",
     )
     k_p: tuple[float, float, float, float, float, float] = Field(
         (20.0, 20.0, 20.0, 40.0, 40.0, 40.0), description="Eq. 7 gains (linear, angular) [1/s]"

@@ -122,13 +122,13 @@ def test_the_urdf_human_walking_and_reaching_stays_inside_the_person_model() -> 
     """paper-walk-in-urdf: feet and hands close in faster than v_h, the trunk never does and
     no limb reaches beyond C: no broken assumption, no violation (ideal sensor here; the
     kinect-v2 run is in the baselines' shipped-scenario test)."""
-    _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal")
+    _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal", controller={"limb_reach_m": 0.85})
     assert run.assumption_violations == []
     assert run.monitor.violations == 0
     assert run.task_completion == 1.0
 
 
 def test_a_reach_beyond_c_is_a_broken_assumption() -> None:
-    """With C = 0.1 m the same run's reach gestures (about 0.44 m) break the person model."""
+    """With C = 0.1 m the same run's limbs (reach about 0.44 m) break the person model."""
     _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal", controller={"limb_reach_m": 0.1})
     assert any("beyond the person's body" in a for a in run.assumption_violations)

@@ -1,0 +1,43 @@
+"""Cells: where people cannot come from (issue 13)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from svcctl.core.cell import load_cell
+from svcctl.core.errors import ProfileInvalid
+from svcctl.core.pipeline import resolve_pipeline
+
+
+def test_the_bundled_cells() -> None:
+    assert load_cell("open-floor").fences == ()
+    wall = load_cell("paper-cell").fences
+    assert len(wall) == 1
+    assert (
+        min(x for x, _ in wall[0].polygon_xy_m) < -0.15 <= max(x for x, _ in wall[0].polygon_xy_m)
+    )
+    assert resolve_pipeline(None).cell.name == "paper-cell"
+
+
+def test_an_inline_cell_table_in_the_pipeline(tmp_path: Path) -> None:
+    p = tmp_path / "pipe.toml"
+    p.write_text(
+        'name = "inline"\n[cell]\nname = "guarded"\n[[cell.fences]]\nname = "guard"\n'
+        "polygon_xy_m = [[1.0, -1.0], [2.0, -1.0], [2.0, 1.0]]\n"
+    )
+    r = resolve_pipeline(p)
+    assert r.cell.name == "guarded"
+    assert r.cell.fences[0].polygon_xy_m[1] == (2.0, -1.0)
+
+
+def test_a_fence_needs_three_vertices(tmp_path: Path) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text('name = "bad"\n[[fences]]\npolygon_xy_m = [[0.0, 0.0], [1.0, 0.0]]\n')
+    with pytest.raises(ProfileInvalid, match=r"1 problem\(s\) in .*bad.toml") as exc:
+        load_cell(p)
+    (line,) = exc.value.lines()
+    assert "fences" in line
+    assert "polygon_xy_m" in line
+    assert "at least 3" in line
