@@ -99,7 +99,8 @@ def test_a_person_the_camera_gets_no_return_from_is_braked_for_and_the_mutation_
     qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
     assert np.abs(qd[close]).max() < 0.05  # (nearly) at rest while the person is close
     assert run.monitor.violations == 0
-    assert build_report(r, run, None)["summary"]["compliant"]
+    summary = build_report(r, run, None)["summary"]
+    assert {a["kind"] for a in summary["assumptions"]} == {"coverage"}  # never detected
     r2, blind = _run_shipped("fault-dark-clothes", controller={"sabotage": "ignore-unobserved"})
     assert blind.monitor.violations > 100
     assert not build_report(r2, blind, None)["summary"]["compliant"]
