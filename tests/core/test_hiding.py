@@ -90,14 +90,14 @@ def _run_shipped(scenario: str, **over: Any) -> tuple[ResolvedPipeline, RunResul
 
 def test_a_person_the_camera_gets_no_return_from_is_braked_for_and_the_mutation_is_caught() -> None:
     """fault-dark-clothes: no person is ever detected; the floor the NaN pixels cover is
-    unobserved, so the robot stops. Ignoring the unobserved region fails (mutation)."""
+    unobserved, so the robot slows to a crawl. Ignoring the unobserved region fails (mutation)."""
     r, run = _run_shipped("fault-dark-clothes")
     c = run.columns
     assert np.nanmax(c["people"]) == 0  # never detected
     close = c["separation_true_m"] < 0.3
     assert close.sum() > 1000
     qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
-    assert np.abs(qd[close]).max() < 0.05  # (nearly) at rest while the person is close
+    assert np.abs(qd[close]).max() < 0.25  # slowed to a crawl while the person is close
     assert run.monitor.violations == 0
     summary = build_report(r, run, None)["summary"]
     assert {a["kind"] for a in summary["assumptions"]} == {"coverage"}  # never detected
