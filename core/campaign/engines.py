@@ -30,6 +30,7 @@ from typing import Any, Literal
 
 from svcctl.core.campaign.cases import CaseJob, run_chunk
 from svcctl.core.campaign.spec import CampaignSpec
+from svcctl.core.campaign.store import ENGINE_ERROR
 from svcctl.core.errors import InputError
 
 Engine = Literal["local", "dask"]
@@ -65,14 +66,14 @@ def chunked(jobs: list[CaseJob], size: int) -> list[list[CaseJob]]:
 
 def chunk_size(spec: CampaignSpec, n_jobs: int, workers: int) -> int:
     """Cases per task: the spec's ``chunk_cases``, else about a second of work or more per
-    task (a case simulates ``duration_s`` at roughly 15x real time), and up to 10 cases while
+    task (a case simulates ``duration_s`` at roughly 15x real time), and up to 5 cases while
     there are at least 4 tasks per worker, so the pool stays balanced and results stream."""
     if spec.chunk_cases is not None:
         return spec.chunk_cases
     est_case_s = spec.people.duration_s / 15.0
     at_least = max(1, math.ceil(1.0 / est_case_s))
     balanced = n_jobs // (4 * workers)
-    return max(at_least, min(10, balanced))
+    return max(at_least, min(5, balanced))
 
 
 def _error_rows(chunk: list[CaseJob], exc: BaseException) -> Rows:
@@ -84,7 +85,7 @@ def _error_rows(chunk: list[CaseJob], exc: BaseException) -> Rows:
             "robot": j.robot,
             "sensor": j.sensor,
             "mode": j.mode,
-            "error": f"engine: {type(exc).__name__}: {exc}",
+            "error": f"{ENGINE_ERROR} {type(exc).__name__}: {exc}",
         }
         for j in chunk
     ]

@@ -31,7 +31,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.config_loading import read_toml, resolve_path, validate
+from svcctl.core.config_loading import looks_like_path, read_toml, resolve_path, validate
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -208,6 +208,6 @@ def load_campaign_spec(path_or_name: str | Path) -> tuple[CampaignSpec, Path]:
     raw = read_toml(path)
     spec = validate(CampaignSpec, raw, path)
     p = Path(spec.pipeline)
-    if (p.suffix == ".toml" or len(p.parts) > 1) and not p.is_absolute():
+    if looks_like_path(spec.pipeline) and not p.is_absolute():
         spec = spec.model_copy(update={"pipeline": str(path.resolve().parent / p)})
     return spec, path

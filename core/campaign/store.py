@@ -19,6 +19,8 @@ import pyarrow.parquet as pq
 from svcctl.core.atomic import atomic_writer
 
 PARTS_DIR = "results"
+#: How an engine failure (not the case's own) starts its ``error``: such cases run again.
+ENGINE_ERROR = "engine:"
 TABLE_FILE = "results.parquet"
 
 #: Every column, typed, so error rows (mostly null) keep the table's schema.
@@ -80,6 +82,10 @@ def rows_to_table(rows: list[dict[str, Any]]) -> pa.Table:
     return pa.Table.from_pylist([{c: r.get(c) for c in COLUMNS} for r in rows], schema=SCHEMA)
 
 
+def _lost(error: str | None) -> bool:
+    return error is not None and error.startswith(ENGINE_ERROR)
+
+
 def _write(path: Path, table: pa.Table) -> None:
     with atomic_writer(path) as fh:
         pq.write_table(table, fh)
@@ -111,23 +117,32 @@ class ResultStore:
         return path
 
     def read(self) -> pa.Table:
-        """Every part's rows, one per case (the first part that has it), sorted by case."""
+        """One row per case, sorted by case: a case's result, or its error. A chunk the engine
+        lost (``error`` starting with ``engine:``: a worker died, a connection broke) does not
+        count as done; a later run's row for that case replaces it."""
         files = sorted(self.parts.glob("part-*.parquet")) if self.parts.is_dir() else []
         if not files:
             return SCHEMA.empty_table()
         table = pa.concat_tables([pq.read_table(f, schema=SCHEMA) for f in files])
         cases = table.column("case").to_pylist()
-        seen: set[int] = set()
-        keep = []
-        for i, c in enumerate(cases):
-            if c not in seen:
-                seen.add(c)
-                keep.append(i)
-        table = table.take(pa.array(keep, type=pa.int64()))
-        return table.sort_by("case")
+        errors = table.column("error").to_pylist()
+        chosen: dict[int, int] = {}
+        for i, (c, e) in enumerate(zip(cases, errors, strict=True)):
+            if c not in chosen or (not _lost(e) and _lost(errors[chosen[c]])):
+                chosen[c] = i
+        keep = [chosen[c] for c in sorted(chosen)]
+        return table.take(pa.array(keep, type=pa.int64()))
 
     def done_cases(self) -> set[int]:
-        return set(self.read().column("case").to_pylist())
+        """Cases with a result or a case's own error (engine losses are run again)."""
+        t = self.read()
+        return {
+            c
+            for c, e in zip(
+                t.column("case").to_pylist(), t.column("error").to_pylist(), strict=True
+            )
+            if not _lost(e)
+        }
 
     def finish(self) -> pa.Table:
         """Merge the parts into :data:`TABLE_FILE` (sorted by case), atomically."""

@@ -129,3 +129,26 @@ def test_the_report_counts_verdicts_and_writes_plots(tmp_path: Path) -> None:
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
     assert len(doc["plots"]) == 3
     assert all((Path(w["folder"]) / "scenario.toml").is_file() for w in doc["worst_cases"])
+
+
+def test_a_chunk_the_engine_lost_runs_again_on_resume(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    store.append([{"case": 0, "error": "engine: BrokenProcessPool: a worker died"}])
+    store.append([{"case": 1, "error": "RuntimeError: the case's own"}])
+    assert store.done_cases() == {1}
+    store.append([{"case": 0, "verdict": "compliant", "error": None}])
+    t = store.read()
+    assert t.column("case").to_pylist() == [0, 1]
+    assert t.column("verdict").to_pylist() == ["compliant", None]
+
+
+def test_chunks_hold_about_a_second_of_work_or_more() -> None:
+    from svcctl.core.campaign.engines import chunk_size
+
+    short = small_spec(chunk_cases=None)  # 3 s cases: ~0.2 s of work each
+    assert chunk_size(short, 1000, 2) == 5
+    assert chunk_size(short, 8, 2) == 5  # never below ~1 s per task
+    long = small_spec(chunk_cases=None, people={"duration_s": 30.0})  # ~2 s per case
+    assert chunk_size(long, 1000, 2) == 5
+    assert chunk_size(long, 8, 2) == 1  # few cases: one per task keeps both workers busy
+    assert chunk_size(small_spec(chunk_cases=7), 1000, 2) == 7
