@@ -343,7 +343,7 @@ def speed_override_for(resolved: ResolvedPipeline, circle: Circle) -> SpeedOverr
     distances beyond it, so they need nothing else from it.
     """
     mode = resolved.config.controller.mode
-    if mode == "adaptive":
+    if mode in ("adaptive", "adaptive-links"):
         return None
     c = resolved.config.controller
     if mode == "zones":

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from svcctl.core.errors import SolverError
 from svcctl.core.fast import control_kernel
 from svcctl.core.kinematics import Kinematics
+from svcctl.core.links import LinkBounds, PersonRegions, links_control_kernel
 from svcctl.core.pipeline import ControllerConfig
 from svcctl.core.qp import BoxQP, BoxSolver, make_solver
 from svcctl.core.robot_profile import RobotProfile
@@ -74,6 +75,7 @@ class Controller:
         config: ControllerConfig,
         solver: BoxSolver | None = None,
         speed_override: SpeedOverride | None = None,
+        links: LinkBounds | None = None,
     ) -> None:
         self.lim = profile.arrays()
         self.kin = kinematics
@@ -83,9 +85,13 @@ class Controller:
         self.k_p = np.asarray(config.k_p, dtype=np.float64)
         self.q_reg = 0.5 * (self.lim.q_max + self.lim.q_min)
         self.solver = solver or make_solver(config.solver, self.lim.n)
-        if config.mode != "adaptive" and speed_override is None:
+        if config.mode not in ("adaptive", "adaptive-links") and speed_override is None:
             raise ValueError(f"controller mode {config.mode!r} needs its speed override")
         self.speed_override = speed_override
+        if config.mode == "adaptive-links" and links is None:
+            raise ValueError("controller mode 'adaptive-links' needs its link bounds")
+        #: adaptive-links: per-joint time budgets from the links (svcctl.core.links)
+        self.links = links if config.mode == "adaptive-links" else None
         self.tau = 0.0
         n = self.lim.n
         self._qp = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
@@ -105,13 +111,25 @@ class Controller:
         self.always_solve = False
 
     def step(
-        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, separation_m: float
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
+        separation_m: float,
+        person: PersonRegions | None = None,
+        t_s: float = math.nan,
     ) -> StepResult:
-        """One period (module docstring). The arrays of the result are reused next period."""
+        """One period (module docstring). The arrays of the result are reused next period.
+
+        ``adaptive-links`` uses ``person`` (the last measurement's regions, None before any)
+        at time ``t_s`` instead of ``separation_m``.
+        """
         cfg, lim, dt = self.cfg, self.lim, self.dt
         R, p, J = self.kin.update_pose_jacobian(q)
         p_traj = self._p_traj
         self.traj.sample_into(self.tau, p_traj, self._v_lin)
+        if self.links is not None:
+            return self._step_links(R, p, J, q, qd, qdd, person, t_s)
         # Eq. 4 (t_acq is already in the aged separation); NaN fails closed to 0.
         t_col = separation_m / cfg.v_h_m_s if separation_m == separation_m else 0.0
         t_avail = max(0.0, t_col - dt)
@@ -134,6 +152,16 @@ class Controller:
             self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,
             qp.H, qp.g, self._u,
         )  # fmt: skip
+        return self._finish(
+            qd, qdd, s, inside, binds, any_pinned, time_left, feasible, t_col, t_avail
+        )
+
+    def _finish(
+        self, qd: FloatArray, qdd: FloatArray, s: float, inside: bool, binds: bool,
+        any_pinned: bool, time_left: float, feasible: bool, t_col: float, t_avail: float,
+    ) -> StepResult:  # fmt: skip
+        """The rare paths (pinned joints, infeasible box, the box QP) and the result."""
+        lim, dt, qp = self.lim, self.dt, self._qp
         fallback = None
         if any_pinned:  # rare: brake those joints at their limit, then solve the box QP
             self._pin_to_braking(qd, qdd)
@@ -172,6 +200,29 @@ class Controller:
             v_des_m_s=math.hypot(v_fb[0] + s * vt[0], v_fb[1] + s * vt[1], v_fb[2] + s * vt[2]),
             safe_bound_binds=bool(binds),
             fallback=fallback,
+        )
+
+    def _step_links(
+        self, R: FloatArray, p: FloatArray, J: FloatArray, q: FloatArray, qd: FloatArray,
+        qdd: FloatArray, person: PersonRegions | None, t_s: float,
+    ) -> StepResult:  # fmt: skip
+        """``adaptive-links``: per-joint budgets from the links' stopping envelopes."""
+        assert self.links is not None
+        cfg, lim, dt, qp = self.cfg, self.lim, self.dt, self._qp
+        clearance_m = self.links.update(q, qd, qdd, person, t_s)
+        T = self.links.T
+        s, inside, binds, any_pinned, time_left, feasible = links_control_kernel(
+            R, p, self.traj.R, self._p_traj, self._v_traj, J, q, qd, qdd, T,
+            lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
+            self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad,
+            self.time_scale, dt / TIME_SCALE_RISE_S,
+            self._e, self._v_fb, self._qd_reg, self._qd_brake,
+            self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,
+            qp.H, qp.g, self._u,
+        )  # fmt: skip
+        t_col = max(clearance_m, 0.0) / cfg.v_h_m_s if clearance_m == clearance_m else 0.0
+        return self._finish(
+            qd, qdd, s, inside, binds, any_pinned, time_left, feasible, t_col, float(T.min())
         )
 
     def _pin_to_braking(self, qd: FloatArray, qdd: FloatArray) -> None:

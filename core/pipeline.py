@@ -35,14 +35,16 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-ControllerMode = Literal["adaptive", "zones", "iso-ssm"]
+ControllerMode = Literal["adaptive", "adaptive-links", "zones", "iso-ssm"]
 #: The controller modes, in the order ``--help`` lists them.
 CONTROLLER_MODES: tuple[str, ...] = get_args(ControllerMode)
 
 
 class ControllerConfig(_Strict):
     mode: ControllerMode = Field(
-        "adaptive", description="adaptive: the paper's controller; zones / iso-ssm: baselines"
+        "adaptive",
+        description="adaptive: the paper's controller; adaptive-links: bounds from the "
+        "robot's own links (svcctl.core.links); zones / iso-ssm: baselines",
     )
     dt_s: PositiveFloat = Field(0.001, description="control period Delta t [s]")
     v_h_m_s: PositiveFloat = Field(
@@ -93,6 +95,7 @@ class ControllerConfig(_Strict):
         "no-t-acq",
         "ignore-unobserved",
         "no-body-depth",
+        "ignore-link-travel",
     ] = Field("none", description="deliberately broken controllers, for mutation tests only")
 
 

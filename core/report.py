@@ -80,6 +80,7 @@ def build_report(
         "rate_limiter_clipped_cycles": run.clipped_cycles,
         "braking_fallbacks": run.fallbacks,
         "first_violation_s": mon.first_violation_s,
+        "monitor_criterion": run.monitor_criterion,
         "sensing": sensing_accuracy(run, resolved.sensor.position_uncertainty_m),
     }
     apply_verdict(summary)

@@ -36,6 +36,8 @@ from svcctl.core.coverage import (
     in_view,
 )
 from svcctl.core.kinematics import Kinematics, Pose
+from svcctl.core.links import LinkBounds, PersonRegions
+from svcctl.core.links_monitor import check_links_run
 from svcctl.core.monitor import MonitorResult, check_run
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
@@ -196,6 +198,9 @@ class RunResult:
     assumptions: list[Assumption] = field(default_factory=list)
     #: Coverage of the scripted person (synthetic runs with a person; None in replays).
     coverage: Coverage | None = None
+    #: Which criterion the monitor judged the run by: ``workspace-circle`` (the paper's,
+    #: svcctl.core.monitor) or ``links-swept-volume`` (adaptive-links, svcctl.core.links_monitor).
+    monitor_criterion: str = "workspace-circle"
 
 
 def _start_configuration(
@@ -262,17 +267,31 @@ def simulate(
     n_cycles = round((duration_s if duration_s is not None else script.duration_s) / dt)
     truth = GroundTruth(human, circle, np.arange(n_cycles, dtype=np.float64) * dt)
     replay = stream is not None
+    links_mode = ccfg.mode == "adaptive-links"
+    links = (
+        LinkBounds(
+            RobotBody(robot_profile), lim, ccfg.v_h_m_s, dt,
+            ignore_travel=ccfg.sabotage == "ignore-link-travel",
+        )
+        if links_mode
+        else None
+    )  # fmt: skip
+    regions: PersonRegions | None = None  # adaptive-links: the last delivered measurement's
     if stream is None:
         source: MeasurementSource
         if sensor.kind == "ideal" or human is None:
-            source = IdealSource(truth, sensor.position_uncertainty_m, ccfg.limb_reach_m)
+            source = IdealSource(
+                truth, sensor.position_uncertainty_m, ccfg.limb_reach_m, links_mode,
+                ccfg.clear_distance_m,
+            )  # fmt: skip
         else:
             source = RenderedSource(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
 
     controller = Controller(
-        robot_profile, kin, traj, ccfg, speed_override=speed_override_for(resolved, circle)
-    )
+        robot_profile, kin, traj, ccfg, speed_override=speed_override_for(resolved, circle),
+        links=links,
+    )  # fmt: skip
     robot = KinematicRobot(lim, q0, dt)
     estimate = SeparationEstimate(
         ccfg.v_h_m_s, ccfg.clear_distance_m, age_measurements=ccfg.sabotage != "no-t-acq"
@@ -345,6 +364,9 @@ def simulate(
             detected.append(
                 float(m.extra.get("person_separation_m", m.extra.get("raw_separation_m", math.nan)))
             )
+
+            if links_mode:
+                regions = _newer_regions(regions, m.extra.get("regions"))
             used.append(
                 (
                     m.captured_s,
@@ -365,7 +387,7 @@ def simulate(
 
         # 2. controller
         q, qd, qdd = robot.q, robot.qd, robot.qdd
-        out = controller.step(q, qd, qdd, sep)
+        out = controller.step(q, qd, qdd, sep, regions, t)
         if out.fallback is not None:
             fallbacks += 1
             if fallbacks == 1 or not events or events[-1].kind != "braking_fallback":
@@ -390,7 +412,7 @@ def simulate(
 
         row = data[k]
         row[0] = t
-        row[1] = sep
+        row[1] = sep if not links_mode else out.t_col_s * ccfg.v_h_m_s
         row[3] = out.t_col_s
         row[4] = out.t_stop_available_s
         row[i_qd : i_qd + n] = qd
@@ -434,7 +456,23 @@ def simulate(
         if done
         else []
     )
-    mon = check_run(data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s)
+    criterion = "workspace-circle"
+    if links_mode and human is not None and not replay:
+        criterion = "links-swept-volume"
+        mon = check_links_run(
+            data[:, 0], data[:, i_q : i_q + n], qd_all, data[:, i_qdd : i_qdd + n],
+            human, RobotBody(robot_profile), lim, ccfg.v_h_m_s,
+        )  # fmt: skip
+    elif links_mode and not replay:  # nobody: nothing can be touched
+        criterion = "links-swept-volume"
+        mon = check_run(
+            data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], np.full(done, np.inf), lim,
+            ccfg.v_h_m_s,
+        )  # fmt: skip
+    else:
+        mon = check_run(
+            data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s
+        )
     assumptions = run_assumptions(
         resolved,
         spec,
@@ -483,6 +521,7 @@ def simulate(
         coverage=cov,
         q_samples=np.array(q_samples) if q_samples else q0[None, :],
         measurements=np.array(used, dtype=np.float64).reshape(-1, 5),
+        monitor_criterion=criterion,
     )
 
 
@@ -598,6 +637,16 @@ def run_assumptions(
                 )
             )
     return out
+
+
+def _newer_regions(current: PersonRegions | None, new: object) -> PersonRegions | None:
+    """adaptive-links: a delivered measurement's regions replace older ones (a measurement
+    without regions is no measurement of where the person is: the old ones keep aging)."""
+    if not isinstance(new, PersonRegions):
+        return current
+    if current is not None and new.captured_s < current.captured_s:
+        return current
+    return new
 
 
 def workspace_circle(resolved: ResolvedPipeline, q_samples: FloatArray) -> Circle:

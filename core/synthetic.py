@@ -19,7 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.braking import stopping_time
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.links import PersonRegions
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
 from svcctl.core.perception.visibility import VisibilityConfig
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ResolvedPipeline
@@ -149,15 +150,30 @@ class Reading:
 
 
 class IdealSource:
-    """The scripted footprint's exact (conservative) distance, less Z_d."""
+    """The scripted footprint's exact (conservative) distance, less Z_d; with ``regions``
+    (``adaptive-links``) also the true body's floor pieces (its capsules' projections)."""
 
-    def __init__(self, truth: GroundTruth, z_d_m: float, limb_reach_m: float = 0.0) -> None:
+    def __init__(
+        self, truth: GroundTruth, z_d_m: float, limb_reach_m: float = 0.0,
+        regions: bool = False, clear_m: float = math.inf,
+    ) -> None:  # fmt: skip
         self.truth, self.z_d, self.c = truth, z_d_m, limb_reach_m
+        self.regions, self.clear_m = regions, clear_m
 
     def read(self, t_capture_s: float, q: FloatArray) -> Reading:
         d = self.truth.at(t_capture_s)
         sep = max(0.0, d - self.z_d - self.c) if math.isfinite(d) else math.inf
-        return Reading(sep, {"raw_separation_m": d, "people": int(math.isfinite(d))})
+        extra: dict[str, Any] = {"raw_separation_m": d, "people": int(math.isfinite(d))}
+        if self.regions:
+            human = self.truth.human
+            if human is None:
+                extra["regions"] = PersonRegions.empty(t_capture_s, self.z_d + self.c, self.clear_m)
+            else:
+                c = human.capsules(max(t_capture_s, 0.0))
+                extra["regions"] = PersonRegions.from_capsules(
+                    c.a, c.b, c.radius, t_capture_s, self.z_d + self.c, self.clear_m
+                )
+        return Reading(sep, extra)
 
 
 def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) -> float:
@@ -262,6 +278,9 @@ class RenderedSource:
         self.human = human
         self.script: ApproachScript = resolved.scenario
         self.rng = np.random.default_rng(seed + 1)
+        #: adaptive-links: also deliver the people's ellipses (svcctl.core.links)
+        self.regions = resolved.config.controller.mode == "adaptive-links"
+        self.clear_m = resolved.config.controller.clear_distance_m
 
     def _absorbed(
         self, cloud: NDArray[np.floating], robot: Any, a: FloatArray, b: FloatArray, r: FloatArray
@@ -315,4 +334,19 @@ class RenderedSource:
         if result.nearest is not None:
             cp = result.people[result.nearest].closest_point_xy
             extra["closest_x_m"], extra["closest_y_m"] = float(cp[0]), float(cp[1])
+        if self.regions:
+            extra["regions"] = person_regions(
+                result, t_capture_s, self.perception.position_uncertainty_m, self.clear_m
+            )
         return Reading(result.separation_m, extra)
+
+
+def person_regions(
+    result: PerceptionResult, captured_s: float, z_d_m: float, clear_m: float
+) -> PersonRegions:
+    """Perception's people (their ellipses) as the regions of ``adaptive-links``."""
+    if not result.people:
+        return PersonRegions.empty(captured_s, z_d_m, clear_m)
+    centers = np.array([p.ellipse.center for p in result.people])
+    shapes = np.array([p.ellipse.shape for p in result.people])
+    return PersonRegions.from_ellipses(centers, shapes, captured_s, z_d_m, clear_m)
