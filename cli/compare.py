@@ -28,6 +28,7 @@ _ROWS: tuple[tuple[str, str, str], ...] = (
     ("violations", "violations (periods)", ""),
     ("task_time_s", "task time", " s"),
     ("task_time_lost_s", "task time lost", " s"),
+    ("efficiency", "efficiency (nominal / task time)", ""),
     ("time_at_rest_s", "time at rest (during task)", " s"),
     ("mean_speed", "mean task progress rate", " m/s"),
     ("min_separation_m", "min separation (true)", " m"),
@@ -73,7 +74,7 @@ def compare(
             metavar="MODE,...",
             help=f"comma-separated controller modes, of: {', '.join(CONTROLLER_MODES)}",
         ),
-    ] = "adaptive,zones,iso-ssm",
+    ] = "adaptive,adaptive-links,zones,iso-ssm",
     out: Annotated[Path, typer.Option(metavar="DIR", help="output folder")] = Path(
         "svcctl-compare"
     ),

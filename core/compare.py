@@ -10,7 +10,8 @@ the comparison's quantities:
   did not finish) with the robot at rest, every ``|qd_i| < REST_SPEED`` [s];
 - ``mean_speed``: mean task progress rate, path covered / time taken (``task_time_s``, or the
   run's duration when unfinished) [m/s] (the nominal run's value is the task's own);
-- ``task_time_lost_s``: ``task_time_s - nominal_task_time_s`` [s] (None when unfinished).
+- ``task_time_lost_s``: ``task_time_s - nominal_task_time_s`` [s] (None when unfinished);
+- ``efficiency``: ``nominal_task_time_s / task_time_s`` (None when unfinished) [-].
 
 Runs are pure functions of their resolved pipelines (picklable), so the modes could be farmed
 out to a distributed engine; here they run one after the other.
@@ -37,7 +38,7 @@ from svcctl.core.simulation import REST_SPEED, RunResult, nominal_reference, sim
 from svcctl.core.verdict import combine_verdicts
 
 #: The controller modes, in the order they are compared by default.
-MODES: tuple[str, ...] = ("adaptive", "zones", "iso-ssm")
+MODES: tuple[str, ...] = ("adaptive", "adaptive-links", "zones", "iso-ssm")
 COMPARE_PLOT = "compare.png"
 COMPARE_FILE = "compare.json"
 
@@ -143,9 +144,9 @@ def compare_summary(run: RunResult, report: dict[str, Any], dt_s: float) -> dict
     s["time_at_rest_s"] = time_at_rest_s(run, dt_s)
     s["mean_speed"] = mean_speed_m_s(run, dt_s)
     nominal = s.get("nominal_task_time_s")
-    s["task_time_lost_s"] = (
-        s["task_time_s"] - nominal if s["task_time_s"] is not None and nominal is not None else None
-    )
+    done = s["task_time_s"] is not None and nominal is not None
+    s["task_time_lost_s"] = s["task_time_s"] - nominal if done else None
+    s["efficiency"] = nominal / s["task_time_s"] if done and s["task_time_s"] > 0 else None
     return s
 
 

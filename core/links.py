@@ -81,6 +81,7 @@ kinematics and Jacobians); :func:`envelope_kernel` the compiled one the controll
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -149,7 +150,9 @@ class PersonRegions:
         """Perception's ellipses ``(x - c)^T A (x - c) <= 1``: centers (P, 2), A (P, 2, 2)."""
         c = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
         A = np.asarray(shapes, dtype=np.float64).reshape(-1, 2, 2)
-        S = np.linalg.inv(A) if len(c) else np.zeros((0, 2, 2))
+        S: FloatArray = (
+            np.asarray(np.linalg.inv(A), dtype=np.float64) if len(c) else np.zeros((0, 2, 2))
+        )
         return PersonRegions(c, c.copy(), S, np.zeros(len(c)), captured_s, z_d_m, clear_m)
 
     @staticmethod
@@ -183,7 +186,7 @@ class LinkChain:
 
     qidx: IntArray
     parent: IntArray
-    place_R: FloatArray
+    place_R: FloatArray  # noqa: N815 (a rotation matrix: R, as everywhere here)
     place_p: FloatArray
     axis: FloatArray
     prismatic: BoolArray
@@ -297,8 +300,8 @@ def stop_excursion(qd: float, qdd: float, A: float, J: float) -> tuple[float, fl
             s = -v / a
             if 0.0 < s < t:
                 cuts.append(s)
-        cuts = sorted(cuts) + [t]
-        for s0, s1 in zip(cuts[:-1], cuts[1:], strict=True):
+        cuts = [*sorted(cuts), t]
+        for s0, s1 in itertools.pairwise(cuts):
             p0 = v * s0 + 0.5 * a * s0 * s0 + jerk * s0**3 / 6.0
             p1 = v * s1 + 0.5 * a * s1 * s1 + jerk * s1**3 / 6.0
             path += abs(p1 - p0)
@@ -391,10 +394,7 @@ def reach_excursion_1(
     hi = 0.0
     path = 0.0
     for side in range(2):
-        if side == 0:
-            an = min(A, a + J * dt)
-        else:
-            an = max(-A, a - J * dt)
+        an = min(A, a + J * dt) if side == 0 else max(-A, a - J * dt)
         vn = min(max(v + an * dt, -vmax), vmax)
         an = (vn - v) / dt
         move = 0.5 * (v + vn) * dt
@@ -497,7 +497,7 @@ def _piece_support(nx: float, ny: float, pa: FloatArray, pb: FloatArray, S: Floa
     da = nx * pa[p, 0] + ny * pa[p, 1]
     db = nx * pb[p, 0] + ny * pb[p, 1]
     q = nx * nx * S[p, 0, 0] + 2.0 * nx * ny * S[p, 0, 1] + ny * ny * S[p, 1, 1]
-    return max(da, db) + math.sqrt(max(q, 0.0)) + r[p]
+    return float(max(da, db) + math.sqrt(max(q, 0.0)) + r[p])
 
 
 @_jit
@@ -784,7 +784,8 @@ def envelope_clearance_reference(
     person: PersonRegions, dt: float, directions: int = 720, ignore_travel: bool = False,
 ) -> FloatArray:  # fmt: skip
     """:func:`envelope_kernel` in numpy with pinocchio's kinematics: clearance (K,) [m]
-    before Z_d and aging, the separating-axis maximum over ``directions`` uniform directions."""
+    before Z_d and aging, the separating-axis maximum over ``directions`` uniform directions
+    (0: the kernel's own search, 24 directions refined around the best)."""
     chain = link_chain(body, np.maximum(np.abs(limits.q_min), np.abs(limits.q_max)))
     model, data = body.model, body.model.createData()
     names = body.joint_names
@@ -808,39 +809,69 @@ def envelope_clearance_reference(
                 hi[i] = max(hi[i], move + ehi + slack, move)
                 path[i] = max(path[i], abs(move) + epath + slack)
     x = np.maximum(-lo, hi)
-    th = 2.0 * np.pi * np.arange(directions) / directions
-    N = np.stack([np.cos(th), np.sin(th)], axis=1)  # (D, 2)
+    order = np.argsort(chain.qidx)  # profile index -> position in the model's order
+    anc = order[None, :] <= order[:, None]  # anc[j, m]: m is j or one of its ancestors
     out = np.empty(K)
     for k in range(K):
         sup = chain.support[k]
-        m_k = np.full(directions, np.inf)
-        for P in (caps.a[k], caps.b[k]):
-            val = N @ P[:2]
-            for jid in range(1, model.njoints):
-                i = names.index(model.names[jid])
-                if not sup[i]:
-                    continue
-                M = data.oMi[jid]
-                w = M.rotation @ chain.axis[jid - 1]
-                g = w if chain.prismatic[jid - 1] else np.cross(w, P - M.translation)
-                ng = N @ g[:2]
-                val = val + np.minimum(lo[i] * ng, hi[i] * ng)
-            m_k = np.minimum(m_k, val)
-        # L[j, m] (profile indices): lever of j when m is j or its ancestor, else of m
-        order = np.argsort(chain.qidx)  # profile index -> position in the model's order
-        anc = order[None, :] <= order[:, None]
         L = np.where(anc, chain.lever[k][:, None], chain.lever[k][None, :])
         Rk = float(np.sum(np.where(sup, path, 0.0) * (L @ np.where(sup, x, 0.0))))
-        m_k = m_k - caps.radius[k] - Rk
-        best = np.inf
-        for p in range(len(person)):
-            h = (
+        gens = []
+        for P in (caps.a[k], caps.b[k]):
+            g_e = []
+            for jid in range(1, model.njoints):
+                i = names.index(model.names[jid])
+                if sup[i]:
+                    M = data.oMi[jid]
+                    w = M.rotation @ chain.axis[jid - 1]
+                    g = w if chain.prismatic[jid - 1] else np.cross(w, P - M.translation)
+                    g_e.append((i, g[:2]))
+            gens.append((P[:2], g_e))
+
+        def m_k(N: FloatArray, gens: list[Any] = gens) -> FloatArray:
+            val = np.full(N.shape[0], np.inf)
+            for P2, g_e in gens:
+                v = N @ P2
+                for i, g in g_e:
+                    ng = N @ g
+                    v = v + np.minimum(lo[i] * ng, hi[i] * ng)
+                val = np.minimum(val, v)
+            return val
+
+        def h_p(N: FloatArray, p: int) -> FloatArray:
+            quad = np.einsum("di,ij,dj->d", N, person.S[p], N)
+            out_: FloatArray = (
                 np.maximum(N @ person.a[p], N @ person.b[p])
-                + np.sqrt(np.maximum(np.einsum("di,ij,dj->d", N, person.S[p], N), 0.0))
+                + np.sqrt(np.maximum(quad, 0.0))
                 + person.r[p]
             )
-            best = min(best, float(np.max(m_k - h)))
-        out[k] = best
+            return out_
+
+        def unit(th: FloatArray) -> FloatArray:
+            return np.stack([np.cos(th), np.sin(th)], axis=1)
+
+        best = np.inf
+        for p in range(len(person)):
+            if directions > 0:
+                th = 2.0 * np.pi * np.arange(directions) / directions
+                val = float(np.max(m_k(unit(th)) - h_p(unit(th), p)))
+            else:  # the kernel's search: N_DIRECTIONS fixed ones, refined around the best
+                th = 2.0 * np.pi * np.arange(N_DIRECTIONS) / N_DIRECTIONS
+                f = m_k(unit(th)) - h_p(unit(th), p)
+                val, th_best, step = (
+                    float(f.max()),
+                    float(th[int(np.argmax(f))]),
+                    np.pi / N_DIRECTIONS,
+                )
+                for _ in range(N_REFINE):
+                    for sgn in (-1.0, 1.0):
+                        t = np.array([th_best + sgn * step])
+                        fv = float((m_k(unit(t)) - h_p(unit(t), p))[0])
+                        if fv > val:
+                            val, th_best = fv, float(t[0])
+                    step *= 0.5
+            best = min(best, val)
+        out[k] = best - caps.radius[k] - Rk
     return out
 
 

@@ -237,6 +237,8 @@ def check_links_run(
     n = limits.n
     ch = chain or link_chain(body, np.maximum(np.abs(limits.q_min), np.abs(limits.q_max)))
     h = sample_s if sample_s is not None else (float(t_s[1] - t_s[0]) if T > 1 else 1e-3)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"the roll-out's sample step must be > 0 s, got {h}")
     violation = np.zeros(T, dtype=np.bool_)
     stop_s, ttc_s, margin = np.zeros(T), np.full(T, np.inf), np.full(T, np.inf)
     if T:

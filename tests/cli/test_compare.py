@@ -44,10 +44,16 @@ def test_compare_json_has_every_mode_summary(ran: tuple[int, dict[str, object], 
     assert rc == 0
     modes = doc["modes"]
     assert isinstance(modes, dict)
-    assert list(modes) == ["adaptive", "zones", "iso-ssm"]
+    assert list(modes) == ["adaptive", "adaptive-links", "zones", "iso-ssm"]
     for summary in modes.values():
         assert summary["compliant"] is True
         for key in ("time_at_rest_s", "mean_speed", "task_time_s", "min_separation_m"):
+            assert key in summary
+        done = summary["task_time_s"]
+        assert summary["efficiency"] == (
+            None if done is None else pytest.approx(summary["nominal_task_time_s"] / done)
+        )
+        for key in ("monitor_criterion",):
             assert key in summary
     assert doc["compliant"] is True
 
@@ -58,7 +64,7 @@ def test_compare_writes_the_overlay_and_each_mode_report(
     _, doc, err, out = ran
     assert (out / "compare.png").stat().st_size > 0
     assert json.loads((out / "compare.json").read_text()) == doc
-    for mode in ("adaptive", "zones", "iso-ssm"):
+    for mode in ("adaptive", "adaptive-links", "zones", "iso-ssm"):
         for name in ("fig5.png", "fig6.png", "report.json"):
             assert (out / mode / name).is_file()
         report = json.loads((out / mode / "report.json").read_text())
@@ -74,7 +80,8 @@ def test_compare_one_mode_and_bad_modes(tmp_path: Path, capsys: pytest.CaptureFi
     (problem,) = json.loads(captured.out)["errors"]  # --json: the error as a document too
     assert problem["field"] == "--modes"
     assert (
-        "--modes: unknown controller mode 'warp'; known: adaptive, zones, iso-ssm" in captured.err
+        "--modes: unknown controller mode 'warp'; known: adaptive, adaptive-links, zones, iso-ssm"
+        in captured.err
     )
     rc = main(["compare", str(_pipeline(tmp_path)), "--modes", "zones,zones"])
     assert rc == 2

@@ -195,6 +195,7 @@ def test_every_mode_is_compliant_on_every_shipped_scenario(
         )
     assert {m: r.report["summary"]["violations"] for m, r in comparison.runs.items()} == {
         "adaptive": 0,
+        "adaptive-links": 0,
         "zones": 0,
         "iso-ssm": 0,
     }

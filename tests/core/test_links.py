@@ -1,0 +1,277 @@
+"""adaptive-links (issue 18): the links' stopping envelopes, their compiled kernels against the
+readable references, the monitor's swept-volume criterion, and the mode end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from support import ruckig_stop
+
+from svcctl.core.braking import braking_rollout
+from svcctl.core.links import (
+    LinkBounds,
+    PersonRegions,
+    capsule_ends_kernel,
+    envelope_clearance_reference,
+    envelope_kernel,
+    excursion_1,
+    fk_kernel,
+    link_chain,
+    stop_excursion,
+)
+from svcctl.core.links_monitor import (
+    check_links_run,
+    rollout_state_1,
+    segment_distance_2d,
+)
+from svcctl.core.robot_body import RobotBody, segment_distances
+from svcctl.core.robot_profile import load_robot_profile
+
+PROFILE = load_robot_profile("franka-panda")
+LIM = PROFILE.arrays()
+BODY = RobotBody(PROFILE)
+CHAIN = link_chain(BODY)
+DT = 0.001
+
+
+def _state(rng: np.random.Generator, speed: float = 1.0) -> tuple[np.ndarray, ...]:
+    q = rng.uniform(LIM.q_min, LIM.q_max) * 0.8
+    qd = rng.uniform(-1.0, 1.0, LIM.n) * LIM.qd_max * speed
+    qdd = rng.uniform(-1.0, 1.0, LIM.n) * LIM.qdd_max
+    return q, qd, qdd
+
+
+def _person(rng: np.random.Generator) -> PersonRegions:
+    """An ellipse and a stadium around the robot, 0.3-1.2 m from the base."""
+    ang = rng.uniform(0, 2 * np.pi)
+    c = rng.uniform(0.3, 1.2) * np.array([math.cos(ang), math.sin(ang)])
+    a_ax, b_ax, th = rng.uniform(0.1, 0.3), rng.uniform(0.05, 0.1), rng.uniform(0, np.pi)
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    shape = R @ np.diag([1 / a_ax**2, 1 / b_ax**2]) @ R.T
+    ell = PersonRegions.from_ellipses(c[None], shape[None], 0.0, 0.0, math.inf)
+    a3 = np.array([[c[0] + 0.2, c[1], 0.2]])
+    b3 = np.array([[c[0] + 0.3, c[1] + 0.2, 1.5]])
+    st = PersonRegions.from_capsules(a3, b3, np.array([0.1]), 0.0, 0.0, math.inf)
+    return PersonRegions(
+        np.vstack([ell.a, st.a]), np.vstack([ell.b, st.b]), np.vstack([ell.S, st.S]),
+        np.concatenate([ell.r, st.r]), 0.0, 0.0, math.inf,
+    )  # fmt: skip
+
+
+def _kernel_clearance(
+    q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, person: PersonRegions, ignore: bool = False
+) -> np.ndarray:
+    lb = LinkBounds(BODY, LIM, 1.6, DT, ignore_travel=ignore)
+    out = np.empty(CHAIN.k)
+    ch = lb.chain
+    envelope_kernel(
+        q, qd, qdd, LIM.qdd_max, LIM.qddd_max, LIM.qd_max, DT, ignore,
+        ch.qidx, ch.parent, ch.place_R, ch.place_p, ch.axis, ch.prismatic, ch.cap_joint,
+        ch.cap_a, ch.cap_b, ch.cap_r, ch.support, ch.lever,
+        person.a, person.b, person.S, person.r, math.inf, lb._dirs, *lb._scratch, out,
+    )  # fmt: skip
+    return out
+
+
+def _floor_distance(a: np.ndarray, b: np.ndarray, r: np.ndarray, person: PersonRegions) -> float:
+    """Exact floor distance from capsules (K, 3) to the person's pieces, by dense sampling of
+    each ellipse's boundary (inside points are closer to nothing) and exact segment distances."""
+    best = math.inf
+    th = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    circle = np.stack([np.cos(th), np.sin(th)], axis=1)
+    for p in range(len(person)):
+        w, V = np.linalg.eigh(person.S[p])
+        boundary = circle @ (V * np.sqrt(np.maximum(w, 0.0))).T
+        for k in range(len(r)):
+            for end in (person.a[p], person.b[p]):
+                pts = np.column_stack([boundary + end, np.zeros(len(th))])
+                seg_a, seg_b = a[k : k + 1].copy(), b[k : k + 1].copy()
+                seg_a[:, 2] = seg_b[:, 2] = 0.0
+                d = segment_distances(pts, seg_a, seg_b).min() - r[k] - person.r[p]
+                # the whole piece: segment ends and the segment between them
+                d_seg = segment_distance_2d(
+                    a[k, 0], a[k, 1], b[k, 0], b[k, 1],
+                    person.a[p, 0], person.a[p, 1], person.b[p, 0], person.b[p, 1],
+                ) - r[k] - person.r[p] - math.sqrt(max(w.max(), 0.0))  # fmt: skip
+                best = min(best, max(d, d_seg) if w.max() > 0 else d_seg)
+    return best
+
+
+# ------------------------------------------------------------------------------ kernels
+
+
+def test_fk_kernel_matches_pinocchio_capsules() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(LIM.q_min, LIM.q_max)
+        Rw, pw = np.empty((CHAIN.n, 3, 3)), np.empty((CHAIN.n, 3))
+        fk_kernel(q, CHAIN.qidx, CHAIN.parent, CHAIN.place_R, CHAIN.place_p, CHAIN.axis,
+                  CHAIN.prismatic, Rw, pw)  # fmt: skip
+        a, b = np.empty((CHAIN.k, 3)), np.empty((CHAIN.k, 3))
+        capsule_ends_kernel(Rw, pw, CHAIN.cap_joint, CHAIN.cap_a, CHAIN.cap_b, a, b)
+        caps = BODY.capsules(q)
+        np.testing.assert_allclose(a, caps.a, atol=1e-12)
+        np.testing.assert_allclose(b, caps.b, atol=1e-12)
+
+
+def test_lever_bounds_every_jacobian_column() -> None:
+    """|de/dq_i| <= lever[k, i] for every capsule end, by finite differences at random q."""
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        q = rng.uniform(LIM.q_min, LIM.q_max)
+        c0 = BODY.capsules(q)
+        for i in range(LIM.n):
+            dq = np.zeros(LIM.n)
+            dq[i] = 1e-6
+            c1 = BODY.capsules(q + dq)
+            speed = (
+                np.maximum(np.linalg.norm(c1.a - c0.a, axis=1), np.linalg.norm(c1.b - c0.b, axis=1))
+                / 1e-6
+            )
+            assert np.all(speed <= CHAIN.lever[:, i] + 1e-6)
+            assert np.all(speed[~CHAIN.support[:, i]] < 1e-9)  # joints move only their links
+
+
+def test_excursion_kernel_matches_reference_and_ruckig() -> None:
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        i = int(rng.integers(LIM.n))
+        A, J = float(LIM.qdd_max[i]), float(LIM.qddd_max[i])
+        v, a = float(rng.uniform(-2.2, 2.2)), float(rng.uniform(-A, A))
+        ref = stop_excursion(v, a, A, J)
+        got = excursion_1(v, a, A, J)
+        np.testing.assert_allclose(got, ref, atol=1e-12)
+        duration, travel = ruckig_stop(v, a, A, J)
+        assert got[0] == pytest.approx(duration, abs=1e-9)
+        assert got[1] - 1e-12 <= travel <= got[2] + 1e-12
+        # lo/hi/path from a dense roll-out
+        ts = np.linspace(0.0, got[0], 1001)
+        qs = np.array([rollout_state_1(v, a, A, J, t)[0] for t in ts])
+        assert got[1] == pytest.approx(min(qs.min(), 0.0), abs=1e-7)
+        assert got[2] == pytest.approx(max(qs.max(), 0.0), abs=1e-7)
+        assert got[3] == pytest.approx(np.abs(np.diff(qs)).sum(), abs=1e-6)
+        assert rollout_state_1(v, a, A, J, got[0])[0] == pytest.approx(travel, abs=1e-9)
+
+
+def test_excursion_is_monotone_in_the_state() -> None:
+    """The envelope covers every reachable next state through the two extreme ones: a stop's
+    highest excursion grows with the velocity and the acceleration (the module's assumption)."""
+    rng = np.random.default_rng(3)
+    A, J = 15.0, 7500.0
+    for _ in range(500):
+        v, a = rng.uniform(-2, 2), rng.uniform(-A, A)
+        dv, da = rng.uniform(0, 0.05), rng.uniform(0, 1.0)
+        lo0, hi0 = excursion_1(v, a, A, J)[1:3]
+        lo1, hi1 = excursion_1(v + dv, min(a + da, A), A, J)[1:3]
+        assert hi1 >= hi0 - 1e-12
+        assert lo1 >= lo0 - 1e-12
+
+
+def test_envelope_kernel_matches_the_numpy_reference() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(6):
+        q, qd, qdd = _state(rng, 0.6)
+        person = _person(rng)
+        got = _kernel_clearance(q, qd, qdd, person)
+        same = envelope_clearance_reference(BODY, LIM, q, qd, qdd, person, DT, directions=0)
+        np.testing.assert_allclose(got, same, atol=1e-9)
+        # the search finds (nearly) the best direction: 720 uniform ones do better by < 1 mm
+        fine = envelope_clearance_reference(BODY, LIM, q, qd, qdd, person, DT, directions=720)
+        assert np.all(got >= fine - 1e-3)
+
+
+def test_envelope_clearance_bounds_the_swept_distance_from_below() -> None:
+    """The envelope contains the links' whole braking sweep: its clearance never exceeds the
+    exact floor distance from any roll-out sample's capsules to the person."""
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        q, qd, qdd = _state(rng, 0.8)
+        person = _person(rng)
+        clearance = _kernel_clearance(q, qd, qdd, person)
+        rolls = [
+            braking_rollout(float(qd[i]), float(qdd[i]), float(LIM.qdd_max[i]),
+                            float(LIM.qddd_max[i]))
+            for i in range(LIM.n)
+        ]  # fmt: skip
+        horizon = max(r.duration_s for r in rolls) + DT
+        for tau in np.linspace(0.0, horizon, 8):
+            qs = q + np.array([
+                rollout_state_1(float(qd[i]), float(qdd[i]), float(LIM.qdd_max[i]),
+                                float(LIM.qddd_max[i]), float(tau))[0]
+                for i in range(LIM.n)
+            ])  # fmt: skip
+            caps = BODY.capsules(qs)
+            for k in range(CHAIN.k):
+                true = _floor_distance(caps.a[k : k + 1], caps.b[k : k + 1],
+                                       caps.radius[k : k + 1], person)  # fmt: skip
+                assert clearance[k] <= true + 1e-6, (k, tau)
+
+
+def test_ignoring_the_braking_travel_only_raises_the_clearance() -> None:
+    rng = np.random.default_rng(6)
+    q, qd, qdd = _state(rng, 0.8)
+    person = _person(rng)
+    honest = _kernel_clearance(q, qd, qdd, person)
+    ignored = _kernel_clearance(q, qd, qdd, person, ignore=True)
+    moving = CHAIN.support.any(axis=1)
+    assert np.all(ignored[moving] > honest[moving])
+
+
+# ------------------------------------------------------------------------------ budgets
+
+
+def test_budgets_fail_closed_and_spare_far_links() -> None:
+    lb = LinkBounds(BODY, LIM, 1.6, DT)
+    q = 0.5 * (LIM.q_min + LIM.q_max)
+    z = np.zeros(LIM.n)
+    lb.update(q, z, z, None, 0.0)
+    assert np.all(lb.T == 0.0)  # no data yet: every joint must be at rest
+    nobody = PersonRegions.empty(0.0, 0.1, 4.0)
+    lb.update(q, z, z, nobody, 0.0)
+    np.testing.assert_allclose(lb.T, (4.0 - 0.1 - 1.6 * DT) / 1.6 - 2 * DT)
+    # a person beside the hand: joint 1 (it moves every link) gets the least time, and the
+    # joints nearer the hand, which move fewer links, no less
+    caps = BODY.capsules(q)
+    hand = caps.b[-3, :2]
+    near = PersonRegions.from_capsules(
+        np.array([[hand[0] + 0.4, hand[1], 0.0]]), np.array([[hand[0] + 0.4, hand[1], 1.7]]),
+        np.array([0.2]), 0.0, 0.0, 4.0,
+    )  # fmt: skip
+    lb.update(q, z, z, near, 0.0)
+    assert lb.T.min() == lb.T[0] < 0.2
+    assert np.all(np.diff(lb.T) >= -1e-12)  # joints nearer the hand move fewer links
+
+
+# ------------------------------------------------------------------------------ monitor
+
+
+def test_monitor_flags_a_moving_link_the_person_can_reach() -> None:
+    """Joint 1 swinging at 1 rad/s toward a person 5 cm from the hand: violation; the same
+    robot at rest is not; a person 30 cm away is reached only after the link stops. Swinging
+    away does not help at 5 cm: the person (1.6 m/s) catches the retreating, braking hand."""
+    from svcctl.core.scenario import HumanSpec, Waypoint
+    from svcctl.core.sensing.human import CylinderHuman
+
+    q = 0.5 * (LIM.q_min + LIM.q_max)
+    caps = BODY.capsules(q)
+    tip = caps.b[-3]
+    side = np.array([-tip[1], tip[0]]) / math.hypot(tip[0], tip[1])  # +q1 direction at the tip
+
+    def verdicts(gap_m: float) -> list[bool]:
+        spot = tip[:2] + side * (gap_m + float(caps.radius[-3]) + 0.25)
+        spec = HumanSpec(
+            model="cylinder", height_m=1.75, shoulder_width_m=0.5, body_depth_m=0.5,
+            waypoints=[Waypoint(t=0.0, xy=(float(spot[0]), float(spot[1])))],
+        )  # fmt: skip
+        t = np.array([0.0, 0.001, 0.002])
+        qd = np.zeros((3, LIM.n))
+        qd[0, 0], qd[2, 0] = 1.0, -1.0  # toward the person, at rest, away from them
+        res = check_links_run(
+            t, np.tile(q, (3, 1)), qd, np.zeros_like(qd), CylinderHuman(spec), BODY, LIM, 1.6
+        )
+        return [bool(v) for v in res.violation]
+
+    assert verdicts(0.05) == [True, False, True]
+    assert verdicts(0.30) == [False, False, False]
