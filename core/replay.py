@@ -50,7 +50,7 @@ from svcctl.core.perception.background import (
     BackgroundReference,
     load_reference,
 )
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig
+from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from svcctl.core.robot_body import RobotBody
@@ -58,7 +58,7 @@ from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.scenario import ApproachScript
 from svcctl.core.sensor_profile import SensorProfile
 from svcctl.core.simulation import Event, Measurement, RunResult, nominal_reference, simulate
-from svcctl.core.synthetic import perception_settings
+from svcctl.core.synthetic import perception_settings, person_regions
 
 FloatArray = NDArray[np.float64]
 
@@ -338,7 +338,7 @@ class BagStream:
                     result.separation_m,
                     t_cap,
                     t_cap + self.t_acq,
-                    {"people": len(result.people), "frame_id": f.frame_id},
+                    self._extra(result, t_cap, f.frame_id),
                 )
             )
 
@@ -358,6 +358,15 @@ class BagStream:
             self.stats.events.append(Event(t_s, "view_restored", {"captured_s": round(t_cap, 6)}))
         self._view_changed = check.view_changed
         return check.view_changed
+
+    def _extra(self, result: PerceptionResult, t_cap: float, frame_id: str) -> dict[str, Any]:
+        """The measurement's details; ``adaptive-links`` also gets the people's ellipses."""
+        extra: dict[str, Any] = {"people": len(result.people), "frame_id": frame_id}
+        ctrl = self.resolved.config.controller
+        if ctrl.mode == "adaptive-links":
+            z_d = self.resolved.sensor.position_uncertainty_m
+            extra["regions"] = person_regions(result, t_cap, z_d, ctrl.clear_distance_m)
+        return extra
 
 
 @dataclass(frozen=True)

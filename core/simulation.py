@@ -199,7 +199,9 @@ class RunResult:
     #: Coverage of the scripted person (synthetic runs with a person; None in replays).
     coverage: Coverage | None = None
     #: Which criterion the monitor judged the run by: ``workspace-circle`` (the paper's,
-    #: svcctl.core.monitor) or ``links-swept-volume`` (adaptive-links, svcctl.core.links_monitor).
+    #: svcctl.core.monitor), ``links-swept-volume`` (adaptive-links, svcctl.core.links_monitor)
+    #: or, replaying adaptive-links (no true body), ``links-measured-clearance``: the circle
+    #: criterion's roll-out against the measured clearance of the nearest link's envelope.
     monitor_criterion: str = "workspace-circle"
 
 
@@ -470,6 +472,8 @@ def simulate(
             ccfg.v_h_m_s,
         )  # fmt: skip
     else:
+        if links_mode:  # a replay: the measured clearance of the nearest link (no truth)
+            criterion = "links-measured-clearance"
         mon = check_run(
             data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s
         )

@@ -34,7 +34,7 @@ def test_shell_completion_completes_commands_and_choices(tmp_path: Path) -> None
     done = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
     )
-    assert done.stdout.split() == ["adaptive", "zones", "iso-ssm"]
+    assert done.stdout.split() == ["adaptive", "adaptive-links", "zones", "iso-ssm"]
     env.update(COMP_WORDS="svcctl pro", COMP_CWORD="1")
     done = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
