@@ -51,8 +51,8 @@ def test_choices_match_the_core() -> None:
 @pytest.mark.parametrize(
     ("command", "listed"),
     [
-        ("simulate", ["<adaptive|zones|iso-ssm>", "piqp"]),
-        ("replay", ["<adaptive|zones|iso-ssm>", "piqp"]),
+        ("simulate", ["<adaptive|adaptive-links|zones|iso-ssm>", "piqp"]),
+        ("replay", ["<adaptive|adaptive-links|zones|iso-ssm>", "piqp"]),
         ("compare", ["piqp", "--robot", "--sensor", "--set KEY=VALUE"]),
         ("record", ["<ros1|ros2-sqlite3|ros2-mcap>", "<none|lz4|bz2|zstd>", "--set KEY=VALUE"]),
     ],
@@ -72,7 +72,7 @@ def test_a_bad_choice_names_the_option(capsys: pytest.CaptureFixture[str]) -> No
     rc, out, err = run(capsys, "simulate", "--mode", "adaptiv")
     assert (rc, out) == (2, "")
     assert "Invalid value for '--mode'" in err
-    assert "'adaptiv' is not one of 'adaptive', 'zones', 'iso-ssm'" in err
+    assert "'adaptiv' is not one of 'adaptive', 'adaptive-links', 'zones', 'iso-ssm'" in err
     assert "paper-experiment.toml" not in err
 
 
