@@ -275,3 +275,33 @@ def test_monitor_flags_a_moving_link_the_person_can_reach() -> None:
 
     assert verdicts(0.05) == [True, False, True]
     assert verdicts(0.30) == [False, False, False]
+
+
+# ------------------------------------------------------------------------------ mutation
+
+
+@pytest.mark.parametrize(("sabotage", "caught"), [("none", False), ("ignore-link-travel", True)])
+def test_ignoring_the_links_braking_travel_is_caught_on_a_shipped_scenario(
+    sabotage: str, caught: bool
+) -> None:
+    """links-far-end with the ideal sensor: the arm runs toward the person at the task's end;
+    an envelope without the links' braking travel lets them get too close."""
+    from pathlib import Path
+
+    from svcctl.core.pipeline import resolve_pipeline
+    from svcctl.core.simulation import simulate
+
+    script = Path(__file__).resolve().parents[2] / "recordings" / "links-far-end.toml"
+    resolved = resolve_pipeline(
+        None,
+        {
+            "sensor": "ideal",
+            "scenario": str(script),
+            "controller": {"mode": "adaptive-links", "sabotage": sabotage},
+            "report": {"plots": False, "timeseries": False},
+        },
+    )
+    run = simulate(resolved, duration_s=7.0)
+    assert run.monitor_criterion == "links-swept-volume"
+    assert (run.monitor.violations > 0) is caught
+    assert run.assumption_violations == []
