@@ -30,6 +30,7 @@ point of the link gets within reach before it stops. A robot at rest is never a 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numba
 import numpy as np
@@ -222,7 +223,7 @@ def check_links_run(
     q: FloatArray,
     qd: FloatArray,
     qdd: FloatArray,
-    human: UrdfHuman | CylinderHuman,
+    human: UrdfHuman | CylinderHuman | Sequence[UrdfHuman | CylinderHuman],
     body: RobotBody,
     limits: JointArrays,
     v_h_m_s: float,
@@ -242,10 +243,13 @@ def check_links_run(
     violation = np.zeros(T, dtype=np.bool_)
     stop_s, ttc_s, margin = np.zeros(T), np.full(T, np.inf), np.full(T, np.inf)
     if T:
-        A_b, B_b, r_b = human.capsules_batch(np.maximum(t_s, 0.0))
-        ha = np.ascontiguousarray(A_b[..., :2])
-        hb = np.ascontiguousarray(B_b[..., :2])
-        hr = np.ascontiguousarray(np.asarray(r_b, dtype=np.float64).reshape(-1))
+        people = [human] if isinstance(human, UrdfHuman | CylinderHuman) else list(human)
+        batches = [p.capsules_batch(np.maximum(t_s, 0.0)) for p in people]  # everyone's capsules
+        ha = np.ascontiguousarray(np.concatenate([b[0][..., :2] for b in batches], axis=1))
+        hb = np.ascontiguousarray(np.concatenate([b[1][..., :2] for b in batches], axis=1))
+        hr = np.ascontiguousarray(
+            np.concatenate([np.asarray(b[2], dtype=np.float64).reshape(-1) for b in batches])
+        )
         links_monitor_kernel(
             np.ascontiguousarray(q.reshape(T, n)), np.ascontiguousarray(qd.reshape(T, n)),
             np.ascontiguousarray(qdd.reshape(T, n)), limits.qdd_max, limits.qddd_max,

@@ -165,14 +165,16 @@ class IdealSource:
         sep = max(0.0, d - self.z_d - self.c) if math.isfinite(d) else math.inf
         extra: dict[str, Any] = {"raw_separation_m": d, "people": int(math.isfinite(d))}
         if self.regions:
-            human = self.truth.human
-            if human is None:
+            people = self.truth.people
+            if not people:
                 extra["regions"] = PersonRegions.empty(t_capture_s, self.z_d + self.c, self.clear_m)
             else:
-                c = human.capsules(max(t_capture_s, 0.0))
+                caps = [p.capsules(max(t_capture_s, 0.0)) for p in people]
                 extra["regions"] = PersonRegions.from_capsules(
-                    c.a, c.b, c.radius, t_capture_s, self.z_d + self.c, self.clear_m
-                )
+                    np.concatenate([c.a for c in caps]), np.concatenate([c.b for c in caps]),
+                    np.concatenate([c.radius for c in caps]), t_capture_s, self.z_d + self.c,
+                    self.clear_m,
+                )  # fmt: skip
         return Reading(sep, extra)
 
 
