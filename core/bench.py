@@ -6,7 +6,7 @@
   with the box QP solved every period, for every installed qpsolvers backend;
 - ``plain_step_us``, the baseline the speed-up is stated against: the same period written
   plainly and competently (:func:`plain_step`): pinocchio forward kinematics and Jacobian,
-  Eq. 4-5 and the executable braking bounds in numpy, Eq. 10 solved every period by piqp's
+  Eq. 4-5's band as the box in numpy, Eq. 10 solved every period by piqp's
   dense solver with its workspace reused; ``minimal_step_us`` beside it (:func:`minimal_step`):
   kinematics and ``qpsolvers.solve_qp`` with no bounds at all, the floor of any implementation
   that solves a QP each period; ``speedup_vs_plain`` = plain / controller step (medians);
@@ -48,7 +48,6 @@ from svcctl.core.perception.pipeline import Perception
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.robot_body import RobotBody
-from svcctl.core.safe_bounds import command_bounds
 from svcctl.core.sensing.depth_camera import DepthCamera
 from svcctl.core.sensing.faults import drop_points
 from svcctl.core.sensing.human import CylinderHuman
@@ -129,11 +128,12 @@ class PlainStep:
     """The plain, competent controller period: the baseline ``speedup_vs_plain`` is measured to.
 
     What a careful engineer writes first, without numba: pinocchio's forward kinematics and
-    frame Jacobian, the pose error on SE(3), Eq. 7 and Eq. 9, Eq. 4 and Eq. 5's band, the
-    executable braking bounds (:func:`svcctl.core.safe_bounds.command_bounds`, numpy), the
-    Hessian and gradient of Eq. 10, and piqp's dense solver set up once and updated in place
-    every period. It solves the QP every period (it does not know when the box is inactive)
-    and applies no time scaling, so it does slightly less than :class:`Controller` does.
+    frame Jacobian, the pose error on SE(3), Eq. 7 and Eq. 9, Eq. 4 and Eq. 5's band as the box
+    (with the velocity limits and the rate limiter's one-period reach), the Hessian and gradient
+    of Eq. 10, and piqp's dense solver set up once and updated in place every period. It solves
+    the QP every period (it does not know when the box is inactive) and does less than
+    :class:`Controller`: no executable braking bounds (the band alone), no position limits, no
+    time scaling, so the speed-up against it understates the controller's.
     """
 
     def __init__(self, resolved: ResolvedPipeline) -> None:
@@ -165,22 +165,23 @@ class PlainStep:
         e = pose_error(Pose(self.traj.R, p_t), self.kin.pose())
         v_des = self.k_p * e + np.concatenate([v_lin, np.zeros(3)])  # Eq. 7
         t_avail = max(0.0, d_m / cfg.v_h_m_s - cfg.dt_s)  # Eq. 4 (t_acq aged into d_m)
-        braking_velocity_limits(t_avail, lim)  # Eq. 5's band
-        b = command_bounds(
-            qd, qdd, t_avail, lim.qdd_max, lim.qddd_max, lim.qd_max, cfg.dt_s,
-            q=q, q_min=lim.q_min, q_max=lim.q_max,
-        )  # fmt: skip
+        qd_brake = braking_velocity_limits(t_avail, lim)  # Eq. 5's band [rad/s]
+        # The box of Eq. 10: the band, the velocity limits and what the rate limiter reaches in
+        # one period (acceleration and jerk), all in numpy.
+        dt, A, Jm = cfg.dt_s, lim.qdd_max, lim.qddd_max
+        lo = np.maximum(np.maximum(-qd_brake, -lim.qd_max), qd + np.maximum(-A, qdd - Jm * dt) * dt)
+        hi = np.minimum(np.minimum(qd_brake, lim.qd_max), qd + np.minimum(A, qdd + Jm * dt) * dt)
+        hi = np.maximum(hi, lo)
         qd_reg = cfg.k_p_reg * (self.q_reg - q)  # Eq. 9
         P = 2.0 * (J.T @ J + cfg.w_reg * np.eye(lim.n))  # Eq. 10, (n, n)
         c = -2.0 * (J.T @ v_des + cfg.w_reg * qd_reg)  # (n,)
-        ub = np.maximum(b.upper, b.lower)
         if not self.ready:
-            self.solver.setup(P=P, c=c, x_l=b.lower, x_u=ub)
+            self.solver.setup(P=P, c=c, x_l=lo, x_u=hi)
             self.ready = True
         else:
-            self.solver.update(P=P, c=c, x_l=b.lower, x_u=ub)
+            self.solver.update(P=P, c=c, x_l=lo, x_u=hi)
         self.solver.solve()
-        return P, c, b.lower, ub, np.asarray(self.solver.result.x, dtype=np.float64)
+        return P, c, lo, hi, np.asarray(self.solver.result.x, dtype=np.float64)
 
 
 def plain_timing(resolved: ResolvedPipeline, states: RecordedStates, n: int) -> Timing:
