@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from svcctl.core.campaign.generator import PersonParams, approach_script, unit_draw
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.errors import SvcctlError
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.pipeline import ResolvedPipeline, _deep_merge, resolve_pipeline
 from svcctl.core.report import build_report
 from svcctl.core.scenario import ApproachScript
 from svcctl.core.simulation import RunResult, nominal_reference, simulate
@@ -82,16 +82,6 @@ def campaign_job(spec: CampaignSpec, index: int) -> CaseJob:
     person = index // len(combos)
     u = unit_draw(spec.seed, person)
     return CaseJob(index, person, robot, sensor, mode, tuple(float(x) for x in u))
-
-
-def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
-        else:
-            out[k] = v
-    return out
 
 
 def case_overrides(spec: CampaignSpec, robot: str, sensor: str, mode: str) -> dict[str, Any]:
