@@ -593,7 +593,7 @@ def ellipse_dual_kernel(
     d = xw - c
     S = (d * uw.reshape(-1, 1)).T @ d
     A = np.linalg.inv(S) / 2.0
-    return c, A  # type: ignore[return-value]  # stubs widen inv's dtype
+    return c, A  # type: ignore[return-value, unused-ignore]  # some stubs widen inv's dtype
 
 
 @_jit

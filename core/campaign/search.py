@@ -69,7 +69,8 @@ def generation_samples(seed: int, g: int, n: int, mean: np.ndarray, std: np.ndar
     if g == 0:
         return rng.random((n, DIM))
     u = mean + std * rng.standard_normal((n, DIM))
-    return np.clip(u, 0.0, np.nextafter(1.0, 0.0))
+    out: np.ndarray = np.clip(u, 0.0, np.nextafter(1.0, 0.0))  # typed: stubs vary
+    return out
 
 
 def run_search(
