@@ -1,7 +1,9 @@
 """Ctrl-C during ``svcctl simulate``: a complete, valid report of the run so far (issue #7).
 
-The command runs in a subprocess that receives SIGINT about 2 s in; it must exit 130 and leave
-``report.json`` (parseable, ``complete: false``, fewer cycles than the full run) with a
+The command runs in a subprocess whose stderr is a pseudo-terminal, so it shows its progress
+bar; the bar is drawn inside the command's Ctrl-C handler, so once it appears the test sends
+SIGINT (however long the imports took on a loaded machine). The command must exit 130 and
+leave ``report.json`` (parseable, ``complete: false``, fewer cycles than the full run) with a
 timeseries of exactly those cycles, and no half-written or temporary file.
 """
 
@@ -9,45 +11,66 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import pty
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 SVCCTL = Path(sys.executable).with_name("svcctl")
 
 
-def _interrupt_after(
-    args: list[str], cwd: Path, delay_s: float
+def _interrupt_when_running(
+    args: list[str], cwd: Path, label: str, timeout_s: float = 300.0
 ) -> subprocess.CompletedProcess[str]:
+    """Run svcctl, send SIGINT once its progress bar ``label`` is on the terminal."""
+    master, slave = pty.openpty()
     proc = subprocess.Popen(
         [str(SVCCTL), *args],
         cwd=cwd,
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=slave,
         text=True,
+        env={**os.environ, "COLUMNS": "120", "TERM": "xterm"},
     )
-    time.sleep(delay_s)
-    proc.send_signal(signal.SIGINT)
+    os.close(slave)
+    seen = bytearray()
+    running = threading.Event()
+
+    def drain() -> None:  # the terminal's reader: keeps the pty from filling up
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the command closed its terminal
+                return
+            if not chunk:
+                return
+            seen.extend(chunk)
+            if label.encode() in seen:
+                running.set()
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
     try:
-        out, err = proc.communicate(timeout=120)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
-        raise
+        assert running.wait(timeout_s), f"no {label!r} progress bar: {bytes(seen[-2000:])!r}"
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        reader.join(5.0)
+        os.close(master)
+    err = bytes(seen).decode(errors="replace")
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def test_ctrl_c_during_simulate_leaves_a_complete_partial_report(tmp_path: Path) -> None:
     out = tmp_path / "report"
-    # The default pipeline: 26 s of simulated time, far longer than the 2 s before Ctrl-C.
-    # A loaded machine may still be importing at 2 s (Ctrl-C then just exits, nothing to
-    # report): then try again a little later.
-    for delay_s in (2.0, 4.0, 8.0):
-        done = _interrupt_after(["simulate", "--out", str(out), "--json"], tmp_path, delay_s)
-        if (out / "report.json").exists():
-            break
+    # The default pipeline: 26 s of simulated time; Ctrl-C as soon as it runs.
+    done = _interrupt_when_running(["simulate", "--out", str(out), "--json"], tmp_path, "simulate")
     assert done.returncode == 130, done.stderr[-2000:]
     assert "Traceback" not in done.stderr
     report = json.loads((out / "report.json").read_text())
@@ -71,18 +94,11 @@ def test_ctrl_c_during_replay_leaves_a_complete_partial_report(tmp_path: Path) -
     bag = Path(__file__).resolve().parents[2] / "recordings" / "paper-walk-in-laser.bag"
     out = tmp_path / "replay"
     args = ["replay", str(bag), "--sensor", "laser-scanner", "--out", str(out), "--json"]
-    # SIGINT must land while the replay runs (after the imports and the nominal run, before
-    # the 8 s bag is done): try a few moments until one does.
-    report = None
-    for delay_s in (2.0, 3.0, 1.5, 4.0, 2.5):
-        done = _interrupt_after(args, tmp_path, delay_s)
-        assert "Traceback" not in done.stderr
-        if (out / "report.json").exists():
-            candidate = json.loads((out / "report.json").read_text())
-            if not candidate["summary"]["complete"]:
-                report = candidate
-                break
-    assert report is not None, "no attempt interrupted the replay mid-run"
+    # Ctrl-C as soon as the replay's bar is up (before the 8 s bag is done).
+    done = _interrupt_when_running(args, tmp_path, "replay")
+    assert "Traceback" not in done.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["summary"]["complete"] is False
     assert done.returncode == 130
     assert json.loads(done.stdout) == report
     assert report["summary"]["compliant"] is False
