@@ -11,6 +11,7 @@ from rich.table import Table
 from svcctl.cli.app import app
 from svcctl.cli.options import (
     JsonOut,
+    McapRate,
     NoPlots,
     PipelineArgument,
     Robot,
@@ -87,6 +88,7 @@ def compare(
             help="also write the first mode's run as an MCAP file for Foxglove (see simulate)",
         ),
     ] = None,
+    mcap_rate: McapRate = 100.0,
 ) -> None:
     """Run the same scenario under several controller modes and report them side by side."""
     from svcctl.core.compare import compare_modes, parse_modes, write_comparison
@@ -102,6 +104,10 @@ def compare(
 
         check_mcap_target(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
+    if mcap is not None:
+        from svcctl.core.mcap_export import mcap_period_s
+
+        mcap_period_s(mcap_rate, resolved.config.controller.dt_s)
     with progress_bar("compare") as bar:
         task = bar.add_task(resolved.config.name, total=float(len(mode_list)))
 
@@ -114,7 +120,7 @@ def compare(
     write_comparison(out, comparison, title=title)
     if mcap is not None:
         first = comparison.runs[mode_list[0]]
-        write_mcap(mcap, first.resolved, first.run, first.report)
+        write_mcap(mcap, first.resolved, first.run, first.report, mcap_rate)
     doc = comparison.document()
     print_verdict({"verdict": doc["verdict"], "verdict_reasons": [
         f"{m}: {v}" for m, v in doc["verdicts"].items() if v != "compliant"

@@ -98,6 +98,16 @@ Mcap = Annotated[
         "/joint_states, person and workspace markers, signals",
     ),
 ]
+McapRate = Annotated[
+    float,
+    typer.Option(
+        "--mcap-rate",
+        metavar="HZ",
+        min=0.001,
+        help="--mcap: rate of /tf, /joint_states, markers and signals [Hz] (at most the "
+        "controller's rate; clouds and ellipses: every frame)",
+    ),
+]
 ReportJson = Annotated[bool, typer.Option("--json", help="print report.json on stdout")]
 JsonOut = Annotated[bool, typer.Option("--json", help="print one JSON document on stdout")]
 NoPlots = Annotated[bool, typer.Option("--no-plots", help="skip the PNG plots")]

@@ -77,11 +77,19 @@ class Interrupt:
         signal.signal(signal.SIGINT, self._previous)
 
 
-def write_mcap(path: Path, resolved: Any, run: Any, report: dict[str, Any]) -> None:
+def write_mcap(
+    path: Path,
+    resolved: Any,
+    run: Any,
+    report: dict[str, Any],
+    rate_hz: float,
+    frames: Any = None,
+) -> None:
     """``--mcap``: the run as an MCAP file, and one line saying what was written."""
-    from svcctl.core.mcap_export import write_run_mcap
+    from svcctl.core.mcap_export import mcap_period_s, write_run_mcap
 
-    counts = write_run_mcap(path, resolved, run, report)
+    period_s = mcap_period_s(rate_hz, resolved.config.controller.dt_s)
+    counts = write_run_mcap(path, resolved, run, report, period_s=period_s, frames=frames)
     size = path.stat().st_size
     console.print(
         f"mcap: {path} ({sum(counts.values())} messages on {len(counts)} topics, "

@@ -13,6 +13,7 @@ from rich.table import Table
 from svcctl.cli.app import app
 from svcctl.cli.options import (
     Mcap,
+    McapRate,
     Mode,
     NoPlots,
     Out,
@@ -33,6 +34,7 @@ from svcctl.cli.output import (
     write_mcap,
 )
 from svcctl.cli.simulate import summary_table
+from svcctl.core.errors import InputError
 
 #: The audit table lists at most this many violations (report.json has them all).
 SHOWN_VIOLATIONS = 20
@@ -94,6 +96,7 @@ def replay(
     json_out: ReportJson = False,
     no_plots: NoPlots = False,
     mcap: Mcap = None,
+    mcap_rate: McapRate = 100.0,
     audit: Annotated[
         bool,
         typer.Option("--audit", help="no simulation: check the recorded joint states instead"),
@@ -113,10 +116,21 @@ def replay(
     """Replay recorded clouds through the pipeline; exit 1 when the run is not compliant."""
     from svcctl.core.atomic import atomic_write_text
 
-    if mcap is not None:
-        from svcctl.core.mcap_export import check_mcap_target
+    overrides = pipeline_overrides(
+        robot=robot, sensor=sensor, solver=solver, mode=mode, sets=sets, no_plots=no_plots
+    )
+    frames: Any = None  # --mcap: the frames the replay measured
+    if mcap is not None and not audit:
+        from svcctl.core.mcap_export import FrameCollector, check_mcap_target, mcap_period_s
+        from svcctl.core.pipeline import resolve_pipeline
 
         check_mcap_target(mcap)
+        mcap_period_s(mcap_rate, resolve_pipeline(pipeline, overrides).config.controller.dt_s)
+        frames = FrameCollector()
+    elif mcap is not None:
+        raise InputError(
+            "--audit writes no MCAP (the recorded joint states are judged, no run)", field="--mcap"
+        )
     outcome: Any
     result: Any
     with Interrupt() as interrupt, progress_bar("audit" if audit else "replay") as bar:
@@ -126,9 +140,6 @@ def replay(
             bar.update(task, completed=done / max(total, 1))
 
         stop = lambda: interrupt.requested  # noqa: E731
-        overrides = pipeline_overrides(
-            robot=robot, sensor=sensor, solver=solver, mode=mode, sets=sets, no_plots=no_plots
-        )
         if audit:
             from svcctl.core.audit import audit_bags
 
@@ -143,7 +154,7 @@ def replay(
 
             result = replay_bags(
                 bags, topic, pipeline, reference=reference, progress=progress,
-                should_stop=stop, overrides=overrides,
+                should_stop=stop, overrides=overrides, frame_sink=frames,
             )  # fmt: skip
             report = result.report
             complete = result.run.complete
@@ -158,7 +169,7 @@ def replay(
 
         write_report(out, result.resolved, result.run, report)
         if mcap is not None:
-            write_mcap(mcap, result.resolved, result.run, report)
+            write_mcap(mcap, result.resolved, result.run, report, mcap_rate, frames.frames)
         r = report["replay"]
         console.print(f"sensor profile: {r['sensor_choice']}", markup=False)
         table = summary_table(report, f"replay of {r['source']} ({r['topic']})")

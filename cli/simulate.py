@@ -10,6 +10,7 @@ from rich.table import Table
 from svcctl.cli.app import app
 from svcctl.cli.options import (
     Mcap,
+    McapRate,
     Mode,
     NoPlots,
     Out,
@@ -97,6 +98,7 @@ def simulate(
     json_out: ReportJson = False,
     no_plots: NoPlots = False,
     mcap: Mcap = None,
+    mcap_rate: McapRate = 100.0,
 ) -> None:
     """Simulate a kinematic robot tracking its task while a scripted person approaches."""
     from svcctl.core.pipeline import resolve_pipeline
@@ -112,6 +114,10 @@ def simulate(
 
         check_mcap_target(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
+    if mcap is not None:
+        from svcctl.core.mcap_export import mcap_period_s
+
+        mcap_period_s(mcap_rate, resolved.config.controller.dt_s)
 
     with Interrupt() as interrupt, progress_bar("simulate") as bar:
         task = bar.add_task(resolved.config.name, total=1.0)
@@ -123,7 +129,7 @@ def simulate(
     report = build_report(resolved, outcome.run, outcome.nominal.task_time_s)
     write_report(out, resolved, outcome.run, report)
     if mcap is not None:
-        write_mcap(mcap, resolved, outcome.run, report)
+        write_mcap(mcap, resolved, outcome.run, report, mcap_rate)
     print_verdict(report["summary"])
     console.print(summary_table(report, f"{resolved.config.name} ({resolved.sensor.name})"))
     console.print(f"report: {out / 'report.json'}")

@@ -105,11 +105,28 @@ class CompareReport:
         return bool(self.document["compliant"])
 
 
-def _check_mcap(mcap: str | Path | None) -> None:
+def _check_mcap(mcap: str | Path | None, rate_hz: float, resolved: ResolvedPipeline) -> None:
+    """Fail before a run when ``mcap`` or ``mcap_rate_hz`` cannot be written."""
     if mcap is not None:
-        from svcctl.core.mcap_export import check_mcap_target
+        from svcctl.core.mcap_export import check_mcap_target, mcap_period_s
 
         check_mcap_target(Path(mcap))
+        mcap_period_s(rate_hz, resolved.config.controller.dt_s, field="mcap_rate_hz")
+
+
+def _write_mcap(
+    mcap: str | Path | None,
+    rate_hz: float,
+    resolved: ResolvedPipeline,
+    run: RunResult,
+    report: dict[str, Any],
+    frames: Any = None,
+) -> None:
+    if mcap is not None:
+        from svcctl.core.mcap_export import mcap_period_s, write_run_mcap
+
+        period_s = mcap_period_s(rate_hz, resolved.config.controller.dt_s, field="mcap_rate_hz")
+        write_run_mcap(Path(mcap), resolved, run, report, period_s=period_s, frames=frames)
 
 
 def _timeseries(run: RunResult) -> dict[str, npt.NDArray[np.float64]]:
@@ -128,6 +145,7 @@ def simulate(
     out: str | Path | None = None,
     plots: bool = False,
     mcap: str | Path | None = None,
+    mcap_rate_hz: float = 100.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> RunReport:
     """``svcctl simulate``: the pipeline (the paper's experiment by default) end to end.
@@ -140,6 +158,7 @@ def simulate(
         out: write the report folder there (``report.json``, ``timeseries.csv``, plots).
         plots: write the Fig. 5 / Fig. 6 PNGs into ``out``.
         mcap: write the run as an MCAP file Foxglove opens (see ``--mcap``).
+        mcap_rate_hz: its rate of /tf, /joint_states, markers and signals (``--mcap-rate``).
         progress: called with (periods done, periods in total).
 
     Raises:
@@ -152,17 +171,14 @@ def simulate(
     overrides = _overrides(
         set, plots, robot=robot, sensor=sensor, scenario=scenario, solver=solver, mode=mode
     )
-    _check_mcap(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
+    _check_mcap(mcap, mcap_rate_hz, resolved)
     outcome = run_pipeline(resolved, progress=progress)
     report = build_report(resolved, outcome.run, outcome.nominal.task_time_s)
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         write_report(out_dir, resolved, outcome.run, report)
-    if mcap is not None:
-        from svcctl.core.mcap_export import write_run_mcap
-
-        write_run_mcap(Path(mcap), resolved, outcome.run, report)
+    _write_mcap(mcap, mcap_rate_hz, resolved, outcome.run, report)
     return RunReport(report, _timeseries(outcome.run), resolved, out_dir)
 
 
@@ -179,10 +195,14 @@ def replay(
     out: str | Path | None = None,
     plots: bool = False,
     mcap: str | Path | None = None,
+    mcap_rate_hz: float = 100.0,
+    reference: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> RunReport:
     """``svcctl replay``: recorded clouds (``topic``: the bag's only cloud topic by default)
-    through the pipeline's robot and controller. Arguments as for :func:`simulate`.
+    through the pipeline's robot and controller. Arguments as for :func:`simulate`;
+    ``reference``: a background reference file (``--reference``, from ``learn-reference``).
+    The MCAP file carries the clouds as perception clustered them and the fitted ellipses.
 
     Raises:
         InputError: a bag that cannot be read, a bad pipeline, profile or override.
@@ -192,15 +212,24 @@ def replay(
 
     paths = [Path(bags)] if isinstance(bags, str | Path) else [Path(b) for b in bags]
     overrides = _overrides(set, plots, robot=robot, sensor=sensor, solver=solver, mode=mode)
-    _check_mcap(mcap)
-    result = replay_bags(paths, topic, pipeline, progress=progress, overrides=overrides)
+    frames = None
+    if mcap is not None:
+        from svcctl.core.mcap_export import FrameCollector
+        from svcctl.core.pipeline import resolve_pipeline
+
+        _check_mcap(mcap, mcap_rate_hz, resolve_pipeline(pipeline, overrides))
+        frames = FrameCollector()
+    result = replay_bags(
+        paths, topic, pipeline, progress=progress, overrides=overrides,
+        reference=None if reference is None else Path(reference), frame_sink=frames,
+    )  # fmt: skip
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         write_report(out_dir, result.resolved, result.run, result.report)
-    if mcap is not None:
-        from svcctl.core.mcap_export import write_run_mcap
-
-        write_run_mcap(Path(mcap), result.resolved, result.run, result.report)
+    _write_mcap(
+        mcap, mcap_rate_hz, result.resolved, result.run, result.report,
+        None if frames is None else frames.frames,
+    )  # fmt: skip
     return RunReport(result.report, _timeseries(result.run), result.resolved, out_dir)
 
 
@@ -216,6 +245,7 @@ def compare(
     out: str | Path | None = None,
     plots: bool = False,
     mcap: str | Path | None = None,
+    mcap_rate_hz: float = 100.0,
 ) -> CompareReport:
     """``svcctl compare``: the same scenario under several controller modes, one shared
     nominal run and workspace circle. Arguments as for :func:`simulate`; ``mcap`` gets the
@@ -228,20 +258,17 @@ def compare(
     from svcctl.core.pipeline import resolve_pipeline
 
     mode_list = parse_modes(modes)
-    _check_mcap(mcap)
     overrides = _overrides(set, plots, robot=robot, sensor=sensor, scenario=scenario, solver=solver)
     resolved = resolve_pipeline(pipeline, overrides)
+    _check_mcap(mcap, mcap_rate_hz, resolved)
     comparison = compare_modes(resolved, mode_list)
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         write_comparison(
             out_dir, comparison, title=f"{resolved.config.name}: {resolved.scenario.name}"
         )
-    if mcap is not None:
-        from svcctl.core.mcap_export import write_run_mcap
-
-        first = comparison.runs[mode_list[0]]
-        write_run_mcap(Path(mcap), first.resolved, first.run, first.report)
+    first = comparison.runs[mode_list[0]]
+    _write_mcap(mcap, mcap_rate_hz, first.resolved, first.run, first.report)
     runs = {
         m: RunReport(r.report, _timeseries(r.run), r.resolved, None)
         for m, r in comparison.runs.items()

@@ -28,7 +28,7 @@ import math
 import os
 import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -143,6 +143,28 @@ def _marker(
     )
 
 
+def _thinned(points: FloatArray) -> FloatArray:
+    """At most :data:`MAX_CLOUD_POINTS` of ``points``, evenly spaced, as float32 (for display)."""
+    if len(points) > MAX_CLOUD_POINTS:
+        points = points[:: math.ceil(len(points) / MAX_CLOUD_POINTS)]
+    return np.asarray(points, dtype=np.float32)
+
+
+#: (capture time [s], clustered points (base frame [m], thinned), the frame's result).
+ViewedFrame = tuple[float, FloatArray, PerceptionResult]
+
+
+class FrameCollector:
+    """Keeps what each measured frame gave, thinned for display: a replay's ``frame_sink``
+    (:func:`svcctl.core.replay.replay_bags`) when the run is written to MCAP."""
+
+    def __init__(self) -> None:
+        self.frames: list[ViewedFrame] = []
+
+    def __call__(self, t_cap_s: float, points: FloatArray, result: PerceptionResult) -> None:
+        self.frames.append((t_cap_s, _thinned(points), result))
+
+
 class _PerceptionTap(Perception):
     """The run's perception, keeping what each frame gave: the points it clustered (base
     frame) and its result (the fitted ellipses)."""
@@ -151,27 +173,19 @@ class _PerceptionTap(Perception):
         super().__init__(
             inner.config, inner.base_T_sensor, inner.workspace, inner.position_uncertainty_m
         )
-        self.frames: list[tuple[FloatArray, PerceptionResult]] = []
-        self._points: FloatArray = np.zeros((0, 3))
-
-    def filter_points(self, cloud: Any, robot_capsules: Capsules | None) -> Any:
-        out = super().filter_points(cloud, robot_capsules)
-        self._points = np.asarray(out[0], dtype=np.float64).reshape(-1, 3)
-        return out
+        self.frames = FrameCollector()
 
     def process(
         self, cloud: Any, robot_capsules: Capsules | None, candidates: Any = None
     ) -> PerceptionResult:
         result = super().process(cloud, robot_capsules, candidates)
-        self.frames.append((self._points, result))
+        self.frames(math.nan, self.last_points, result)
         return result
 
 
-def _perception_frames(
-    resolved: ResolvedPipeline, run: RunResult
-) -> Iterator[tuple[float, FloatArray, PerceptionResult]]:
-    """(capture time [s], clustered points, result) of every frame of a synthetic run with a
-    rendering sensor, rendered again in the run's order from its seed (so the same frames)."""
+def _perception_frames(resolved: ResolvedPipeline, run: RunResult) -> Iterator[ViewedFrame]:
+    """Every frame of a synthetic run with a rendering sensor, rendered again in the run's
+    order from its seed (so the same frames)."""
     from svcctl.core.simulation import ScheduledSensor
     from svcctl.core.synthetic import RenderedSource, make_human
 
@@ -186,11 +200,12 @@ def _perception_frames(
     n = resolved.robot.n
     q_all = np.column_stack([run.columns[f"q_{i + 1}"] for i in range(n)])
     dt = resolved.config.controller.dt_s
+    kept = tap.frames.frames
     for k in range(run.cycles):
         for m in schedule.due(k * dt, q_all[k]):
-            points, result = tap.frames.pop(0)
+            _, points, result = kept.pop(0)
             yield m.captured_s, points, result
-        tap.frames.clear()  # frames a dropout fault discarded
+        kept.clear()  # frames a dropout fault discarded
 
 
 def _ellipse_markers(ts: Any, stamp: int, frame: str, result: PerceptionResult) -> Any:
@@ -215,9 +230,13 @@ def _ellipse_markers(ts: Any, stamp: int, frame: str, result: PerceptionResult) 
 
 
 def _messages(
-    resolved: ResolvedPipeline, run: RunResult, report: dict[str, Any], period_s: float
+    resolved: ResolvedPipeline,
+    run: RunResult,
+    report: dict[str, Any],
+    period_s: float,
+    frames: Sequence[ViewedFrame] | None,
 ) -> Iterator[tuple[str, int, Any]]:
-    """(topic, time [ns], message) in time order."""
+    """(topic, time [ns], message) in time order; ``frames``: a replay's measured frames."""
     import pinocchio as pin
 
     from svcctl.core.kinematics import Kinematics
@@ -243,25 +262,27 @@ def _messages(
     radius = float(circle["radius_m"])
     synthetic = "replay" not in report
     human = resolved.scenario.human
-    frames = _perception_frames(resolved, run) if synthetic else iter(())
-    frame = next(frames, None)
+    viewed: Iterator[ViewedFrame]
+    if frames is not None:
+        viewed = iter(sorted(frames, key=lambda f: f[0]))
+    else:
+        viewed = _perception_frames(resolved, run) if synthetic else iter(())
+    frame = next(viewed, None)
     for k in range(0, n, step):
         t_s = float(cols["t_s"][k])
         stamp = round(t_s * 1e9)
         while frame is not None and frame[0] <= t_s + 1e-12:
             t_cap, points, result = frame
             cap = max(0, round(t_cap * 1e9))
-            if len(points) > MAX_CLOUD_POINTS:  # for display: evenly thinned
-                points = points[:: math.ceil(len(points) / MAX_CLOUD_POINTS)]
             yield (
                 "/svcctl/person_points",
                 cap,
                 pointcloud2_message(
-                    _FMT, points.astype(np.float32), stamp_ns=cap, frame_id=root, point_step=12
+                    _FMT, _thinned(points), stamp_ns=cap, frame_id=root, point_step=12
                 ),
             )
             yield "/svcctl/ellipses", cap, _ellipse_markers(ts, cap, root, result)
-            frame = next(frames, None)
+            frame = next(viewed, None)
         q = np.array([cols[f"q_{j + 1}"][k] for j in range(len(names))], dtype=np.float64)
         qd = np.array([cols[f"qd_{j + 1}"][k] for j in range(len(names))], dtype=np.float64)
         pin.framesForwardKinematics(model, data, q)
@@ -331,6 +352,24 @@ def check_mcap_target(path: Path) -> None:
         raise InputError("is a folder; --mcap names a file", file=path, field="--mcap")
 
 
+def mcap_period_s(rate_hz: float, dt_s: float, *, field: str = "--mcap-rate") -> float:
+    """The sampling period [s] of ``rate_hz`` [Hz]: a whole number of controller periods.
+
+    Raises:
+        InputError: ``rate_hz`` is not positive or above the controller's rate ``1 / dt_s``.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise InputError(f"expected a rate > 0 Hz, got {rate_hz}", field=field)
+    control_hz = 1.0 / dt_s
+    if rate_hz > control_hz * (1.0 + 1e-9):
+        raise InputError(
+            f"{rate_hz:g} Hz is above the controller's rate ({control_hz:g} Hz): a run has "
+            "one sample per controller period",
+            field=field,
+        )
+    return dt_s * max(1, round(control_hz / rate_hz))
+
+
 def write_run_mcap(
     path: Path,
     resolved: ResolvedPipeline,
@@ -338,8 +377,13 @@ def write_run_mcap(
     report: dict[str, Any],
     *,
     period_s: float = 0.01,
+    frames: Sequence[ViewedFrame] | None = None,
 ) -> dict[str, int]:
     """Write ``run`` to ``path`` (atomically); message count per topic.
+
+    ``period_s``: the sampling period of the per-period topics [s] (at least the controller's
+    period). ``frames``: a replay's measured frames (:class:`FrameCollector`); a synthetic run
+    renders its frames again instead, so it needs none.
 
     Raises:
         InputError: the folder does not exist or the file cannot be written.
@@ -355,7 +399,7 @@ def write_run_mcap(
             writer.start(profile="ros2", library="svcctl")
             schemas: dict[str, int] = {}
             channels: dict[str, int] = {}
-            for topic, stamp, msg in _messages(resolved, run, report, period_s):
+            for topic, stamp, msg in _messages(resolved, run, report, period_s, frames):
                 msgtype = msg.__msgtype__
                 if msgtype not in schemas:
                     text = ts.generate_msgdef(msgtype, ros_version=2)[0]

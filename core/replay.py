@@ -244,11 +244,17 @@ class StreamStats:
     events: list[Event] = field(default_factory=list)
 
 
+#: Called with (capture time [s], the points perception clustered (base frame [m]), its
+#: result) for every cloud a replay measured: how ``--mcap`` gets the replay's frames.
+FrameSink = Callable[[float, FloatArray, PerceptionResult], None]
+
+
 class BagStream:
     """A :class:`~svcctl.core.simulation.MeasurementStream` over a bag topic's clouds.
 
     ``frames`` is consumed lazily; ``first`` (already read from it) sets the clock's origin.
-    Perception runs when a cloud's capture time is reached, with the robot at ``q`` then.
+    Perception runs when a cloud's capture time is reached, with the robot at ``q`` then;
+    ``frame_sink`` (optional) is given each measured frame.
     """
 
     def __init__(
@@ -263,8 +269,10 @@ class BagStream:
         t_acq_s: float,
         clock: CaptureClock,
         reference: BackgroundReference | None = None,
+        frame_sink: FrameSink | None = None,
     ) -> None:
         self._frames = frames
+        self.frame_sink = frame_sink
         self.reference = reference
         self._view_changed = False
         self._next: CloudFrame | None = None
@@ -326,7 +334,10 @@ class BagStream:
                 if self._view(check, t_s, t_cap):
                     continue  # no measurement: the estimate ages, the robot brakes
                 candidates = check.candidates
-            result = self._perception_for(T, f).process(f.points, self.body.capsules(q), candidates)
+            perception = self._perception_for(T, f)
+            result = perception.process(f.points, self.body.capsules(q), candidates)
+            if self.frame_sink is not None:
+                self.frame_sink(t_cap, perception.last_points, result)
             self.stats.used += 1
             self.stats.captures.append(
                 ReplayedCapture(
@@ -467,6 +478,7 @@ def replay_bags(
     reference: str | Path | BackgroundReference | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    frame_sink: FrameSink | None = None,
 ) -> ReplayOutcome:
     """Replay the clouds of ``topic`` (the only cloud topic if None) through the pipeline.
 
@@ -484,6 +496,7 @@ def replay_bags(
     (measured as ``(clouds - 1) / span``) is one assumption violation naming both rates, and
     the ``sensor_stale`` threshold follows the measured period (the estimate ages at v_h
     between frames either way).
+    ``frame_sink``: given every measured frame (:data:`FrameSink`), e.g. to write it to MCAP.
 
     Raises:
         InputError: a bad pipeline or sensor profile, a bag that cannot be read, no such
@@ -528,6 +541,7 @@ def replay_bags(
             t_acq_s=t_acq,
             clock=CaptureClock(span.origin_s, t_acq),
             reference=reference,
+            frame_sink=frame_sink,
         )
         rate = measured_rate(span, resolved.sensor)
         duration = span.span_s + dt

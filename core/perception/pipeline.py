@@ -241,6 +241,8 @@ class Perception:
         )
         self.workspace = workspace
         self.position_uncertainty_m = float(position_uncertainty_m)
+        #: The points the last :meth:`process` clustered (base frame [m], (M, 3)); for viewers.
+        self.last_points: FloatArray = np.zeros((0, 3))
         R = self.base_T_sensor[:3, :3]
         t = self.base_T_sensor[:3, 3]
         self._R64 = np.ascontiguousarray(R)
@@ -386,6 +388,7 @@ class Perception:
         fraction = n_info / n_rays if n_rays else 0.0
         cfg = self.config
         if fraction < cfg.min_valid_fraction or n_rays == 0:
+            self.last_points = np.zeros((0, 3))
             return PerceptionResult(
                 separation_m=0.0,
                 raw_separation_m=0.0,
@@ -407,6 +410,7 @@ class Perception:
                 )
             cloud = np.where(candidates[..., None], cloud, np.nan).astype(cloud.dtype)
         pts, _, n_examined, n_valid = self.filter_points(cloud, robot_capsules)
+        self.last_points = pts
         clusters = cluster_xy(pts, cfg.cluster_tolerance_m, 1)
         people: list[Person] = []
         members = [m for m in cluster_members(pts, clusters) if self._keep_cluster(m)]

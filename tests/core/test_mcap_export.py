@@ -126,13 +126,74 @@ def test_a_depth_camera_run_has_its_clouds_and_fitted_ellipses(
     assert seen >= captures - 2
 
 
-def test_replay_mcap_has_no_person_truth(tmp_path: Path) -> None:
+def test_replay_mcap_has_the_measured_clouds_and_ellipses_but_no_person_truth(
+    tmp_path: Path,
+) -> None:
     path = tmp_path / "replay.mcap"
     bag = REPO / "recordings" / "paper-walk-in-laser.bag"
-    svcctl.replay(bag, sensor="laser-scanner", set={"trajectory.repeat": 1}, mcap=path)
+    run = svcctl.replay(bag, sensor="laser-scanner", set={"trajectory.repeat": 1}, mcap=path)
     channels, msgs = read_back(path)
     assert channels["/tf"][1] > 0
     assert {m.ns for m in msgs["/svcctl/markers"][0].markers} == {"workspace"}
+    # One cloud and one ellipse array per cloud the replay measured, in the base frame.
+    used = run.report["replay"]["clouds_used"]
+    assert used > 10
+    assert channels["/svcctl/person_points"] == ("sensor_msgs/PointCloud2", used)
+    assert channels["/svcctl/ellipses"] == ("visualization_msgs/MarkerArray", used)
+    stamps = [
+        c.header.stamp.sec + c.header.stamp.nanosec * 1e-9 for c in msgs["/svcctl/person_points"]
+    ]
+    assert stamps == sorted(stamps)
+    people = [m.markers[1:] for m in msgs["/svcctl/ellipses"]]
+    assert all(m.markers[0].action == 3 for m in msgs["/svcctl/ellipses"])
+    seen = [p for p in people if p]
+    assert len(seen) >= used // 2  # the recorded person walks in front of the scanner
+    # The nearest fitted ellipse is where the replay measured the person: its distance to the
+    # workspace circle is the recorded separation plus Z_d (to the ellipse, not its centre).
+    circle = run.report["workspace"]
+    c, r = np.array(circle["center_xy"]), circle["radius_m"]
+    sep = run.timeseries["separation_m"]
+    finite = sep[np.isfinite(sep)]
+    nearest_centre = min(
+        float(np.hypot(e.pose.position.x - c[0], e.pose.position.y - c[1])) - r
+        for p in seen
+        for e in p
+    )
+    assert nearest_centre >= float(finite.min())  # the centre is behind the ellipse's edge
+    for cloud in msgs["/svcctl/person_points"]:
+        assert cloud.header.frame_id == "panda_link0"
+        assert cloud.width * cloud.height <= MAX_CLOUD_POINTS
+
+
+def test_mcap_rate_sets_the_sampling_and_is_checked_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], short_script: str
+) -> None:
+    path = tmp_path / "full.mcap"
+    run = svcctl.simulate(
+        sensor="ideal", scenario=short_script, set={"trajectory.repeat": 1}, mcap=path,
+        mcap_rate_hz=1000.0,
+    )  # fmt: skip
+    channels, _ = read_back(path)
+    assert channels["/tf"][1] == channels["/joint_states"][1] == run.summary["cycles"]
+    too_fast = tmp_path / "fast.mcap"
+    rc = main(
+        ["simulate", "--sensor", "ideal", "--scenario", short_script, "--no-plots",
+         "--out", str(tmp_path / "r"), "--mcap", str(too_fast), "--mcap-rate", "2000"]
+    )  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "--mcap-rate: 2000 Hz is above the controller's rate (1000 Hz)" in err
+    assert not too_fast.exists()
+    assert not (tmp_path / "r").exists()
+
+
+def test_replay_audit_refuses_mcap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = REPO / "recordings" / "paper-walk-in-laser.bag"
+    rc = main(["replay", str(bag), "--audit", "--mcap", str(tmp_path / "a.mcap"),
+               "--out", str(tmp_path / "a")])  # fmt: skip
+    assert rc == 2
+    assert "--mcap: --audit writes no MCAP" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
 
 
 def test_a_missing_folder_is_exit_2(
