@@ -7,19 +7,21 @@ built and serialised with rosbags' ROS 2 Humble typestore, the one svcctl's bags
   references made ``file://`` paths so Foxglove finds the meshes on this machine;
 - ``/tf`` (``tf2_msgs/TFMessage``): every link of the robot in the base frame;
 - ``/joint_states`` (``sensor_msgs/JointState``): q [rad] and qd [rad/s];
-- ``/svcctl/markers`` (``visualization_msgs/MarkerArray``): the workspace circle, the
-  person's body (synthetic runs: the scripted cylinder at its true position) and its
-  footprint ellipse on the floor;
-- synthetic runs with a depth camera or laser scanner, at each capture (the frames are
-  rendered again, from the same seed, exactly as the run saw them): ``/svcctl/person_points``
+- ``/svcctl/markers`` (``visualization_msgs/MarkerArray``): the workspace circle and, in
+  synthetic runs, every scripted person's true body (the cylinder human as its elliptic
+  cylinder, the URDF human as one cylinder per posed capsule) and nominal footprint ellipse;
+- at each capture of a depth camera or laser scanner: ``/svcctl/person_points``
   (``sensor_msgs/PointCloud2``, base frame: the points perception clustered, after crop, floor
-  and self-filter, evenly thinned to at most 1500 for display) and ``/svcctl/ellipses`` (``MarkerArray``: every fitted ellipse);
+  and self-filter, evenly thinned to at most 1500 for display) and ``/svcctl/ellipses``
+  (``MarkerArray``: every fitted ellipse). Synthetic runs render their frames again, from the
+  same seed, exactly as the run saw them; a replay keeps the frames it measured (the
+  recorded clouds as perception clustered them);
 - ``/svcctl/signals/*`` (``std_msgs/Float64``): separation_m, separation_true_m, t_col_s,
   t_stop_available_s, t_stop_s, time_scale, tracking_error_m; ``/svcctl/qd_brake``
   (``sensor_msgs/JointState``, velocity = Eq. 5's band |qd_brake_i| [rad/s]).
 
-Everything is sampled every ``period_s`` of run time (default 10 ms, 100 Hz; the controller
-runs at 1 kHz). The file is written atomically.
+The per-period topics are sampled every ``period_s`` of run time (``--mcap-rate``; default
+10 ms, 100 Hz; at most the controller's 1 kHz). The file is written atomically.
 """
 
 from __future__ import annotations
@@ -106,8 +108,10 @@ def _marker(
     rgba: tuple[float, float, float, float],
     shape: int = 3,  # CYLINDER
     action: int = 0,  # ADD (3: DELETEALL)
+    quat: tuple[float, float, float, float] | None = None,  # (x, y, z, w); None: yaw about z
 ) -> Any:
     t = ts.types
+    qx, qy, qz, qw = quat if quat is not None else (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
     from svcctl.core.bags.messages import make_header
 
     dur = t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
@@ -119,9 +123,7 @@ def _marker(
         action=action,
         pose=t["geometry_msgs/msg/Pose"](
             position=t["geometry_msgs/msg/Point"](x=xyz[0], y=xyz[1], z=xyz[2]),
-            orientation=t["geometry_msgs/msg/Quaternion"](
-                x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
-            ),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
         ),
         scale=t["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
         color=t["std_msgs/msg/ColorRGBA"](r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
@@ -187,13 +189,13 @@ def _perception_frames(resolved: ResolvedPipeline, run: RunResult) -> Iterator[V
     """Every frame of a synthetic run with a rendering sensor, rendered again in the run's
     order from its seed (so the same frames)."""
     from svcctl.core.simulation import ScheduledSensor
-    from svcctl.core.synthetic import RenderedSource, make_human
+    from svcctl.core.synthetic import RenderedSource, make_people
 
-    spec = resolved.scenario.human
+    specs = resolved.scenario.people
     sensor = resolved.sensor
-    if spec is None or sensor.kind == "ideal":
+    if not specs or sensor.kind == "ideal":
         return
-    source = RenderedSource(resolved, make_human(spec), run.circle, resolved.config.seed)
+    source = RenderedSource(resolved, make_people(specs), run.circle, resolved.config.seed)
     tap = _PerceptionTap(source.perception)
     source.perception = tap
     schedule = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, resolved.scenario)
@@ -229,6 +231,65 @@ def _ellipse_markers(ts: Any, stamp: int, frame: str, result: PerceptionResult) 
     return t["visualization_msgs/msg/MarkerArray"](markers=markers)
 
 
+def _z_to(u: FloatArray) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) turning the z axis onto the unit vector ``u``."""
+    x, y, w = -float(u[1]), float(u[0]), 1.0 + float(u[2])
+    if w < 1e-9:  # u = -z: half a turn about x
+        return (1.0, 0.0, 0.0, 0.0)
+    norm = math.sqrt(x * x + y * y + w * w)
+    return (x / norm, y / norm, 0.0, w / norm)
+
+
+def _person_markers(
+    ts: Any, stamp: int, frame: str, people: Sequence[Any], t_s: float
+) -> list[Any]:
+    """Each scripted person at ``t_s``: the body (the cylinder human as its elliptic cylinder;
+    the URDF human as one cylinder per posed capsule, ends left round-less) and the nominal
+    footprint ellipse on the floor."""
+    from svcctl.core.scenario import human_heading, human_xy
+    from svcctl.core.sensing.human import CylinderHuman
+
+    markers: list[Any] = []
+    body_id = 0
+    for k, human in enumerate(people):
+        spec = human.spec
+        x, y = (float(v) for v in human_xy(spec, t_s))
+        yaw = float(human_heading(spec, t_s))
+        if isinstance(human, CylinderHuman):
+            body_id += 1
+            markers.append(
+                _marker(
+                    ts, stamp, frame, "person", body_id, xyz=(x, y, spec.height_m / 2), yaw=yaw,
+                    scale=(spec.body_depth_m, spec.shoulder_width_m, spec.height_m),
+                    rgba=(1.0, 0.55, 0.1, 0.8),
+                )
+            )  # fmt: skip
+        else:
+            caps = human.capsules(t_s)
+            for a, b, r in zip(caps.a, caps.b, caps.radius, strict=True):
+                axis = b - a
+                length = float(np.linalg.norm(axis))
+                u = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+                c = (a + b) / 2.0
+                body_id += 1
+                markers.append(
+                    _marker(
+                        ts, stamp, frame, "person", body_id,
+                        xyz=(float(c[0]), float(c[1]), float(c[2])), yaw=0.0,
+                        scale=(2 * float(r), 2 * float(r), length + 2 * float(r)),
+                        rgba=(1.0, 0.55, 0.1, 0.8), quat=_z_to(u),
+                    )
+                )  # fmt: skip
+        markers.append(
+            _marker(
+                ts, stamp, frame, "footprint_ellipse", k + 1, xyz=(x, y, 0.01), yaw=yaw,
+                scale=(spec.body_depth_m, spec.shoulder_width_m, 0.02),
+                rgba=(1.0, 0.1, 0.1, 0.6),
+            )
+        )  # fmt: skip
+    return markers
+
+
 def _messages(
     resolved: ResolvedPipeline,
     run: RunResult,
@@ -240,7 +301,7 @@ def _messages(
     import pinocchio as pin
 
     from svcctl.core.kinematics import Kinematics
-    from svcctl.core.scenario import human_heading, human_xy
+    from svcctl.core.synthetic import make_people
 
     ts = typestore_for(_FMT)
     t = ts.types
@@ -261,7 +322,7 @@ def _messages(
     cx, cy = (float(v) for v in circle["center_xy"])
     radius = float(circle["radius_m"])
     synthetic = "replay" not in report
-    human = resolved.scenario.human
+    people = make_people(resolved.scenario.people) if synthetic else []
     viewed: Iterator[ViewedFrame]
     if frames is not None:
         viewed = iter(sorted(frames, key=lambda f: f[0]))
@@ -319,23 +380,7 @@ def _messages(
                 scale=(2 * radius, 2 * radius, 0.01), rgba=(0.2, 0.5, 1.0, 0.35),
             )
         ]  # fmt: skip
-        if synthetic and human is not None:
-            x, y = (float(v) for v in human_xy(human, t_s))
-            yaw = float(human_heading(human, t_s))
-            markers.append(
-                _marker(
-                    ts, stamp, root, "person", 1, xyz=(x, y, human.height_m / 2), yaw=yaw,
-                    scale=(human.body_depth_m, human.shoulder_width_m, human.height_m),
-                    rgba=(1.0, 0.55, 0.1, 0.8),
-                )
-            )  # fmt: skip
-            markers.append(
-                _marker(
-                    ts, stamp, root, "footprint_ellipse", 2, xyz=(x, y, 0.01), yaw=yaw,
-                    scale=(human.body_depth_m, human.shoulder_width_m, 0.02),
-                    rgba=(1.0, 0.1, 0.1, 0.6),
-                )
-            )  # fmt: skip
+        markers.extend(_person_markers(ts, stamp, root, people, t_s))
         yield "/svcctl/markers", stamp, t["visualization_msgs/msg/MarkerArray"](markers=markers)
 
 

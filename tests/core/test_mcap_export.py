@@ -16,6 +16,9 @@ from support import cylinder_script
 import svcctl
 from svcctl.cli.main import main
 from svcctl.core.mcap_export import CHANNELS, MAX_CLOUD_POINTS, PERCEPTION_CHANNELS, SIGNALS
+from svcctl.core.scenario import load_approach_script
+from svcctl.core.sensing.human import UrdfHuman
+from svcctl.core.synthetic import make_people
 
 REPO = Path(__file__).resolve().parents[2]
 LINKS = [f"panda_link{i}" for i in range(1, 9)] + [
@@ -207,3 +210,38 @@ def test_a_missing_folder_is_exit_2(
     assert rc == 2
     err = capsys.readouterr().err
     assert f"error: {target}: --mcap: folder {target.parent} does not exist" in err
+
+
+def test_every_person_is_drawn_and_a_urdf_human_by_its_capsules(tmp_path: Path) -> None:
+    script = tmp_path / "two.toml"
+    script.write_text(
+        'name = "two"\nduration_s = 0.3\n'
+        '[human]\nmodel = "urdf"\n'
+        "[[human.waypoints]]\nt = 0.0\nxy = [1.5, 0.4]\n"
+        "[[human.waypoints]]\nt = 0.3\nxy = [1.3, 0.4]\n"
+        '[[humans]]\nmodel = "cylinder"\n'
+        "[[humans.waypoints]]\nt = 0.0\nxy = [0.2, -1.6]\n"
+    )
+    path = tmp_path / "two.mcap"
+    svcctl.simulate(sensor="ideal", scenario=str(script), set={"trajectory.repeat": 1}, mcap=path)
+    _, msgs = read_back(path)
+    people = make_people(load_approach_script(script).people)
+    assert isinstance(people[0], UrdfHuman)
+    first = msgs["/svcctl/markers"][0].markers
+    caps = people[0].capsules(0.0)
+    body = [m for m in first if m.ns == "person"]
+    assert len(body) == len(caps) + 1  # every capsule of person 1, the cylinder of person 2
+    assert [m.id for m in first if m.ns == "footprint_ellipse"] == [1, 2]
+    for m, a, b, r in zip(body, caps.a, caps.b, caps.radius, strict=False):
+        # A cylinder along the capsule: centred on it, its length the capsule's.
+        p, q = m.pose.position, m.pose.orientation
+        np.testing.assert_allclose([p.x, p.y, p.z], (a + b) / 2, atol=1e-9)
+        assert m.scale.x == pytest.approx(2 * r)
+        assert m.scale.z == pytest.approx(np.linalg.norm(b - a) + 2 * r)
+        # Its axis (the quaternion's image of z) points along b - a.
+        z = np.array([2 * (q.x * q.z + q.w * q.y), 2 * (q.y * q.z - q.w * q.x),
+                      1 - 2 * (q.x**2 + q.y**2)])  # fmt: skip
+        if np.linalg.norm(b - a) > 1e-6:
+            np.testing.assert_allclose(abs(z @ (b - a)) / np.linalg.norm(b - a), 1.0, atol=1e-9)
+    cyl = body[-1].pose.position
+    assert (cyl.x, cyl.y) == pytest.approx((0.2, -1.6))
