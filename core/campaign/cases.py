@@ -34,7 +34,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.campaign.generator import PersonParams, approach_script, unit_draw
+from svcctl.core.campaign.generator import (
+    PersonParams,
+    approach_script,
+    people_params,
+    unit_draw,
+)
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.errors import SvcctlError
 from svcctl.core.pipeline import ResolvedPipeline, _deep_merge, resolve_pipeline
@@ -80,7 +85,7 @@ def campaign_job(spec: CampaignSpec, index: int) -> CaseJob:
     combos = spec.combos
     robot, sensor, mode = combos[index % len(combos)]
     person = index // len(combos)
-    u = unit_draw(spec.seed, person)
+    u = unit_draw(spec.seed, person, count=spec.people.count)
     return CaseJob(index, person, robot, sensor, mode, tuple(float(x) for x in u))
 
 
@@ -186,6 +191,11 @@ def run_case(spec: CampaignSpec, job: CaseJob) -> dict[str, Any]:
     try:
         resolved, script, params = case_script(spec, job)
         row.update(params.as_row())
+        row["people"] = len(script.people)
+        row["fastest_m_s"] = max(
+            p.speed_m_s
+            for p in people_params(np.array(job.u), spec, resolved.config.controller.v_h_m_s)
+        )
         row["script_json"] = script.model_dump_json()
         nominal, circle = _nominal(resolved)
         run = simulate(resolved, circle=circle)

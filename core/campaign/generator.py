@@ -1,8 +1,10 @@
 """The person generator: a point of the unit cube -> one approach script.
 
-Every case draws a vector ``u`` in [0, 1)^D (:data:`DIMENSIONS`) from its own seeded stream
-(``numpy.random.default_rng([seed, person_index])``), and :func:`person_from_unit` maps it onto
-the spec's ranges. The random campaign samples ``u`` uniformly; the falsification search
+Every case draws a vector ``u`` in [0, 1)^(D n) (D = :data:`DIM` coordinates, :data:`DIMENSIONS`,
+per person; n = ``people.count``) from its own seeded stream
+(``numpy.random.default_rng([seed, person_index])``), and :func:`person_params` maps each
+person's D coordinates onto the spec's ranges (person 1 is the script's ``[human]``, the others
+its ``[[humans]]``; the case's faults come from person 1's coordinates). The random campaign samples ``u`` uniformly; the falsification search
 (:mod:`svcctl.core.campaign.search`) moves a distribution over the same cube. So a case is a
 pure function of the spec and its index, and the search explores exactly the space the
 campaign samples.
@@ -26,7 +28,7 @@ The person walks every segment at one speed: in ``[speed_min, v_h]``, or, for th
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -80,10 +82,16 @@ class PersonParams:
         return asdict(self)
 
 
-def unit_draw(seed: int, person_index: int, stream: int = 0) -> FloatArray:
-    """The unit-cube point of a person: its own stream, independent of engine and chunking."""
+def cube_dim(spec: CampaignSpec) -> int:
+    """Coordinates of a case's unit-cube point: :data:`DIM` per person."""
+    return DIM * spec.people.count
+
+
+def unit_draw(seed: int, person_index: int, stream: int = 0, count: int = 1) -> FloatArray:
+    """The unit-cube point of a case's ``count`` people: its own stream, independent of engine
+    and chunking (for one person exactly the first :data:`DIM` draws of that stream)."""
     entropy = [seed, person_index] if stream == 0 else [seed, stream, person_index]
-    return np.random.default_rng(entropy).random(DIM)
+    return np.random.default_rng(entropy).random(DIM * count)
 
 
 def _lerp(r: tuple[float, float], u: float) -> float:
@@ -231,11 +239,21 @@ def _faults(u: FloatArray, pp: PersonParams, faults: FaultSpec, duration_s: floa
     return out
 
 
-def approach_script(
-    u: FloatArray, spec: CampaignSpec, v_h_m_s: float, name: str
-) -> tuple[ApproachScript, PersonParams]:
-    """The approach script of the unit-cube point ``u`` under ``spec`` (and its parameters)."""
-    pp = person_params(u, spec.people, spec.faults, v_h_m_s)
+def people_params(u: FloatArray, spec: CampaignSpec, v_h_m_s: float) -> list[PersonParams]:
+    """Every person's parameters: person k from coordinates ``u[k D:(k + 1) D]``."""
+    n = spec.people.count
+    if u.shape != (DIM * n,):
+        raise ValueError(
+            f"a case of {n} people needs {DIM * n} unit-cube coordinates, got {u.shape}"
+        )
+    return [
+        person_params(u[k * DIM : (k + 1) * DIM], spec.people, spec.faults, v_h_m_s)
+        for k in range(n)
+    ]
+
+
+def _human(u: FloatArray, pp: PersonParams) -> HumanSpec:
+    """One person's script table: the waypoints and, for the URDF human, a reach gesture."""
     wps = _waypoints(pp)
     gestures: list[Gesture] = []
     if pp.gesture:
@@ -243,19 +261,31 @@ def approach_script(
         t_close = next((w.t for w in wps if math.hypot(*w.xy) <= pp.closest_m + 1e-9), wps[-1].t)
         g0 = t_close + 0.1 + max(pp.dwell_s - 0.2, 0.0) * float(u[_I["gesture_time"]]) * 0.5
         gestures.append(Gesture(start_s=g0, end_s=g0 + 1.0, toward_xyz=(0.0, 0.0, 1.0)))
-    human = HumanSpec(model=pp.model, waypoints=wps, gestures=gestures)
+    return HumanSpec(model=pp.model, waypoints=wps, gestures=gestures)
+
+
+def approach_script(
+    u: FloatArray, spec: CampaignSpec, v_h_m_s: float, name: str
+) -> tuple[ApproachScript, PersonParams]:
+    """The approach script of the unit-cube point ``u`` under ``spec``, and the parameters of
+    its table row: person 1's, with ``beyond_v_h`` true when anyone walks faster than v_h."""
+    everyone = people_params(u, spec, v_h_m_s)
+    humans = [_human(u[k * DIM : (k + 1) * DIM], pp) for k, pp in enumerate(everyone)]
+    pp = everyone[0]
     duration = spec.people.duration_s
+    others = f" (+{len(everyone) - 1} more people)" if len(everyone) > 1 else ""
     script = ApproachScript(
         name=name,
         description=(
             f"campaign {spec.name}: {pp.path} from {pp.direction_deg:.1f} deg at "
-            f"{pp.speed_m_s:.3f} m/s to {pp.closest_m:.3f} m from the base"
+            f"{pp.speed_m_s:.3f} m/s to {pp.closest_m:.3f} m from the base{others}"
         ),
         duration_s=duration,
-        human=human,
-        faults=_faults(u, pp, spec.faults, duration),
+        human=humans[0],
+        humans=humans[1:],
+        faults=_faults(u[:DIM], pp, spec.faults, duration),
     )
-    return script, pp
+    return script, replace(pp, beyond_v_h=any(p.beyond_v_h for p in everyone))
 
 
 def within_assumptions(spec: CampaignSpec) -> CampaignSpec:

@@ -33,7 +33,7 @@ from svcctl.core.atomic import atomic_write_text
 from svcctl.core.campaign.aggregate import margin_key, write_case
 from svcctl.core.campaign.cases import CaseJob, check_pipelines
 from svcctl.core.campaign.engines import EngineConfig, Session, check_engine
-from svcctl.core.campaign.generator import DIM, SEARCH_STREAM, within_assumptions
+from svcctl.core.campaign.generator import SEARCH_STREAM, cube_dim, within_assumptions
 from svcctl.core.campaign.runner import execute, prepare_out, write_state
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.campaign.store import ResultStore
@@ -64,11 +64,13 @@ def _combo(spec: CampaignSpec) -> tuple[str, str, str]:
 
 
 def generation_samples(seed: int, g: int, n: int, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """``n`` points of the unit cube for generation ``g`` (uniform for g = 0)."""
+    """``n`` points of the unit cube (``mean.size`` coordinates) for generation ``g`` (uniform
+    for g = 0)."""
     rng = np.random.default_rng([seed, SEARCH_STREAM, g])
+    dim = mean.size
     if g == 0:
-        return rng.random((n, DIM))
-    u = mean + std * rng.standard_normal((n, DIM))
+        return rng.random((n, dim))
+    u = mean + std * rng.standard_normal((n, dim))
     out: np.ndarray = np.clip(u, 0.0, np.nextafter(1.0, 0.0))  # typed: stubs vary
     return out
 
@@ -96,8 +98,8 @@ def run_search(
     check_pipelines(held_spec)
     store = ResultStore(out_dir, SEARCH_PARTS, SEARCH_TABLE)
     prepare_out(out_dir, spec, resume, store, "search")
-    mean = np.full(DIM, 0.5)
-    std = np.full(DIM, 0.5)
+    mean = np.full(cube_dim(spec), 0.5)
+    std = np.full(cube_dim(spec), 0.5)
     n_elite = max(1, math.ceil(s.elite_fraction * s.population))
     all_rows: dict[int, dict[str, Any]] = {}
     all_u: dict[int, np.ndarray] = {}

@@ -73,12 +73,18 @@ class PathWeights(_Strict):
         return [float(getattr(self, p)) for p in PATHS]
 
 
+#: At most this many people per case (each renders into every frame).
+MAX_PEOPLE = 6
+
+
 class PeopleSpec(_Strict):
-    """How the one scripted person of a case is drawn (positions in the robot base frame)."""
+    """How the people of a case are drawn (positions in the robot base frame). Each person is
+    drawn on their own from these ranges; the case's faults come from person 1's draw."""
 
     count: int = Field(
-        1, ge=1, le=1, description="people per case (1 until multi-person scripts land)"
-    )
+        1, ge=1, le=MAX_PEOPLE,
+        description="people per case (person 1 is the script's [human], the others [[humans]])",
+    )  # fmt: skip
     duration_s: PositiveFloat = Field(14.0, le=600.0, description="length of each case [s]")
     paths: PathWeights = Field(default_factory=PathWeights)
     direction_deg: Range = Field((-180.0, 180.0), description="approach bearing from the base")

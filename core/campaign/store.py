@@ -37,7 +37,9 @@ SCHEMA = pa.schema(
         ("start_distance_m", pa.float64()),
         ("closest_m", pa.float64()),
         ("speed_m_s", pa.float64()),
-        ("beyond_v_h", pa.bool_()),
+        ("beyond_v_h", pa.bool_()),  # anyone of the case faster than v_h
+        ("people", pa.int64()),
+        ("fastest_m_s", pa.float64()),  # the fastest person's walking speed
         ("dwell_s", pa.float64()),
         ("delay_s", pa.float64()),
         ("shape_a", pa.float64()),

@@ -18,6 +18,7 @@ from svcctl.core.campaign.store import COLUMNS, ResultStore
 from svcctl.core.errors import InputError
 from svcctl.core.pipeline import resolve_pipeline
 from svcctl.core.report import build_report
+from svcctl.core.scenario import ApproachScript
 from svcctl.core.simulation import run_pipeline
 
 
@@ -152,3 +153,16 @@ def test_chunks_hold_about_a_second_of_work_or_more() -> None:
     assert chunk_size(long, 1000, 2) == 5
     assert chunk_size(long, 8, 2) == 1  # few cases: one per task keeps both workers busy
     assert chunk_size(small_spec(chunk_cases=7), 1000, 2) == 7
+
+
+def test_a_campaign_of_two_people_per_case_runs_them_both() -> None:
+    spec = small_spec(people={"count": 2, "duration_s": 2.0, "start_distance_m": [1.6, 2.0],
+                              "closest_m": [0.6, 1.0], "beyond_v_h_share": 0.0})  # fmt: skip
+    job = campaign_job(spec, 0)
+    row = run_case(spec, job)
+    assert row["error"] is None
+    assert row["people"] == 2
+    people = ApproachScript.model_validate_json(row["script_json"]).people
+    assert len(people) == 2
+    assert row["fastest_m_s"] >= row["speed_m_s"]
+    assert row["verdict"] in ("compliant", "not_compliant", "assumptions_broken", "inconclusive")

@@ -152,3 +152,41 @@ def test_verdict_from_the_summary_fields() -> None:
     assert verdict_of({**ok, "complete": False}) == "inconclusive"
     assert verdict_of({**ok, "verdict": "inconclusive"}) == "inconclusive"  # issue 15's field wins
     assert len(unit_draw(0, 0)) == DIM
+
+
+def test_several_people_each_drawn_on_their_own_and_one_person_unchanged() -> None:
+    one = _spec()
+    three = _spec(people={"count": 3, "beyond_v_h_share": 0.2, "urdf_share": 0.2})
+    # One person per case: exactly the draws of before (the stream's first DIM numbers).
+    u1 = unit_draw(0, 7)
+    assert u1.shape == (DIM,)
+    np.testing.assert_array_equal(unit_draw(0, 7, count=3)[:DIM], u1)
+    assert campaign_job(three, 0).u[:DIM] == campaign_job(one, 0).u
+    beyond_any = 0
+    for person in range(60):
+        u = unit_draw(0, person, count=3)
+        script, pp = approach_script(u, three, V_H, f"case-{person}")
+        assert len(script.people) == 3
+        assert script.human is not None
+        assert len(script.humans) == 2
+        alone, _ = approach_script(u[:DIM], one, V_H, f"case-{person}")
+        assert script.human == alone.human  # person 1 is the one-person case's person
+        assert script.faults == alone.faults  # the faults come from person 1's draw
+        assert len({h.model_dump_json() for h in script.people}) == 3
+        everyone = [approach_script(u[k * DIM : (k + 1) * DIM], one, V_H, "x")[1] for k in range(3)]
+        assert pp.beyond_v_h == any(p.beyond_v_h for p in everyone)
+        beyond_any += pp.beyond_v_h
+        text = toml_out.dumps(script.model_dump(mode="json"))  # [[humans]] round trip
+        assert parse_approach_script(tomllib.loads(text)) == script
+    assert beyond_any > 0
+    with pytest.raises(ValueError, match="3 people needs"):
+        approach_script(u1, three, V_H, "x")
+
+
+def test_a_case_count_beyond_the_limit_names_the_field() -> None:
+    with pytest.raises(ProfileInvalid) as exc:
+        validate(CampaignSpec, {"name": "x", "people": {"count": 99}}, "spec.toml")
+    assert (
+        "spec.toml: people.count: Input should be less than or equal to 6, found 99"
+        in "\n".join(exc.value.lines())
+    )
