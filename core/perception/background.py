@@ -23,6 +23,13 @@ hold (with the tolerance ``tol`` below):
 - *never seen through*: in fewer than ``seen_through_frames`` (2) frames did the element and
   all its neighbours return beyond it by more than ``tol`` (a background cannot be seen
   through; something that stood still while learning, such as a person who waits, can).
+  In a scan this applies to elements of a *movable* learned segment: a run of adjacent beams
+  whose learned ranges step by at most ``tol`` from one beam to the next, and whose returns
+  span at most ``movable_width_max_m`` (1.2 m: two legs a step apart, or a person seen
+  side-on) -- what can walk away. The end of a longer surface that sometimes recedes (the edge of
+  a door leaf, of a curtain) stays referenced: the frames in which it is not there count as
+  *beyond*, below. In an organized cloud (no such segments: a person standing on the floor
+  is connected to it) every element seen through loses its reference.
 
 Elements without a reference are open: any return along them is a candidate. An element is
 *solid* (its loss of return counts, below) when it returned in at least ``solid_share_min``
@@ -116,6 +123,11 @@ class CheckSettings(BaseModel):
     solid_share_min: float = Field(
         0.95, gt=0.0, le=1.0, description="an element returning in this share of frames is solid"
     )
+    movable_width_max_m: float = Field(
+        1.2, ge=0.0, le=10.0, allow_inf_nan=False, description="learning, scans: a learned "
+        "segment no wider than this can walk away, so it loses its reference when seen "
+        "through [m]",
+    )  # fmt: skip
 
 
 class ReferenceFile(BaseModel):
@@ -223,6 +235,36 @@ def _band(ref: FloatArray) -> tuple[FloatArray, FloatArray]:
     lo: FloatArray = np.fmin.reduce(stack, axis=0)
     hi: FloatArray = np.fmax.reduce(stack, axis=0)
     return lo, hi
+
+
+def movable_segments(
+    ranges: FloatArray, angles: tuple[float, float], settings: CheckSettings
+) -> BoolArray:
+    """Which beams of a learned scan profile belong to a movable segment (module docstring).
+
+    ``ranges`` (n,) [m], NaN: no reference; ``angles`` = (angle_min, angle_increment) [rad].
+    A segment is a maximal run of referenced beams ``i, i+1, ...`` with
+    ``|r_{i+1} - r_i| <= tolerance_m + tolerance_per_m * max(r_i, r_{i+1})``; it is movable when
+    the diagonal of its returns' bounding box is at most ``movable_width_max_m``.
+    """
+    n = ranges.shape[0]
+    out = np.zeros(n, dtype=bool)
+    theta = angles[0] + angles[1] * np.arange(n)
+    xy = np.stack([ranges * np.cos(theta), ranges * np.sin(theta)], axis=1)
+    s = settings
+    with np.errstate(invalid="ignore"):
+        step = np.abs(np.diff(ranges))
+        joined = step <= s.tolerance_m + s.tolerance_per_m * np.fmax(ranges[1:], ranges[:-1])
+    start = 0
+    for i in range(1, n + 1):
+        if i < n and joined[i - 1]:
+            continue
+        if np.isfinite(ranges[start]):
+            pts = xy[start:i]
+            width = float(np.hypot(*(pts.max(axis=0) - pts.min(axis=0))))
+            out[start:i] = width <= s.movable_width_max_m
+        start = i
+    return out
 
 
 class BackgroundReference:
@@ -366,8 +408,11 @@ def learn_reference(
         beyond = (stack > hi + tol).astype(np.float64)
     # with all its neighbours (one beam flickering at an edge is not seen through)
     seen_beyond = np.stack([_band(b)[0] for b in beyond]).sum(axis=0)
-    ranges[seen_beyond >= settings.seen_through_frames] = np.nan
     kind: Literal["scan", "organized"] = "scan" if first.scan_ranges_m is not None else "organized"
+    seen_through = seen_beyond >= settings.seen_through_frames
+    if kind == "scan" and first.scan_angles_rad is not None:
+        seen_through &= movable_segments(ranges, first.scan_angles_rad, settings)
+    ranges[seen_through] = np.nan
     doc = ReferenceFile(
         format=FORMAT,
         sensor=sensor,

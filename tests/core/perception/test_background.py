@@ -148,6 +148,28 @@ def test_only_passing_people_give_no_reference_and_a_still_object_seen_through_n
     assert once.referenced[22:28].all()
 
 
+def test_the_receding_end_of_a_long_surface_keeps_its_reference() -> None:
+    """A door leaf's edge that is not there in a few frames is no person who walked away
+    (positive_2/3 of leg_tracker: a door casing at 1.04 m whose edge recedes by 7 beams)."""
+    frames = []
+    for k in range(60):
+        r = np.full(N, 5.0)
+        r[:60] = 2.0  # a surface 2 m wide (60 beams at 2 m), the room beyond
+        if k in (10, 11, 40):
+            r[55:60] = 5.0  # its edge recedes by five beams
+        frames.append(scan(r))
+    ref = learn_reference(frames, sensor="test")
+    assert ref.referenced[:60].all()
+    assert np.allclose(ref.ranges_m[:60], 2.0)
+    c = ref.check(frames[10])
+    # counted, not static (beam 59 is within its neighbour's band: the room's range)
+    assert np.flatnonzero(c.beyond).tolist() == [55, 56, 57, 58]
+    assert not c.view_changed
+    # the same edge on a segment no wider than a person walks away: no reference
+    narrow = CheckSettings(movable_width_max_m=2.5)
+    assert not learn_reference(frames, sensor="t", settings=narrow).referenced[56:58].any()
+
+
 def test_empty_method_is_the_median(ref: BackgroundReference) -> None:
     frames = [scan(np.full(N, 2.0 + 0.01 * (k % 5))) for k in range(50)]
     empty = learn_reference(frames, sensor="t", method="empty", percentile=99.0)
