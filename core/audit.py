@@ -240,7 +240,7 @@ def audit_bags(
             circle = _auto_circle(js_bags, js_name, resolved)
         clock = CaptureClock(span.origin_s, t_acq)
         body = RobotBody(resolved.robot)
-        perceptions: dict[tuple[bytes, tuple[int, ...]], Perception] = {}
+        perceptions: dict[tuple[bytes, tuple[int, ...], float | None], Perception] = {}
         clouds = bags.iter_clouds(span.topic)
         next_cloud = next(clouds, None)
         last_capture = -math.inf
@@ -274,11 +274,11 @@ def audit_bags(
                 at = prev if prev is not None and t_cap < cur.t_s else cur
                 T = placer.place(f.frame_id, value)
                 shape = f.points.shape if f.points.ndim == 3 else ()
-                key = (T.tobytes(), shape)
+                key = (T.tobytes(), shape, f.scan_range_max_m)
                 perception = perceptions.get(key)
                 if perception is None:
                     perception = perceptions[key] = Perception(
-                        perception_config(resolved, f.points.shape),
+                        perception_config(resolved, f.points.shape, f.scan_range_max_m),
                         T,
                         circle,
                         resolved.sensor.position_uncertainty_m,

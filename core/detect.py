@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from svcctl.core.bags.failures import bag_error
 from svcctl.core.bags.messages import JOINTSTATE
-from svcctl.core.bags.reader import BagSet, open_bags
+from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
 from svcctl.core.errors import BagError
 from svcctl.core.labels import assign_labels, read_labels, score
 from svcctl.core.perception.background import BackgroundReference, load_reference
@@ -105,9 +105,11 @@ def _move(e: Ellipse, T: FloatArray) -> Ellipse:
     return Ellipse.from_axes(center, e.semi_axes, e.angle_rad + yaw)
 
 
-def _cloud_frame_config(resolved: ResolvedPipeline, shape: tuple[int, ...]) -> PerceptionConfig:
+def _cloud_frame_config(
+    resolved: ResolvedPipeline, shape: tuple[int, ...], scan_range_max_m: float | None
+) -> PerceptionConfig:
     """The sensor's perception settings without crop box or floor (module docstring)."""
-    cfg = perception_config(resolved, shape)
+    cfg = perception_config(resolved, shape, scan_range_max_m)
     big = cfg.range_max_m + 1.0
     return cfg.model_copy(
         update={
@@ -144,6 +146,16 @@ def _joint_states(
     )
 
 
+def _returns(f: CloudFrame) -> NDArray[np.bool_]:
+    """Which elements of the frame returned: a scan's beams with a range (not its no-return
+    rays), an organized cloud's finite pixels; shaped like the reference's elements."""
+    if f.scan_ranges_m is not None:
+        out: NDArray[np.bool_] = np.isfinite(f.scan_ranges_m)
+        return out
+    finite: NDArray[np.bool_] = np.all(np.isfinite(f.points), axis=-1)
+    return finite
+
+
 def detect_bags(
     paths: Sequence[Path],
     topic: str | None = None,
@@ -175,7 +187,7 @@ def detect_bags(
     z_d = resolved.sensor.position_uncertainty_m
     no_circle = Circle((0.0, 0.0), 0.0)
     frames: list[FrameDetection] = []
-    cache: dict[tuple[bytes, tuple[int, ...], str], Perception] = {}
+    cache: dict[tuple[bytes, tuple[int, ...], str, float | None], Perception] = {}
     placed: dict[str, str] = {}
     frame_id = base_frame = ""
     in_base = False  # some frame was detected in the base frame (a tilted sensor)
@@ -209,10 +221,7 @@ def detect_bags(
                 check = reference.check(f)
                 bg, view_changed = check.summary(), check.view_changed
                 candidates = check.candidates
-                has = np.isfinite(
-                    f.scan_ranges_m if f.scan_ranges_m is not None else f.points[..., 0]
-                )
-                static = check.static[has].ravel()
+                static = check.static[_returns(f)].ravel()
             in_cloud = T is None or _planar(T)
             in_base = in_base or not in_cloud
             shape = f.points.shape if f.points.ndim == 3 else ()
@@ -220,15 +229,17 @@ def detect_bags(
                 b"" if in_cloud or T is None else T.tobytes(),
                 shape,
                 "cloud" if in_cloud else "base",
+                f.scan_range_max_m,
             )
             perception = cache.get(key)
             if perception is None:
                 if in_cloud:
-                    cfg = _cloud_frame_config(resolved, f.points.shape)
+                    cfg = _cloud_frame_config(resolved, f.points.shape, f.scan_range_max_m)
                     M = np.eye(4)
                 else:
                     assert T is not None
-                    cfg, M = perception_config(resolved, f.points.shape), T
+                    cfg = perception_config(resolved, f.points.shape, f.scan_range_max_m)
+                    M = T
                 if f.stride > 1:
                     cfg = cfg.model_copy(update={"decimation": 1})
                 perception = cache[key] = Perception(cfg, M, no_circle, z_d)
@@ -269,7 +280,7 @@ def detect_bags(
             det.bag_time_s = f.bag_time_s
             if keep_points is not None and keep_points(t_rel):
                 raw = np.asarray(f.points, dtype=np.float64).reshape(-1, 3)
-                ok = np.all(np.isfinite(raw), axis=1)
+                ok = _returns(f).ravel()
                 if in_cloud:
                     xy = raw[ok, :2]
                 else:

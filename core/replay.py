@@ -85,7 +85,9 @@ def base_frame(robot: RobotProfile) -> str:
 
 
 def perception_config(
-    resolved: ResolvedPipeline, cloud_shape: tuple[int, ...] | None = None
+    resolved: ResolvedPipeline,
+    cloud_shape: tuple[int, ...] | None = None,
+    scan_range_max_m: float | None = None,
 ) -> PerceptionConfig:
     """The perception settings of the pipeline's sensor, as the synthetic sensor uses them.
 
@@ -93,6 +95,11 @@ def perception_config(
     the pipeline's k unless it is no wider than the profile's ``width_px / k``: then it was
     already decimated at the source (``simulate`` renders only the pixels perception keeps,
     and ``record`` writes those) and is used as it is.
+
+    Range: a recorded LaserScan vouches for free space only up to its own ``range_max``
+    (``scan_range_max_m``, :attr:`CloudFrame.scan_range_max_m`): the range limit is the smaller
+    of that and the profile's, so a no-return beam (the point just beyond the scan's
+    ``range_max``) is never a return and observes no more than the scanner said.
 
     Raises:
         InputError: an ``ideal`` sensor profile (it has no points to process).
@@ -105,7 +112,10 @@ def perception_config(
             "laser_scanner profile (its range limits, rate and t_acq)",
             field="sensor",
         )
-    return perception_settings(resolved, sensor, cloud_decimation(resolved, cloud_shape or ()))
+    cfg = perception_settings(resolved, sensor, cloud_decimation(resolved, cloud_shape or ()))
+    if scan_range_max_m is not None and cfg.range_min_m < scan_range_max_m < cfg.range_max_m:
+        cfg = cfg.model_copy(update={"range_max_m": scan_range_max_m})
+    return cfg
 
 
 def cloud_decimation(resolved: ResolvedPipeline, cloud_shape: tuple[int, ...]) -> int:
@@ -279,7 +289,7 @@ class BagStream:
         self._next_value = self._next_cap = math.inf  # _next's clock value and capture [s]
         self.placer, self.resolved, self.circle, self.body = placer, resolved, circle, body
         self.z_d, self.t_acq, self.clock = z_d_m, t_acq_s, clock
-        self._perception: dict[tuple[bytes, tuple[int, ...], int], Perception] = {}
+        self._perception: dict[tuple[bytes, tuple[int, ...], int, float | None], Perception] = {}
         self._last_capture = -math.inf
         self.stats = StreamStats()
 
@@ -287,10 +297,10 @@ class BagStream:
         """Perception for the frame's placement and cloud size; decimation 1 for a cloud
         already decoded at a stride (its perception decimation: :func:`decode_stride`)."""
         shape = f.points.shape
-        key = (T.tobytes(), shape if len(shape) == 3 else (), f.stride)
+        key = (T.tobytes(), shape if len(shape) == 3 else (), f.stride, f.scan_range_max_m)
         p = self._perception.get(key)
         if p is None:
-            config = perception_config(self.resolved, shape)
+            config = perception_config(self.resolved, shape, f.scan_range_max_m)
             if f.stride > 1:
                 config = config.model_copy(update={"decimation": 1})
             p = self._perception[key] = Perception(config, T, self.circle, self.z_d)

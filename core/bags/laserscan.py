@@ -1,9 +1,24 @@
 """``sensor_msgs/LaserScan`` to points in the scan plane, and back.
 
 Beam ``i`` points at ``theta_i = angle_min + i * angle_increment`` [rad] in the scan frame's XY
-plane; its return at range ``r_i`` [m] is ``(r_i cos theta_i, r_i sin theta_i, 0)``. Beams
-without a return (NaN, +-Inf) or outside ``[range_min, range_max]`` are dropped, as the
-LaserScan message definition says readers must.
+plane; its return at range ``r_i`` [m] is ``(r_i cos theta_i, r_i sin theta_i, 0)``.
+
+What a beam without a return says (:func:`scan_to_rays`, the reader's decoding), after REP 117
+("Informational Distance Measurements", ros.org/reps/rep-0117.html):
+
+- ``+inf``: *no return*, "no information within the useful range of the sensor but likely no
+  object within range": the beam observed free space up to ``range_max``. It becomes the
+  point at ``range_max * (1 + 1e-6)`` along the beam, which perception never clusters (it is
+  beyond the range) and the unobserved-floor rule counts as free up to the range
+  (:mod:`svcctl.core.perception.visibility`);
+- ``NaN`` (an erroneous measurement), ``-inf`` (too close to measure: something may block the
+  beam), and any finite range outside ``[range_min, range_max]`` (the message definition says
+  such values are to be discarded; legacy drivers use 0 or codes below ``range_min`` for
+  errors, and a finite value beyond ``range_max`` is no REP 117 code): the beam observed
+  *nothing*, an all-NaN point. A covered or blinded scanner therefore shows as invalid beams,
+  never as free space.
+
+:func:`scan_to_points` keeps only the returns (the message definition's reading).
 """
 
 from __future__ import annotations
@@ -61,6 +76,26 @@ def scan_to_points(msg: LaserScanLike) -> Points:
     out = np.zeros((rk.size, 3), dtype=np.float32)
     out[:, 0] = rk * np.cos(tk)
     out[:, 1] = rk * np.sin(tk)
+    return out
+
+
+#: A no-return beam (``+inf``) becomes the point this factor beyond ``range_max`` (float32-safe).
+NO_RETURN_FACTOR = 1.0 + 1e-6
+
+
+def scan_to_rays(msg: LaserScanLike) -> Points:
+    """Every beam of ``msg`` as one organized row float32 ``(1, n_beams, 3)`` [m], scan frame
+    (z = 0): a return at its point, ``+inf`` at ``range_max * NO_RETURN_FACTOR`` along the beam,
+    every other beam all-NaN (module docstring: REP 117)."""
+    r = np.asarray(msg.ranges, dtype=np.float64)
+    far = np.isposinf(r)
+    r = np.where(scan_valid_mask(msg), r, np.nan)
+    r[far] = float(msg.range_max) * NO_RETURN_FACTOR
+    theta = float(msg.angle_min) + np.arange(r.size, dtype=np.float64) * float(msg.angle_increment)
+    out = np.zeros((1, r.size, 3), dtype=np.float32)
+    out[0, :, 0] = r * np.cos(theta)
+    out[0, :, 1] = r * np.sin(theta)
+    out[0, :, 2] = np.where(np.isnan(r), np.nan, 0.0)
     return out
 
 

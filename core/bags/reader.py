@@ -32,7 +32,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from svcctl.core.bags.failures import READ_ERRORS, bag_error, describe
-from svcctl.core.bags.laserscan import scan_ranges, scan_to_points
+from svcctl.core.bags.laserscan import scan_ranges, scan_to_rays
 from svcctl.core.bags.messages import (
     CLOUD_TYPES,
     JOINTSTATE,
@@ -82,12 +82,16 @@ class CloudFrame:
     """One cloud or scan: its stamps [s], sensor frame and points [m] in that frame.
 
     ``points`` is float32 ``(N, 3)``, or ``(H, W, 3)`` for an organized PointCloud2; points
-    without a return are all-NaN rows (PointCloud2) or dropped (LaserScan). ``stride`` k > 1:
-    only every k-th row and column of the organized cloud was decoded (``points`` is then
-    ``(ceil(H / k), ceil(W / k), 3)``); ``n_recorded`` is the message's point count ``H * W``
-    (or N) whatever the stride. A LaserScan also keeps its beams: ``scan_ranges_m`` float32
-    ``(n_beams,)``, NaN where the beam has no return (the returns are ``points``, in beam order),
-    and ``scan_angles_rad`` = (angle_min, angle_increment) [rad].
+    without a return are all-NaN rows. ``stride`` k > 1: only every k-th row and column of the
+    organized cloud was decoded (``points`` is then ``(ceil(H / k), ceil(W / k), 3)``);
+    ``n_recorded`` is the message's point count ``H * W`` (or N) whatever the stride.
+    A LaserScan is one organized row ``(1, n_beams, 3)`` of rays
+    (:func:`~svcctl.core.bags.laserscan.scan_to_rays`, REP 117: a no-return beam is the point
+    just beyond ``scan_range_max_m``, an invalid one all-NaN) and keeps its beams:
+    ``scan_ranges_m`` float32 ``(n_beams,)``, NaN where the beam has no return,
+    ``scan_angles_rad`` = (angle_min, angle_increment) [rad] and the message's ``range_max``
+    ``scan_range_max_m`` [m] (perception's range limit for it is at most this:
+    :func:`~svcctl.core.replay.perception_config`).
     """
 
     topic: str
@@ -99,6 +103,7 @@ class CloudFrame:
     n_recorded: int = -1
     scan_ranges_m: npt.NDArray[np.float32] | None = None
     scan_angles_rad: tuple[float, float] | None = None
+    scan_range_max_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.n_recorded < 0:
@@ -443,11 +448,12 @@ class BagSet:
         name = self._pick_topic(topic, CLOUD_TYPES, "PointCloud2 or LaserScan")
         for m in self.messages([name], CLOUD_TYPES):
             k, n_recorded = 1, -1
-            decode: Callable[[Any], npt.NDArray[np.float32]] = scan_to_points
-            ranges, angles = None, None
+            decode: Callable[[Any], npt.NDArray[np.float32]] = scan_to_rays
+            ranges, angles, range_max = None, None, None
             if m.msgtype == LASERSCAN:
                 ranges = decode_message(m, scan_ranges)
                 angles = (float(m.msg.angle_min), float(m.msg.angle_increment))
+                range_max = float(m.msg.range_max)
             if m.msgtype == POINTCLOUD2:
                 h, w = int(m.msg.height), int(m.msg.width)
                 k = max(1, stride(h, w)) if stride is not None and h > 1 else 1
@@ -464,6 +470,7 @@ class BagSet:
                 n_recorded=n_recorded,
                 scan_ranges_m=ranges,
                 scan_angles_rad=angles,
+                scan_range_max_m=range_max,
             )
 
     def iter_joint_states(self, topic: str | None = None) -> Iterator[JointStateFrame]:

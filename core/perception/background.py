@@ -176,9 +176,10 @@ class BackgroundCheck:
     ``changed_share`` = (beyond + lost) / referenced; ``matched_share`` = referenced elements
     that are static / referenced; ``view_changed`` when the first is above the reference's
     ``changed_share_max`` or the second below its ``matched_share_min``; ``candidates`` is
-    ``candidate`` aligned with the frame's ``points`` (a scan's returning beams (M,), an
-    organized cloud's pixels (H, W)), as :meth:`Perception.process` takes it: static points
-    still count as observations there, but are never clustered into people.
+    ``candidate`` aligned with the frame's ``points`` (a scan's row of rays (1, n_beams), or
+    its returning beams (M,) when only those are given; an organized cloud's pixels (H, W)),
+    as :meth:`Perception.process` takes it: static points still count as observations there,
+    but are never clustered into people.
     """
 
     static: BoolArray
@@ -337,8 +338,11 @@ class BackgroundReference:
         n_ref = max(1, self.n_referenced)
         share = float(beyond.sum() + lost.sum()) / n_ref
         matched = float((static & self.referenced).sum()) / n_ref
-        # aligned with frame.points: a scan's points are its returning beams, in order
-        points_mask = candidate[has] if frame.scan_ranges_m is not None else candidate
+        # aligned with frame.points: a scan's row of rays (1, n), or only its returns (n_ret,)
+        if frame.scan_ranges_m is not None and frame.points.ndim == 2:
+            points_mask = candidate[has]
+        else:
+            points_mask = candidate.reshape(frame.points.shape[:-1])
         return BackgroundCheck(
             static=static,
             candidate=candidate,

@@ -1,14 +1,27 @@
-"""Replay with a background reference and a recording slower than its profile (issue 22)."""
+"""Replay with a background reference and a recording slower than its profile, and what a
+real scanner's beams without return say (issue 22)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from svcctl.core.bags.reader import CloudFrame, open_bags
 from svcctl.core.perception.background import BackgroundReference
+from svcctl.core.perception.pipeline import Perception
+from svcctl.core.perception.workspace import Circle
+from svcctl.core.pipeline import resolve_pipeline
 from svcctl.core.reference import learn_from_bags
-from svcctl.core.replay import CloudSpan, measured_rate, replay_bags
+from svcctl.core.replay import (
+    CloudSpan,
+    FramePlacer,
+    measured_rate,
+    overrides_with_sensor,
+    perception_config,
+    replay_bags,
+)
 from svcctl.core.sensor_profile import load_sensor_profile
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -59,3 +72,40 @@ def test_turned_scanner_fails_closed_with_one_event(reference: BackgroundReferen
     rep = out.report["replay"]
     assert rep["rate"]["measured_hz"] == pytest.approx(10.0, abs=0.1)
     assert rep["reference"]["view_changed_clouds"] == 50
+
+
+CELL = Path(__file__).resolve().parents[2] / "recordings" / "cells" / "leg-tracker-demo-cell.toml"
+
+
+def _demo_perception(frame: CloudFrame) -> Perception:
+    resolved = resolve_pipeline(None, overrides_with_sensor(None, str(CELL)))
+    with open_bags([DEMO]) as bags:
+        placer = FramePlacer(bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, "/scan")
+        T = placer.place(frame.frame_id, frame.stamp_s)
+    cfg = perception_config(resolved, frame.points.shape, frame.scan_range_max_m)
+    return Perception(cfg, T, Circle((0.28, 0.0), 0.46), resolved.sensor.position_uncertainty_m)
+
+
+def test_a_no_return_beam_observes_free_floor_and_an_invalid_one_nothing() -> None:
+    """REP 117 on the real demo scanner: +inf (no return within 5.6 m, 2/3 of its beams) is
+    free space up to range_max; the same beams as NaN (invalid) or covered (range 0) observe
+    nothing, and the unobserved floor then reaches the workspace circle."""
+    with open_bags([DEMO]) as bags:
+        frame = next(bags.iter_clouds("/scan"))
+    assert frame.scan_range_max_m == pytest.approx(5.6)
+    assert frame.points.shape == (1, 512, 3)
+    r = frame.scan_ranges_m
+    assert r is not None
+    no_return = ~np.isfinite(r) & np.isfinite(frame.points[0, :, 0])
+    assert no_return.sum() > 300  # +inf in the message: rays just beyond 5.6 m
+    p = _demo_perception(frame)
+    clear = p.process(frame.points, None)
+    assert clear.valid
+    assert clear.unobserved_separation_m > 0.3  # the floor along the +inf beams is observed
+    # only the returns are points perception may cluster: no ray at range_max is one
+    assert clear.n_valid == int(np.isfinite(r).sum())
+    invalid = frame.points.copy()
+    invalid[0, no_return] = np.nan  # the same beams reported as NaN: no information
+    blind = p.process(invalid, None)
+    assert blind.valid_fraction < clear.valid_fraction
+    assert blind.unobserved_separation_m == 0.0  # unobserved floor at the circle: fail closed

@@ -1,4 +1,4 @@
-"""LaserScan to points in the scan plane, dropping beams without a valid return."""
+"""LaserScan to points in the scan plane: the returns only, or every beam as a ray (REP 117)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from svcctl.core.bags.laserscan import encode_laserscan, scan_to_points, scan_valid_mask
+from svcctl.core.bags.laserscan import (
+    NO_RETURN_FACTOR,
+    encode_laserscan,
+    scan_to_points,
+    scan_to_rays,
+    scan_valid_mask,
+)
 from svcctl.core.bags.messages import typestore_for
 from svcctl.core.bags.reader import open_bags
 
@@ -40,6 +46,34 @@ def test_invalid_beams_are_dropped() -> None:
     np.testing.assert_allclose(np.linalg.norm(pts, axis=1), [1.0, 0.1, 5.0], rtol=1e-6)
 
 
+def test_rays_say_no_return_is_free_to_range_max_and_invalid_is_nothing() -> None:
+    """REP 117: +inf = no return within range; NaN, -inf, 0, below range_min and finite
+    values beyond range_max observe nothing (all-NaN)."""
+    ranges = [np.nan, np.inf, -np.inf, 0.0, 0.05, 5.5, 1.0, 0.1, 5.0]
+    n = len(ranges)
+    msg = encode_laserscan(
+        ranges,
+        typestore=typestore_for("ros1"),
+        stamp_ns=1,
+        frame_id="laser",
+        angle_min=0.0,
+        angle_increment=0.1,
+        range_min=0.1,
+        range_max=5.0,
+    )
+    rays = scan_to_rays(msg)
+    assert rays.shape == (1, n, 3)
+    assert rays.dtype == np.float32
+    nan = np.isnan(rays[0]).all(axis=1)
+    assert nan.tolist() == [True, False, True, True, True, True, False, False, False]
+    r = np.linalg.norm(rays[0, ~nan], axis=1)
+    np.testing.assert_allclose(r, [5.0 * NO_RETURN_FACTOR, 1.0, 0.1, 5.0], rtol=1e-7)
+    assert r[0] > np.float32(5.0)  # beyond the range in float32 too: never a return
+    theta = 0.1 * np.arange(n)[~nan]
+    np.testing.assert_allclose(np.arctan2(rays[0, ~nan, 1], rays[0, ~nan, 0]), theta, atol=1e-6)
+    assert (rays[0, ~nan, 2] == 0).all()
+
+
 def test_encoder_rejects_a_grid_of_ranges() -> None:
     with pytest.raises(ValueError, match=r"one-dimensional, not shape \(2, 2\)"):
         scan([[1.0, 2.0], [3.0, 4.0]])  # type: ignore[list-item]
@@ -51,6 +85,8 @@ def test_real_scan_of_the_luminar_bag(realbags: Path) -> None:
     assert len(frames) == 5
     for f in frames:
         assert f.frame_id == "base_laser_link"
-        assert f.points.shape == (90, 3)
-        assert np.isfinite(f.points).all()
-        assert (f.points[:, 2] == 0).all()
+        assert f.points.shape == (1, 90, 3)  # every beam a ray
+        assert f.scan_ranges_m is not None
+        returned = np.isfinite(f.scan_ranges_m)
+        assert np.isfinite(f.points[0, returned]).all()
+        assert (f.points[0, returned, 2] == 0).all()

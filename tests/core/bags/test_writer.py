@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from svcctl.core.bags.laserscan import NO_RETURN_FACTOR
 from svcctl.core.bags.messages import BAG_FORMATS, BagFormat
 from svcctl.core.bags.reader import open_bags
 from svcctl.core.bags.tf import transform_matrix
@@ -111,7 +112,10 @@ def test_write_then_read_back(tmp_path: Path, fmt: BagFormat) -> None:
         np.testing.assert_allclose(js[2].position, 0.2)
         np.testing.assert_allclose(js[2].velocity, -0.4)
         (scan,) = list(bags.iter_clouds("/scan"))
-        np.testing.assert_allclose(scan.points, [[1, 0, 0], [-2, 0, 0]], atol=1e-6)
+        # every beam a ray; the no-return beam (+inf) just beyond range_max (REP 117)
+        far = 10.0 * NO_RETURN_FACTOR
+        np.testing.assert_allclose(scan.points, [[[1, 0, 0], [0, far, 0], [-2, 0, 0]]], atol=1e-5)
+        assert scan.scan_range_max_m == 10.0
         np.testing.assert_allclose(
             bags.tf_tree().lookup("panda_link0", "camera"), T_BASE_CAM, atol=1e-6
         )
