@@ -101,9 +101,23 @@ def detect(
             f"labels {lab['topic']} inside a footprint",
             f"{lab['inside']} of {lab['positions']} ({100 * lab['share_inside']:.2f} %)",
         )
+        if lab["on_background"] is not None:
+            off = lab["positions"] - lab["on_background"]
+            share = lab["share_inside_off_background"]
+            table.add_row("labels on the static background (reference)", str(lab["on_background"]))
+            table.add_row(
+                "labels off the background inside a footprint",
+                f"{lab['inside_off_background']} of {off}"
+                + ("" if share is None else f" ({100 * share:.2f} %)"),
+            )
         table.add_row(
             "labels / people per labelled frame",
             f"{lab['labels_per_labelled_frame']:.2f} / {lab['people_per_labelled_frame']:.2f}",
+        )
+        table.add_row(
+            "annotated people / people holding a label, per labelled frame",
+            f"{lab['annotated_people_per_labelled_frame']:.2f} / "
+            f"{lab['people_holding_a_label_per_labelled_frame']:.2f}",
         )
     console.print(table)
     if plot is not None:

@@ -41,8 +41,13 @@ from svcctl.core.bags.failures import bag_error
 from svcctl.core.bags.messages import JOINTSTATE
 from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
 from svcctl.core.errors import BagError
-from svcctl.core.labels import assign_labels, read_labels, score
-from svcctl.core.perception.background import BackgroundReference, load_reference
+from svcctl.core.labels import DEFAULT_STEP_M, assign_labels, read_labels, score
+from svcctl.core.perception.background import (
+    BackgroundCheck,
+    BackgroundReference,
+    load_reference,
+    on_background,
+)
 from svcctl.core.perception.ellipse import Ellipse
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig, Person
 from svcctl.core.perception.workspace import Circle
@@ -75,6 +80,7 @@ class FrameDetection:
     bag_time_s: float = 0.0
     points_xy: FloatArray | None = None
     static: NDArray[np.bool_] | None = None
+    check: BackgroundCheck | None = None
 
 
 @dataclass
@@ -214,6 +220,7 @@ def detect_bags(
                 f.frame_id, "not placed" if T is None else placer.how.get(f.frame_id, "?")
             )
             candidates = None
+            check: BackgroundCheck | None = None
             bg: dict[str, Any] | None = None
             view_changed = False
             static: NDArray[np.bool_] | None = None
@@ -278,6 +285,8 @@ def detect_bags(
                 ellipses.append(p.ellipse)
             det = FrameDetection(t_rel, value, docs, bg, view_changed, ellipses)
             det.bag_time_s = f.bag_time_s
+            if labels is not None and not view_changed:
+                det.check = check  # which labels lie on the static background
             if keep_points is not None and keep_points(t_rel):
                 raw = np.asarray(f.points, dtype=np.float64).reshape(-1, 3)
                 ok = _returns(f).ravel()
@@ -290,7 +299,9 @@ def detect_bags(
                 det.static = static if static is not None else np.zeros(xy.shape[0], dtype=bool)
             frames.append(det)
         source = bags.source
-        label_doc, label_frames = _labels(bags, labels, frames, in_base, frame_id)
+        label_doc, label_frames = _labels(
+            bags, labels, frames, in_base, frame_id, reference, resolved
+        )
     counts = [len(fr.people) for fr in frames]
     doc: dict[str, Any] = {
         "frame_id": frame_id,
@@ -331,8 +342,11 @@ def _labels(
     frames: Sequence[FrameDetection],
     in_base: bool,
     frame_id: str,
+    reference: BackgroundReference | None,
+    resolved: ResolvedPipeline,
 ) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
-    """Score the labels of ``topic`` (None: no labels) against the frames' footprints."""
+    """Score the labels of ``topic`` (None: no labels) against the frames' footprints; with a
+    reference, also say which lie on the frame's static background."""
     if topic is None:
         return None, [{} for _ in frames]
     msgs = read_labels(bags, topic)
@@ -349,7 +363,25 @@ def _labels(
         np.array([fr.stamp_s for fr in frames]),
         np.array([fr.bag_time_s for fr in frames]),
     )
-    return score(owned, [fr.ellipses for fr in frames], [len(fr.people) for fr in frames], topic)
+    on_bg = None
+    if reference is not None:
+        ref = reference
+
+        def on_bg(i: int, xy: FloatArray) -> NDArray[np.bool_]:
+            check = frames[i].check
+            if check is None:  # the view changed: nothing is known static
+                return np.zeros(xy.shape[0], dtype=bool)
+            return on_background(ref, xy, check)
+
+    legs = resolved.sensor.legs
+    return score(
+        owned,
+        [fr.ellipses for fr in frames],
+        [len(fr.people) for fr in frames],
+        topic,
+        on_bg,
+        legs.step_length_max_m if legs is not None else DEFAULT_STEP_M,
+    )
 
 
 def plot_detections(

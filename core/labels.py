@@ -6,11 +6,22 @@ cloud: the cloud with the same header stamp (within :data:`STAMP_MATCH_S`) when 
 is stamped, else the cloud nearest in bag time (the leg_tracker bags record each PoseArray
 0.01-0.1 ms before its scan, the previous scan about 1 ms earlier). A position counts as
 *inside* when it lies in (or on) the footprint ellipse of some person detected in that cloud.
+
+With a background reference, a position is *on the background* when its scan returned static
+structure there (:func:`svcctl.core.perception.background.on_background`: the beam toward it
+is at its reference and the position within the reference's tolerance of that range): no
+detector that keeps static structure out of the people can find a leg there, so the summary
+gives the share both over all positions and over those off the background, and counts them.
+
+People: the annotated positions of a frame are grouped into people by the legs' pairing rule
+(:func:`svcctl.core.perception.legs.pair_legs`, within ``step_length_max_m``), to compare
+with the people detected; a detected person *holds a label* when some annotated position lies
+in its footprint.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,12 +32,17 @@ from svcctl.core.bags.failures import bag_error
 from svcctl.core.bags.messages import normalise_frame, stamp_seconds
 from svcctl.core.bags.reader import BagSet
 from svcctl.core.perception.ellipse import Ellipse
+from svcctl.core.perception.legs import pair_legs
+from svcctl.core.sensor_profile import LegSettings
 
 FloatArray = NDArray[np.float64]
 
 POSEARRAY = "geometry_msgs/msg/PoseArray"
 #: A stamped label belongs to the cloud stamped within this much of it [s].
 STAMP_MATCH_S = 1e-3
+#: Annotated positions within this much [m] of each other pair into one person (the sensor
+#: profile's ``[legs]`` step length when it has one).
+DEFAULT_STEP_M = LegSettings().step_length_max_m
 
 
 @dataclass(frozen=True)
@@ -92,38 +108,80 @@ def inside_any(xy: FloatArray, ellipses: Sequence[Ellipse]) -> NDArray[np.bool_]
     return hit
 
 
+def annotated_people(xy: FloatArray, step_length_m: float) -> int:
+    """How many people the positions (K, 2) of one frame are, paired as legs are."""
+    if xy.shape[0] == 0:
+        return 0
+    return len(pair_legs(xy, np.ones(xy.shape[0], dtype=bool), step_length_m))
+
+
 def score(
     owned: Sequence[Sequence[LabelMessage]],
     ellipses: Sequence[Sequence[Ellipse]],
     people: Sequence[int],
     topic: str,
+    on_background: Callable[[int, FloatArray], NDArray[np.bool_]] | None = None,
+    step_length_m: float = DEFAULT_STEP_M,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """(summary, per-frame entries) of the labels against the detections of each frame."""
-    total = hit = labelled = 0
+    """(summary, per-frame entries) of the labels against the detections of each frame.
+
+    ``on_background(frame index, positions (K, 2))`` -> which lie on that frame's static
+    background (module docstring); None: none do.
+    """
+    total = hit = labelled = bg = bg_hit = 0
     per_frame: list[dict[str, Any]] = []
     n_labels: list[int] = []
     n_people: list[int] = []
-    for labs, ells, n in zip(owned, ellipses, people, strict=True):
+    n_annotated: list[int] = []
+    n_holding: list[int] = []
+    for i, (labs, ells, n) in enumerate(zip(owned, ellipses, people, strict=True)):
         if not labs:
             per_frame.append({"labels": None, "labels_inside": None})
             continue
         xy = np.vstack([lab.xy for lab in labs])
         inside = inside_any(xy, ells)
+        static = (
+            on_background(i, xy) if on_background is not None else np.zeros(len(xy), dtype=bool)
+        )
         total += xy.shape[0]
         hit += int(inside.sum())
+        bg += int(static.sum())
+        bg_hit += int((inside & static).sum())
         labelled += 1
         n_labels.append(xy.shape[0])
         n_people.append(n)
-        per_frame.append({"labels": np.round(xy, 4).tolist(), "labels_inside": inside.tolist()})
+        n_annotated.append(annotated_people(xy, step_length_m))
+        n_holding.append(sum(bool(inside_any(xy, [e]).any()) for e in ells))
+        entry: dict[str, Any] = {
+            "labels": np.round(xy, 4).tolist(),
+            "labels_inside": inside.tolist(),
+        }
+        if on_background is not None:
+            entry["labels_on_background"] = static.tolist()
+        per_frame.append(entry)
+    off = total - bg
+
+    def mean(v: list[int]) -> float | None:
+        return float(np.mean(v)) if v else None
+
     summary = {
         "topic": topic,
         "frames_labelled": labelled,
         "positions": total,
         "inside": hit,
         "share_inside": hit / total if total else None,
-        "labels_per_labelled_frame": float(np.mean(n_labels)) if n_labels else None,
-        "people_per_labelled_frame": float(np.mean(n_people)) if n_people else None,
+        "on_background": bg if on_background is not None else None,
+        "inside_off_background": hit - bg_hit if on_background is not None else None,
+        "share_inside_off_background": (hit - bg_hit) / off
+        if on_background is not None and off
+        else None,
+        "labels_per_labelled_frame": mean(n_labels),
+        "annotated_people_per_labelled_frame": mean(n_annotated),
+        "people_per_labelled_frame": mean(n_people),
+        "people_holding_a_label_per_labelled_frame": mean(n_holding),
         "rule": "a position is inside when it lies in the footprint ellipse of a person "
-        "detected in its cloud",
+        "detected in its cloud; on the background when its scan returned static structure "
+        "there (the beam toward it at its reference, the position within the tolerance); "
+        f"annotated people: positions paired within {step_length_m} m as legs are",
     }
     return summary, per_frame

@@ -356,6 +356,31 @@ class BackgroundReference:
         )
 
 
+def on_background(ref: BackgroundReference, xy: FloatArray, check: BackgroundCheck) -> BoolArray:
+    """Which positions (K, 2) [m] of a scan's plane lie on the frame's static background.
+
+    A position at range ``rho`` and bearing ``phi`` is on it when the beam nearest ``phi``
+    returned static in ``check`` (the frame's check against ``ref``) and ``rho`` lies in that
+    beam's static band, ``lo - tol(rho) <= rho <= hi + tol(rho)``: by the reference's stated
+    tolerance nothing there can be told from the background (a leg within ``tol`` of a wall is
+    taken for the wall). An organized reference: none (its pixels are no positions in a plane).
+    """
+    out = np.zeros(xy.shape[0], dtype=bool)
+    if ref.doc.kind != "scan" or ref.doc.scan_angles_rad is None or xy.shape[0] == 0:
+        return out
+    a0, da = ref.doc.scan_angles_rad
+    rho = np.hypot(xy[:, 0], xy[:, 1])
+    k = np.rint((np.arctan2(xy[:, 1], xy[:, 0]) - a0) / da).astype(np.int64)
+    ok = (k >= 0) & (k < ref.shape[0])
+    kk = k[ok]
+    s = ref.settings
+    tol = s.tolerance_m + s.tolerance_per_m * rho[ok]
+    with np.errstate(invalid="ignore"):
+        band = (rho[ok] >= ref.lo[kk] - tol) & (rho[ok] <= ref.hi[kk] + tol)
+    out[ok] = check.static[kk] & band
+    return out
+
+
 def learn_reference(
     frames: Iterable[CloudFrame],
     *,

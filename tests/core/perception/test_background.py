@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from svcctl.core.bags.laserscan import NO_RETURN_FACTOR
 from svcctl.core.bags.reader import CloudFrame, open_bags
 from svcctl.core.errors import InputError
 from svcctl.core.perception.background import (
@@ -27,19 +28,28 @@ DERIVED = DATA / "realpeople-derived"
 
 N = 120
 A0, DA = -1.0, 2.0 / (N - 1)
+RANGE_MAX = 10.0
 
 
 def scan(
     ranges: np.ndarray, frame: str = "laser", angles: tuple[float, float] = (A0, DA)
 ) -> CloudFrame:
-    """A LaserScan frame as the reader delivers it (NaN: no return)."""
-    r = np.asarray(ranges, dtype=np.float32)
+    """A LaserScan frame as the reader delivers it: one row of rays (+inf: no return, the ray
+    just beyond range_max = 10 m; NaN: invalid) and the ranges, NaN where no return."""
+    r = np.asarray(ranges, dtype=np.float64)
     theta = angles[0] + np.arange(r.size) * angles[1]
-    ok = np.isfinite(r)
-    pts = np.zeros((int(ok.sum()), 3), dtype=np.float32)
-    pts[:, 0] = r[ok] * np.cos(theta[ok])
-    pts[:, 1] = r[ok] * np.sin(theta[ok])
-    return CloudFrame("/scan", 1.0, 1.0, frame, pts, scan_ranges_m=r, scan_angles_rad=angles)
+    ray = np.where(
+        np.isposinf(r), RANGE_MAX * NO_RETURN_FACTOR, np.where(np.isfinite(r), r, np.nan)
+    )
+    pts = np.zeros((1, r.size, 3), dtype=np.float32)
+    pts[0, :, 0] = ray * np.cos(theta)
+    pts[0, :, 1] = ray * np.sin(theta)
+    pts[0, np.isnan(ray), 2] = np.nan
+    ranges_m = np.where(np.isfinite(r), r, np.nan).astype(np.float32)
+    return CloudFrame(
+        "/scan", 1.0, 1.0, frame, pts, scan_ranges_m=ranges_m, scan_angles_rad=angles,
+        scan_range_max_m=RANGE_MAX,
+    )  # fmt: skip
 
 
 def wall() -> np.ndarray:
@@ -87,8 +97,8 @@ def test_check_static_candidate_beyond_lost(ref: BackgroundReference) -> None:
     assert not c.beyond.any()
     assert not c.lost.any()
     assert not c.view_changed
-    assert c.candidates.shape == (93,)  # over the frame's returns, in beam order
-    assert c.candidates.sum() == 7  # only the candidates are clustered
+    assert c.candidates.shape == (1, N)  # over the frame's row of rays, in beam order
+    assert np.flatnonzero(c.candidates).tolist() == [60, 61, 62, 63, 100, 101, 102]
     r2 = wall()
     r2[10:12] = 3.5  # beyond the wall: a candidate and counted
     r2[20:23] = np.nan  # lost
@@ -117,6 +127,9 @@ def test_edge_jitter_matches_the_neighbouring_beams_reference() -> None:
         (lambda r: np.concatenate([np.full(15, np.nan), r[:-15]]), "turned"),
         (lambda r: np.where(np.arange(N) < 60, np.nan, r), "covered"),
         (lambda r: r + 0.5, "moved back"),
+        # covered by something that returns nothing: REP 117's +inf ("no return") on the wall's
+        # beams is free space to the unobserved-floor rule, but lost against the reference
+        (lambda r: np.where(np.arange(N) < 60, np.inf, r), "covered, +inf"),
     ],
 )
 def test_a_changed_view_fails_closed(ref: BackgroundReference, edit: object, why: str) -> None:
@@ -127,7 +140,7 @@ def test_a_changed_view_fails_closed(ref: BackgroundReference, edit: object, why
     assert c.view_changed, why
     st = ref2.settings
     assert c.changed_share > st.changed_share_max or c.matched_share < st.matched_share_min
-    if why != "covered":
+    if not why.startswith("covered"):
         assert c.matched_share < 0.2  # nothing of the wall is where it was
 
 

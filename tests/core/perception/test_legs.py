@@ -88,42 +88,57 @@ def _annotations(bag: Path) -> list[np.ndarray]:
     return legs
 
 
-@pytest.fixture(scope="module")
-def cell_reference():  # type: ignore[no-untyped-def]
-    """The three positive bags are one cell (one scanner pose): learned together."""
-    return learn_from_bags(POSITIVE, "/training_scan", sensor="laser-scanner")
-
-
 @pytest.mark.parametrize("bag", POSITIVE, ids=lambda p: p.name)
-def test_annotated_legs_lie_inside_a_detected_footprint(cell_reference, bag: Path) -> None:  # type: ignore[no-untyped-def]
+def test_annotated_legs_lie_inside_a_detected_footprint(bag: Path) -> None:
+    """The acceptance command on each labelled bag: the reference learned from that same
+    recording (people moving, the 90th percentile), then detect --labels."""
+    reference = learn_from_bags([bag], "/training_scan", sensor="laser-scanner")
     out = detect_bags(
-        [bag], "/training_scan", sensor="laser-scanner", reference=cell_reference,
+        [bag], "/training_scan", sensor="laser-scanner", reference=reference,
         labels="/leg_cluster_positions",
     )  # fmt: skip
     frames = out.doc["frames"]
     legs = _annotations(bag)
     assert len(frames) == len(legs)
-    hit = total = 0
-    for f, annotated in zip(frames, legs, strict=True):
+    with open_bags([bag]) as bags:
+        scans = list(bags.iter_clouds("/training_scan"))
+    hit = total = hit_off = off = 0
+    for f, annotated, scan in zip(frames, legs, scans, strict=True):
         ells = [
             Ellipse.from_axes(np.array(p["center_xy_m"]), np.array(p["axes_m"]), p["angle_rad"])
             for p in f["people"]
         ]
-        for xy in annotated:
+        check = reference.check(scan)
+        static_xy = scan.points[0, check.static, :2]
+        for xy, on_bg in zip(annotated, f["labels_on_background"] or [], strict=True):
+            got = any(bool(inside(e, xy)[0]) for e in ells)
             total += 1
-            hit += any(bool(inside(e, xy)[0]) for e in ells)
+            hit += got
+            if on_bg:  # a static return of this scan within 3 cm, on the door casing
+                assert np.hypot(*(static_xy - xy).T).min() <= 0.03
+                assert 1.0 <= xy[0] <= 1.05, xy
+                assert 0.08 <= xy[1] <= 0.27, xy
+            else:
+                off += 1
+                hit_off += got
     assert total > 100
-    assert hit / total >= 0.99
-    # detect --labels pairs by bag time (nearest cloud) and counts the same
-    assert (out.doc["labels"]["inside"], out.doc["labels"]["positions"]) == (hit, total)
-    assert sum(f["labels_inside"] is not None for f in frames) == len(frames)
-    # static structure: no place holds a detected person in most scans (people move)
+    lab = out.doc["labels"]
+    assert (lab["inside"], lab["positions"]) == (hit, total)
+    assert (lab["inside_off_background"], lab["positions"] - lab["on_background"]) == (
+        hit_off,
+        off,
+    )
+    # every annotated leg off the static background is in a footprint; all over, >= 98 %:
+    # the others are annotated on the door casing at x = 1.01-1.04 m, within 1 cm of it
+    assert hit_off == off
+    assert hit / total >= 0.98
+    assert 0 < lab["on_background"] <= 6
+    # static structure: no place holds a detected person in more than 30 % of the scans
+    # (the door casing did in 66 % of positive_3's before a receding edge kept its reference)
     cells: dict[tuple[int, int], int] = {}
     for f in frames:
         for key in {
             tuple(np.floor(np.array(p["center_xy_m"]) / 0.25).astype(int)) for p in f["people"]
         }:
             cells[key] = cells.get(key, 0) + 1
-    still = {k: v / len(frames) for k, v in cells.items() if v > 0.3 * len(frames)}
-    # the one still place is the annotated leg at (1.05, 0.2) m, there in 90-98 % of the scans
-    assert set(still) <= {(4, 0)}
+    assert max(cells.values()) <= 0.3 * len(frames)
