@@ -1,6 +1,7 @@
-r"""Coverage of a synthetic run: was the person observed whenever the sensor could see them?
+r"""Coverage of a synthetic run: was each person observed whenever the sensor could see them?
 
-What the report shows (the controller's own rules for unobserved space are perception's):
+What the report shows, for every scripted person (``[human]`` and each ``[[humans]]``; the
+controller's own rules for unobserved space are perception's):
 
 - **in view**: at a capture, the scripted person is inside the sensor's reach and field of
   view when at least a third of their body axis (the vertical line through their position,
@@ -9,8 +10,11 @@ What the report shows (the controller's own rules for unobserved space are perce
   side), inside the range limits and inside perception's crop box. A person who only grazes
   the edge of the image is not counted as in view;
 - **seen**: the capture detected a person (a cluster, not an unobserved region) no farther
-  than the true separation plus Z_d (the sensor's stated tolerance), before Z_d (a closer
-  phantom counts: the controller was at least as cautious);
+  than this person's true body separation plus Z_d (the sensor's stated tolerance), before Z_d
+  (a closer phantom, or another person nearer the robot, counts: the controller was at least
+  as cautious as if it had seen this one). The body is the person model's (issue 13): the
+  trunk and head of the URDF human, whose limbs are covered by the intrusion distance C, not by
+  detection; the whole cylinder;
 - **unseen in view** [s]: the captures in view and not seen, times the sensor period; each
   such episode is a broken assumption (an occluded or missed person the controller did not
   know about);
@@ -118,7 +122,8 @@ def in_view(resolved: ResolvedPipeline, spec: HumanSpec, t_s: FloatArray) -> Boo
 
 @dataclass(frozen=True)
 class Coverage:
-    """Coverage statistics of one person over a run (module docstring)."""
+    """Coverage statistics of one person over a run (module docstring); ``person`` counts
+    from 1 (``[human]`` first, then each ``[[humans]]``)."""
 
     captures: int
     captures_in_view: int
@@ -129,12 +134,14 @@ class Coverage:
     first_in_view_s: float | None
     #: Seen at the run's first capture: there from the start, when the robot is at rest.
     seen_from_start: bool = False
+    person: int = 1
 
     def as_dict(self) -> dict[str, Any]:
         def r(x: float | None) -> float | None:
             return None if x is None or not math.isfinite(x) else round(float(x), 6)
 
         return {
+            "person": self.person,
             "captures": self.captures,
             "captures_in_view": self.captures_in_view,
             "unseen_in_view_s": round(self.unseen_in_view_s, 6),
@@ -157,10 +164,11 @@ def coverage(
     *,
     z_d_m: float,
     period_s: float,
+    person: int = 1,
 ) -> Coverage:
-    """Coverage from every capture used: time, the nearest detected person's distance (before
-    Z_d; inf: nobody detected) and the true separation [m], and whether the person was in view
-    (:func:`in_view`)."""
+    """Coverage of one person from every capture used: time, the nearest detected person's
+    distance (before Z_d; inf: nobody detected) and this person's true body separation [m], and
+    whether they were in view (:func:`in_view`)."""
     t = np.asarray(captured_s, dtype=np.float64)
     raw = np.asarray(raw_separation_m, dtype=np.float64)
     true = np.asarray(true_separation_m, dtype=np.float64)
@@ -190,7 +198,39 @@ def coverage(
         first_detection_separation_m=float(true[first[0]]) if first.size else None,
         first_in_view_s=float(t[first_in[0]]) if first_in.size else None,
         seen_from_start=bool(first.size and first[0] == 0),
+        person=person,
     )
+
+
+def coverage_summary(people: list[Coverage]) -> dict[str, Any] | None:
+    """``summary.coverage`` of a run: every person's statistics (``people``) and, at the top
+    level, the run's worst case: captures; captures with anyone in view; unseen-in-view time
+    and episodes summed over the people; the earliest first detection and the least true
+    separation at a first detection (None when someone was never detected); seen from the
+    start only if everyone was. With one person the top level is that person's."""
+    if not people:
+        return None
+    rows = [c.as_dict() for c in people]
+    if len(rows) == 1:
+        return {**rows[0], "people": rows}
+    firsts = [r["first_detection_true_separation_m"] for r in rows]
+    times = [r["first_detection_s"] for r in rows if r["first_detection_s"] is not None]
+    ins = [r["first_in_view_s"] for r in rows if r["first_in_view_s"] is not None]
+    return {
+        "captures": rows[0]["captures"],
+        "captures_in_view": max(r["captures_in_view"] for r in rows),
+        "unseen_in_view_s": round(sum(r["unseen_in_view_s"] for r in rows), 6),
+        "unseen_episodes": [
+            {"person": r["person"], **e} for r in rows for e in r["unseen_episodes"]
+        ],
+        "first_in_view_s": min(ins) if ins else None,
+        "first_detection_s": min(times) if times else None,
+        "first_detection_true_separation_m": (
+            None if any(f is None for f in firsts) else min(firsts)
+        ),
+        "seen_from_start": all(r["seen_from_start"] for r in rows),
+        "people": rows,
+    }
 
 
 def _inside_polygon(xy: FloatArray, poly: FloatArray) -> BoolArray:
@@ -204,7 +244,7 @@ def _inside_polygon(xy: FloatArray, poly: FloatArray) -> BoolArray:
 
 
 def fence_assumptions(
-    resolved: ResolvedPipeline, spec: HumanSpec, t_s: FloatArray
+    resolved: ResolvedPipeline, spec: HumanSpec, t_s: FloatArray, who: str = "the person"
 ) -> list[Assumption]:
     """A person inside a region the cell declares fenced (no person can come from there) is
     a broken assumption: one per fence entered, with when and how deep (the person's
@@ -230,7 +270,7 @@ def fence_assumptions(
             out.append(
                 Assumption(
                     "fence",
-                    f"the person is inside {name!r}, which the cell declares fenced, from "
+                    f"{who} is inside {name!r}, which the cell declares fenced, from "
                     f"t = {a:.3f} to {b:.3f} s",
                     a,
                     b,
@@ -242,14 +282,17 @@ def fence_assumptions(
     return out
 
 
-def coverage_assumptions(cov: Coverage, braking_start_m: float) -> list[Assumption]:
-    """The broken assumptions :func:`coverage` found (module docstring)."""
+def coverage_assumptions(
+    cov: Coverage, braking_start_m: float, who: str = "the person"
+) -> list[Assumption]:
+    """The broken assumptions :func:`coverage` found (module docstring); ``who`` names the
+    person in the messages ("person 2" when a script has several)."""
     out: list[Assumption] = []
     for a, b, d in cov.episodes:
         out.append(
             Assumption(
                 "coverage",
-                f"coverage: the person was inside the sensor's reach and field of view but "
+                f"coverage: {who} was inside the sensor's reach and field of view but "
                 f"unseen from t = {a:.3f} to {b:.3f} s ({b - a:.3f} s, true separation down "
                 f"to {d:.3f} m)",
                 a,
@@ -265,7 +308,7 @@ def coverage_assumptions(cov: Coverage, braking_start_m: float) -> list[Assumpti
         out.append(
             Assumption(
                 "coverage",
-                f"coverage: the person was first detected at t = {t0:.3f} s, {d0:.3f} m from "
+                f"coverage: {who} was first detected at t = {t0:.3f} s, {d0:.3f} m from "
                 f"the workspace circle: inside the braking start distance "
                 f"({braking_start_m:.3f} m) by {braking_start_m - d0:.3f} m",
                 t0,

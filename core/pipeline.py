@@ -50,14 +50,16 @@ class ControllerConfig(_Strict):
     v_h_m_s: PositiveFloat = Field(
         1.6, description="assumed maximum speed of a person's body (trunk) v_h [m/s]"
     )
-    limb_reach_m: NonNegFloat = Field(
-        0.0,
+    limb_reach_m: NonNegFloat | None = Field(
+        None,
         le=3.0,
         description="intrusion distance C: a limb may reach this far beyond the body (trunk) "
         "at any speed; the separation is reduced by it and a reach beyond it is a broken "
-        "assumption [m]. 0 suits the rigid cylinder person; for people with limbs use ISO "
-        "13855:2010's C = 0.85 m (detection capability above 40 mm, the arm's reach; the C of "
-        "ISO/TS 15066's S_p), as paper-experiment-limbs does",
+        "assumption [m]. Unset (the default): from the run's person model "
+        "(svcctl.core.synthetic.limb_reach_m): 0 when every scripted person is a rigid "
+        "cylinder (no limbs), else ISO 13855:2010's C = 0.85 m, the arm's reach that comes "
+        "with the whole-body approach speed K = 1.6 m/s (detection capability above 40 mm; "
+        "the C of ISO/TS 15066's S_p)",
     )
     k_p: tuple[float, float, float, float, float, float] = Field(
         (20.0, 20.0, 20.0, 40.0, 40.0, 40.0), description="Eq. 7 gains (linear, angular) [1/s]"

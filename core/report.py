@@ -17,11 +17,12 @@ import numpy as np
 
 from svcctl.core.atomic import atomic_write_text
 from svcctl.core.braking import stopping_times
-from svcctl.core.coverage import braking_start_distance_m
+from svcctl.core.coverage import braking_start_distance_m, coverage_summary
 from svcctl.core.pipeline import ResolvedPipeline
 from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.serialize import to_jsonable
 from svcctl.core.simulation import REST_SPEED, RunResult
+from svcctl.core.synthetic import limb_reach_m, limb_reach_source
 from svcctl.core.verdict import apply_verdict
 
 TIMESERIES_FILE = "timeseries.csv"
@@ -75,7 +76,7 @@ def build_report(
         "closest_approach_m": _finite_or_none(
             float(finite_true.min()) if finite_true.size else None
         ),
-        "coverage": run.coverage.as_dict() if run.coverage is not None else None,
+        "coverage": coverage_summary(run.coverages),
         "task_usefulness": task_usefulness(resolved, run, nominal_task_time_s, start_m),
         "rate_limiter_clipped_cycles": run.clipped_cycles,
         "braking_fallbacks": run.fallbacks,
@@ -110,6 +111,8 @@ def build_report(
                 "dt_s": resolved.config.controller.dt_s,
                 "v_h_m_s": resolved.config.controller.v_h_m_s,
                 "t_acq_s": resolved.sensor.t_acq_s,
+                "limb_reach_m": limb_reach_m(resolved),
+                "limb_reach_source": limb_reach_source(resolved),
                 "config": resolved.config.model_dump(mode="json"),
             },
         }

@@ -87,6 +87,10 @@ class PipelineInfo(_Open):
     dt_s: float = Field(description="control period [s]")
     v_h_m_s: float = Field(description="assumed human speed [m/s]")
     t_acq_s: float = Field(description="sensor acquisition latency [s]")
+    limb_reach_m: float | None = Field(
+        None, description="intrusion distance C the run used (issue 13's person model) [m]"
+    )
+    limb_reach_source: str | None = Field(None, description="where C comes from")
     config: dict[str, Any] = Field(description="the resolved pipeline, as a pipeline file")
 
 

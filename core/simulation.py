@@ -51,6 +51,7 @@ from svcctl.core.synthetic import (
     IdealSource,
     Reading,
     RenderedSource,
+    limb_reach_m,
     make_people,
 )
 from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
@@ -196,8 +197,10 @@ class RunResult:
     measurements: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
     #: The broken assumptions, with when and by how much (``assumption_violations``: their text).
     assumptions: list[Assumption] = field(default_factory=list)
-    #: Coverage of the scripted person (synthetic runs with a person; None in replays).
+    #: Coverage of person 1 (synthetic runs with a person; None in replays).
     coverage: Coverage | None = None
+    #: Coverage of every scripted person, in script order (empty in replays).
+    coverages: list[Coverage] = field(default_factory=list)
     #: Which criterion the monitor judged the run by: ``workspace-circle`` (the paper's,
     #: svcctl.core.monitor), ``links-swept-volume`` (adaptive-links, svcctl.core.links_monitor)
     #: or, replaying adaptive-links (no true body), ``links-measured-clearance``: the circle
@@ -261,7 +264,7 @@ def simulate(
     if circle is None:
         circle = Circle((0.0, 0.0), 0.0)
     specs = resolved.scenario.people if with_person else []
-    spec = specs[0] if specs else None  # person 1: coverage and fence checks
+    spec = specs[0] if specs else None
     sensor = resolved.sensor
     humans = make_people(specs)
     human = humans or None
@@ -283,7 +286,7 @@ def simulate(
         source: MeasurementSource
         if sensor.kind == "ideal" or human is None:
             source = IdealSource(
-                truth, sensor.position_uncertainty_m, ccfg.limb_reach_m, links_mode,
+                truth, sensor.position_uncertainty_m, limb_reach_m(resolved), links_mode,
                 ccfg.clear_distance_m,
             )  # fmt: skip
         else:
@@ -484,19 +487,25 @@ def simulate(
         np.array(used, dtype=np.float64).reshape(-1, 5),
         done,
     )
-    cov: Coverage | None = None
-    if spec is not None and not replay:
+    covs: list[Coverage] = []
+    if specs and not replay:
         used_m = np.array(used, dtype=np.float64).reshape(-1, 5)
-        cov = coverage(
-            used_m[:, 0],
-            np.asarray(detected, dtype=np.float64),
-            used_m[:, 4],
-            in_view(resolved, spec, used_m[:, 0]),
-            z_d_m=sensor.position_uncertainty_m,
-            period_s=period,
-        )
-        assumptions += coverage_assumptions(cov, braking_start_distance_m(resolved))
-        assumptions += fence_assumptions(resolved, spec, truth.t_s[:done:10])
+        body_true = truth.torso_each_at(used_m[:, 0])  # (P, M): the person model's bodies
+        start_m = braking_start_distance_m(resolved)
+        for i, person in enumerate(specs):
+            who = "the person" if len(specs) == 1 else f"person {i + 1}"
+            cov_i = coverage(
+                used_m[:, 0],
+                np.asarray(detected, dtype=np.float64),
+                body_true[i],
+                in_view(resolved, person, used_m[:, 0]),
+                z_d_m=sensor.position_uncertainty_m,
+                period_s=period,
+                person=i + 1,
+            )
+            covs.append(cov_i)
+            assumptions += coverage_assumptions(cov_i, start_m, who)
+            assumptions += fence_assumptions(resolved, person, truth.t_s[:done:10], who)
     if mon.first_violation_s is not None:
         events.append(Event(mon.first_violation_s, "violation", {"periods": mon.violations}))
     events.sort(key=lambda e: e.t_s)
@@ -522,7 +531,8 @@ def simulate(
         task_completion=min(1.0, traj.completion(controller.tau)),
         assumption_violations=[a.message for a in assumptions],
         assumptions=assumptions,
-        coverage=cov,
+        coverage=covs[0] if covs else None,
+        coverages=covs,
         q_samples=np.array(q_samples) if q_samples else q0[None, :],
         measurements=np.array(used, dtype=np.float64).reshape(-1, 5),
         monitor_criterion=criterion,
@@ -601,7 +611,7 @@ def run_assumptions(
                     "m/s",
                 )
             )
-    c = ccfg.limb_reach_m
+    c = limb_reach_m(resolved)
     if truth.people and done:
         gap = truth.torso_per_person[:, :done] - truth.per_person[:, :done]
         with np.errstate(invalid="ignore"):

@@ -113,6 +113,13 @@ class GroundTruth:
                 return float(self.samples[k])
         return float(self._eval(np.array([t_s]))[0])
 
+    def torso_each_at(self, t_s: FloatArray) -> FloatArray:
+        """(P, T) each person's trunk-and-head clearance [m] at times ``t_s`` (the person
+        model's body; the limbs are within C of it)."""
+        tt = np.maximum(np.asarray(t_s, dtype=np.float64).reshape(-1), 0.0)
+        rows = [h.torso_clearance(tt, self.center, self.radius) for h in self.people]
+        return np.array(rows, dtype=np.float64).reshape(len(rows), tt.shape[0])
+
     def reach_max_m(self) -> float:
         """The farthest any limb ever reaches beyond its body toward the circle [m]: the
         largest ``torso clearance - body clearance`` (the person model's C assumption)."""
@@ -178,6 +185,41 @@ class IdealSource:
         return Reading(sep, extra)
 
 
+#: ISO 13855:2010's intrusion distance C for a person detected as a whole body (detection
+#: capability above 40 mm): the reach of an arm, 850 mm. It comes with that standard's approach
+#: speed K = 1.6 m/s, the v_h of the paper [m].
+ISO_13855_BODY_C_M = 0.85
+
+
+def limb_reach_m(resolved: ResolvedPipeline) -> float:
+    """The intrusion distance C of a run [m] (the person model of issue 13).
+
+    ``controller.limb_reach_m`` when the pipeline sets it; unset, from the class of person
+    the run has: 0 when every scripted person is a rigid cylinder (a body without limbs: its
+    footprint *is* the person), or nobody is scripted; otherwise (the example-robot-data human,
+    whose gait and reach gestures move hands and feet faster than v_h) ISO 13855:2010's
+    C = 0.85 m (:data:`ISO_13855_BODY_C_M`), which bounds that model's reach (its straight arm
+    held horizontally, the farthest any of its limbs gets beyond the trunk, reaches 0.78 m;
+    a test holds the model under C).
+    """
+    c = resolved.config.controller.limb_reach_m
+    if c is not None:
+        return float(c)
+    people = resolved.scenario.people
+    if all(p.model == "cylinder" for p in people):
+        return 0.0
+    return ISO_13855_BODY_C_M
+
+
+def limb_reach_source(resolved: ResolvedPipeline) -> str:
+    """Where :func:`limb_reach_m` took C from (one phrase, for the report)."""
+    if resolved.config.controller.limb_reach_m is not None:
+        return "controller.limb_reach_m"
+    if all(p.model == "cylinder" for p in resolved.scenario.people):
+        return "rigid cylinder people: no limbs"
+    return "ISO 13855:2010 (whole-body detection, K = 1.6 m/s): the reach of an arm"
+
+
 def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) -> float:
     """How far from the workspace circle a person at v_h makes a robot at full speed start
     braking: ``v_h (t_stop(qd_max) + dt + t_acq) + Z_d + C`` [m] (Eq. 3, 4; DESIGN.md's check
@@ -186,7 +228,7 @@ def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) 
     c = resolved.config.controller
     t_stop = stopping_time(lim.qd_max, lim)
     start = c.v_h_m_s * (t_stop + c.dt_s + sensor.t_acq_s)
-    return start + sensor.position_uncertainty_m + c.limb_reach_m
+    return start + sensor.position_uncertainty_m + limb_reach_m(resolved)
 
 
 def visibility_settings(
@@ -223,7 +265,7 @@ def perception_settings(
     p = resolved.config.perception
     return PerceptionConfig(
         min_valid_fraction=p.min_valid_fraction,
-        limb_reach_m=resolved.config.controller.limb_reach_m,
+        limb_reach_m=limb_reach_m(resolved),
         keep_small_clusters_within_m=braking_start_distance_m(resolved, sensor),
         body_depth_m=p.body_depth_m,
         extend_footprints=resolved.config.controller.sabotage != "no-body-depth",

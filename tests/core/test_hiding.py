@@ -11,7 +11,15 @@ from support import cylinder_script
 
 from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.report import build_report
+from svcctl.core.scenario import HumanSpec
+from svcctl.core.sensing.human import UrdfHuman
 from svcctl.core.simulation import RunResult, nominal_reference, simulate
+from svcctl.core.synthetic import (
+    ISO_13855_BODY_C_M,
+    braking_start_distance_m,
+    limb_reach_m,
+    limb_reach_source,
+)
 
 WALK_IN = [(0.0, (3.5, 0.4)), (1.0, (3.5, 0.4)), (3.06, (0.84, 0.2)), (6.0, (0.84, 0.2))]
 
@@ -117,16 +125,71 @@ def test_two_people_are_rendered_and_perceived_together(sensor: str) -> None:
     assert c["separation_true_m"][(t > 5.0) & (t < 7.5)].max() < 0.15
     assert run.monitor.violations == 0
     assert run.assumption_violations == []
+    cov = build_report(r, run, None)["summary"]["coverage"]  # issue 15: each person's
+    assert [p["person"] for p in cov["people"]] == [1, 2]
+    assert all(p["first_detection_s"] is not None for p in cov["people"])
+    assert cov["first_detection_s"] == min(p["first_detection_s"] for p in cov["people"])
 
 
-def test_the_urdf_human_walking_and_reaching_stays_inside_the_person_model() -> None:
-    """paper-walk-in-urdf: feet and hands close in faster than v_h, the trunk never does and
-    no limb reaches beyond C: no broken assumption, no violation (ideal sensor here; the
-    kinect-v2 run is in the baselines' shipped-scenario test)."""
-    _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal", controller={"limb_reach_m": 0.85})
+def test_the_urdf_human_walking_and_reaching_stays_inside_the_default_person_model() -> None:
+    """paper-walk-in-urdf under the default pipeline: C is not set, so it comes from the
+    person model (0.85 m, ISO 13855, for a person with limbs). Feet and hands close in faster
+    than v_h, the trunk never does and no limb reaches beyond C: no broken assumption, no
+    violation (ideal sensor here; kinect-v2 and laser-scanner in the closing note)."""
+    r, run = _run_shipped("paper-walk-in-urdf", sensor="ideal")
+    assert r.config.controller.limb_reach_m is None
+    assert limb_reach_m(r) == ISO_13855_BODY_C_M == 0.85
     assert run.assumption_violations == []
     assert run.monitor.violations == 0
     assert run.task_completion == 1.0
+    summary = build_report(r, run, None)["summary"]
+    assert summary["verdict"] == "compliant"
+
+
+def test_c_follows_the_person_model_unless_the_pipeline_sets_it(tmp_path: Path) -> None:
+    cyl = resolve_pipeline(None, {"scenario": "paper-walk-in"})
+    assert limb_reach_m(cyl) == 0.0  # rigid cylinders: no limbs
+    assert "cylinder" in limb_reach_source(cyl)
+    mixed = tmp_path / "mixed.toml"
+    mixed.write_text(
+        cylinder_script("mixed", 2.0, [(0.0, (3.0, 0.0))])
+        + "[[humans]]\nmodel = 'urdf'\n[[humans.waypoints]]\nt = 0.0\nxy = [3.0, 1.0]\n"
+    )
+    assert limb_reach_m(resolve_pipeline(None, {"scenario": str(mixed)})) == 0.85
+    nobody = tmp_path / "nobody.toml"
+    nobody.write_text("name = 'nobody'\nduration_s = 1.0\n")
+    assert limb_reach_m(resolve_pipeline(None, {"scenario": str(nobody)})) == 0.0
+    set_ = resolve_pipeline(None, {"scenario": str(mixed), "controller": {"limb_reach_m": 0.3}})
+    assert limb_reach_m(set_) == 0.3
+    assert limb_reach_source(set_) == "controller.limb_reach_m"
+    # the braking start distance perception keeps small clusters within includes C
+    k = resolve_pipeline(None, {"scenario": str(mixed)})
+    assert braking_start_distance_m(k, k.sensor) == pytest.approx(
+        braking_start_distance_m(cyl, cyl.sensor) + 0.85
+    )
+
+
+def test_iso_13855_c_bounds_the_urdf_humans_reach() -> None:
+    """The example-robot-data human's farthest reach beyond its trunk: a straight arm held
+    horizontally (a gesture toward a point at shoulder height), toward the robot from every
+    side of the body. It stays under ISO 13855's C (0.85 m): measured 0.78 m."""
+    far, radius = 20.0, 1.0
+    worst = 0.0
+    for arm in ("left", "right"):
+        for a in np.radians(np.arange(0.0, 360.0, 30.0)):
+            center = far * np.array([np.cos(a), np.sin(a)])
+            probe = UrdfHuman(HumanSpec(model="urdf", waypoints=[{"t": 0.0, "xy": [0.0, 0.0]}]))
+            z = probe._root_height + probe._shoulder[arm][1] * probe.scale
+            spec = HumanSpec(
+                model="urdf",
+                waypoints=[{"t": 0.0, "xy": [0.0, 0.0]}],
+                gestures=[{"start_s": 0.0, "end_s": 4.0, "toward_xyz": [*center, z], "arm": arm}],
+            )
+            h = UrdfHuman(spec)
+            t = np.array([2.0])  # the gesture at full weight
+            reach = h.torso_clearance(t, center, radius) - h.body_clearance(t, center, radius)
+            worst = max(worst, float(reach[0]))
+    assert 0.6 < worst < ISO_13855_BODY_C_M
 
 
 def test_a_reach_beyond_c_is_a_broken_assumption() -> None:
