@@ -12,6 +12,7 @@ from svcctl.core.coverage import (
     braking_start_distance_m,
     coverage,
     coverage_assumptions,
+    coverage_summary,
     fence_assumptions,
     in_view,
 )
@@ -106,6 +107,40 @@ def test_expect_clauses_name_a_verdict_per_sensor() -> None:
         expected_verdicts("compliant; the robot stops")
     with pytest.raises(ValueError, match="cannot read the verdict clause"):
         expected_verdicts("verdict: safe with kinect-v2")
+
+
+def test_the_coverage_summary_keeps_every_person_and_the_worst_case() -> None:
+    """Issue 15 with [[humans]]: one entry per person; the top level sums the unseen time,
+    takes the earliest first detection and the least separation at a first detection, and is
+    None there when someone was never detected."""
+    t = np.arange(6) * 0.1
+    true_a = np.full(6, 1.5)
+    true_b = np.linspace(2.0, 0.4, 6)
+    raw = np.full(6, 1.5)  # A is always detected; B never separately
+    visible = np.ones(6, dtype=bool)
+    a = coverage(t, raw, true_a, visible, z_d_m=0.05, period_s=0.1, person=1)
+    b = coverage(t, raw, true_b, visible, z_d_m=0.05, period_s=0.1, person=2)
+    # B counts as seen while A (detected) is no farther than B: the controller was as cautious
+    assert b.first_detection_s == pytest.approx(0.0)
+    assert b.unseen_in_view_s == pytest.approx(0.4)  # B nearer than A from 0.2 s: missed
+    s = coverage_summary([a, b])
+    assert s is not None
+    assert [p["person"] for p in s["people"]] == [1, 2]
+    assert s["unseen_in_view_s"] == pytest.approx(a.unseen_in_view_s + b.unseen_in_view_s)
+    assert {e["person"] for e in s["unseen_episodes"]} == {2}
+    assert s["first_detection_true_separation_m"] == pytest.approx(1.5)
+    found = coverage_assumptions(b, braking_start_m=0.5216, who="person 2")
+    assert found
+    assert all("person 2" in f.message for f in found)
+    never = coverage(t, np.full(6, np.inf), true_b, visible, z_d_m=0.05, period_s=0.1, person=2)
+    both = coverage_summary([a, never])
+    assert both is not None
+    assert both["first_detection_true_separation_m"] is None
+    one = coverage_summary([a])
+    assert one is not None
+    assert one["person"] == 1
+    assert len(one["people"]) == 1
+    assert coverage_summary([]) is None
 
 
 def test_braking_start_distance_is_the_check_figure() -> None:
