@@ -7,15 +7,22 @@ joint by the links that joint moves. A link that is far from the person, or whos
 motion points away from them, leaves its joints their speed.
 
 **Person** (what perception delivers, DESIGN.md's person model). The last measurement,
-captured at :math:`t_m`, is a set of convex pieces in the floor plane: ellipses (perception's
-footprints) or stadiums (capsule projections, the ideal sensor's true body), each with support
-function :math:`h_p(n) = \max(n\cdot a_p, n\cdot b_p) + \sqrt{n^T S_p n} + r_p` (segment
-:math:`[a_p, b_p]`, ellipse shape :math:`S_p` = the inverse of perception's shape matrix,
-radius :math:`r_p`). The person is the vertical column over the pieces (the paper's projection:
-a person may lean anywhere above their footprint), grown by the sensor's :math:`Z_d` and by
+captured at :math:`t_m`, is a set of convex pieces in the floor plane where a person may be:
+ellipses (perception's footprints, body depth included) or stadiums (capsule projections, the
+ideal sensor's true body), and the floor the frame did not observe (issue 13's unobserved
+region, :mod:`svcctl.core.perception.visibility`: rectangles of unobserved cells grown by a
+cell's diagonal :math:`h_c`, near the workspace; beyond that a *ring*, anyone outside a disc,
+:func:`unobserved_floor`). Each piece has the support function
+:math:`h_p(n) = \max(n\cdot a_p, n\cdot b_p) + |n\cdot g_p| + \sqrt{n^T S_p n} + r_p`
+(segment :math:`[a_p, b_p]`, second half side :math:`g_p` of a rectangle, ellipse shape
+:math:`S_p` = the inverse of perception's shape matrix, radius :math:`r_p`). The person is the
+vertical column over the pieces (the paper's projection: a person may lean anywhere above
+their footprint), grown by the same margin as the circle rule's, the sensor's :math:`Z_d` plus
+the limb reach :math:`C` (:mod:`svcctl.core.perception.pipeline`), and by
 :math:`v_h (t - t_m)` since capture (:mod:`svcctl.core.separation`'s rule, per piece). An
-empty fresh frame means nobody closer than ``clear_distance_m``; no data means a person
-touching every link (fail closed: every joint brakes to rest).
+empty fresh frame with nothing unobserved means nobody closer than ``clear_distance_m``; no
+data means a person touching every link (fail closed: every joint brakes to rest), and a frame
+without enough returns is no measurement (the last one keeps ageing).
 
 **Robot.** Capsule :math:`k` (segment :math:`[a_k, b_k]`, radius :math:`r_k`) hangs on joint
 :math:`p(k)`; the joints that move it are :math:`\mathcal{C}(k)`, its support chain. For a point
@@ -50,10 +57,13 @@ direction-aware: a joint whose braking moves the link away from the person (:mat
 \lambda \ge 0`) costs nothing. For convex sets any direction gives a lower bound on their floor
 distance (separating axis), so the clearance of link k is
 
-.. math:: c_k = \min_p \max_{n} \big(m_k(n) - h_p(n)\big) - Z_d - v_h (t + \Delta t - t_m),
+.. math:: c_k = \min_p \max_{n} \big(m_k(n) - h_p(n)\big) - Z_d - C - v_h (t + \Delta t - t_m),
 
 with n searched over 24 directions and refined around the best (any n is safe; the search only
-makes the bound tighter). Each joint gets the time its links leave (Eq. 4's role):
+makes the bound tighter). Two cheaper bounds stand beside it: the distance between the bounding
+discs of :math:`E_k` and of a piece, and for the ring of radius :math:`\varrho` around
+:math:`c` the room :math:`\varrho - |m - c| - \rho` left by :math:`E_k`'s bounding disc
+(centre :math:`m`, radius :math:`\rho`). Each joint gets the time its links leave (Eq. 4's role):
 
 .. math:: T_j = \min_{k:\ j \in \mathcal{C}(k)} c_k / v_h - 2\Delta t,
 
@@ -117,12 +127,17 @@ def _jit(fn: Any) -> Any:
 
 @dataclass(frozen=True)
 class PersonRegions:
-    """Convex floor pieces of the people in one measurement (module doc: Person).
+    """Convex floor pieces where a person may be, from one measurement (module doc: Person).
 
-    ``a``, ``b`` (P, 2) segment ends [m], ``S`` (P, 2, 2) ellipse shapes (covariance form:
-    support ``sqrt(n^T S n)``) [m^2], ``r`` (P,) radii [m]; ``captured_s`` when it was taken;
-    ``z_d_m`` the sensor's position uncertainty; ``clear_m``: nobody is closer than this (the
-    sensor's reach) [m].
+    Piece p is the Minkowski sum of the segment ``[a_p, b_p]`` (P, 2) [m], the segment
+    ``[-g_p, g_p]`` (P, 2) [m] (zero for people; a rectangle's second half side for
+    unobserved floor), the ellipse of shape ``S_p`` (P, 2, 2) (covariance form: support
+    ``sqrt(n^T S n)``) [m^2] and the disc of radius ``r_p`` (P,) [m]. ``captured_s``: when it
+    was taken; ``z_d_m``: the margin taken off every piece, the sensor's Z_d plus the limb
+    reach C [m]; ``clear_m``: nobody is closer than this to any link (the sensor's reach) [m];
+    ``ring_center_xy`` / ``ring_radius_m``: besides the pieces, a person may stand anywhere
+    outside this disc (unobserved floor too far away to list piece by piece; inf: nowhere);
+    the last ``n_unobserved`` pieces are unobserved floor, the others people.
     """
 
     a: FloatArray
@@ -132,9 +147,22 @@ class PersonRegions:
     captured_s: float
     z_d_m: float
     clear_m: float = math.inf
+    g: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    ring_center_xy: tuple[float, float] = (0.0, 0.0)
+    ring_radius_m: float = math.inf
+    n_unobserved: int = 0
+
+    def __post_init__(self) -> None:
+        if self.g.shape != self.a.shape:  # people only: no second generator
+            object.__setattr__(self, "g", np.zeros_like(self.a))
 
     def __len__(self) -> int:
         return int(self.r.shape[0])
+
+    @property
+    def anywhere_near(self) -> bool:
+        """False when the measurement places nobody anywhere (no piece, no ring)."""
+        return len(self) > 0 or math.isfinite(self.ring_radius_m)
 
     @staticmethod
     def empty(captured_s: float, z_d_m: float, clear_m: float) -> PersonRegions:
@@ -165,6 +193,79 @@ class PersonRegions:
         b2 = np.ascontiguousarray(np.asarray(b, dtype=np.float64)[:, :2])
         r = np.asarray(radius, dtype=np.float64).reshape(-1)
         return PersonRegions(a2, b2, np.zeros((len(r), 2, 2)), r, captured_s, z_d_m, clear_m)
+
+    def with_unobserved(self, floor: UnobservedFloor) -> PersonRegions:
+        """These pieces plus the unobserved floor's rectangles and ring."""
+        m = len(floor.r)
+        return PersonRegions(
+            np.vstack([self.a, floor.a]), np.vstack([self.b, floor.b]),
+            np.concatenate([self.S, np.zeros((m, 2, 2))]), np.concatenate([self.r, floor.r]),
+            self.captured_s, self.z_d_m, self.clear_m, np.vstack([self.g, floor.g]),
+            floor.ring_center_xy, min(self.ring_radius_m, floor.ring_radius_m),
+            self.n_unobserved + m,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class UnobservedFloor:
+    """Where an unseen person may stand (issue 13's unobserved region), as convex pieces.
+
+    Rectangles ``[a_p, b_p] + [-g_p, g_p]`` of cell centres grown by ``r`` (a cell's
+    diagonal, :mod:`svcctl.core.perception.visibility`'s ``h_c``), and the ring: anywhere
+    outside the disc ``ring_center_xy``, ``ring_radius_m`` [m].
+    """
+
+    a: FloatArray
+    b: FloatArray
+    g: FloatArray
+    r: FloatArray
+    ring_center_xy: tuple[float, float]
+    ring_radius_m: float
+
+
+def unobserved_floor(
+    mask: BoolArray, x0: float, y0: float, cell_m: float, center_xy: tuple[float, float],
+    radius_m: float, near_m: float, reach_m: float, block: int = 4,
+) -> UnobservedFloor:  # fmt: skip
+    """The unobserved cells ``mask`` (ny, nx) of a floor grid (lower corner ``x0``, ``y0``,
+    square cells of ``cell_m`` [m]) as person pieces for ``adaptive-links``.
+
+    Every unobserved cell stands for the disc of radius ``h_c = sqrt(2) cell_m`` around its
+    centre (the same allowance as the circle rule's ``d_u``: a person may stand anywhere in
+    the cell, and a ray that touched part of a cell marked all of it). Cells whose centre is
+    within ``near_m`` of the workspace circle (``center_xy``, ``radius_m``) are grouped into
+    blocks of ``block`` x ``block`` cells, one rectangle (the bounding box of the block's
+    unobserved centres, grown by ``h_c``) per block; the farther ones, and the unsearched floor
+    beyond ``reach_m`` from the circle (the grid's extent), are the ring: a person may stand
+    anywhere outside the disc of radius ``radius_m + min(d) - h_c`` (d: their centres'
+    distance to the circle), and never farther than ``reach_m``.
+    """
+    h_c = math.sqrt(2.0) * cell_m
+    cx, cy = center_xy
+    iy, ix = np.nonzero(mask)
+    x = x0 + (ix + 0.5) * cell_m
+    y = y0 + (iy + 0.5) * cell_m
+    d = np.hypot(x - cx, y - cy) - radius_m
+    near = d < near_m
+    ring = radius_m + reach_m
+    if np.any(~near):
+        ring = min(ring, radius_m + float(d[~near].min()) - h_c)
+    ix, iy, x, y = ix[near], iy[near], x[near], y[near]
+    nbx = mask.shape[1] // block + 1
+    key = (iy // block) * nbx + ix // block
+    blocks, inv = np.unique(key, return_inverse=True)
+    m = len(blocks)
+    lo_x, lo_y = np.full(m, np.inf), np.full(m, np.inf)
+    hi_x, hi_y = np.full(m, -np.inf), np.full(m, -np.inf)
+    np.minimum.at(lo_x, inv, x)
+    np.minimum.at(lo_y, inv, y)
+    np.maximum.at(hi_x, inv, x)
+    np.maximum.at(hi_y, inv, y)
+    ym = 0.5 * (lo_y + hi_y)
+    a = np.column_stack([lo_x, ym])
+    b = np.column_stack([hi_x, ym])
+    g = np.column_stack([np.zeros(m), 0.5 * (hi_y - lo_y)])
+    return UnobservedFloor(a, b, g, np.full(m, h_c), (float(cx), float(cy)), float(ring))
 
 
 # --------------------------------------------------------------------------------------------
@@ -492,12 +593,12 @@ def capsule_ends_kernel(
 
 @_jit
 def _piece_support(nx: float, ny: float, pa: FloatArray, pb: FloatArray, S: FloatArray,
-                   r: FloatArray, p: int) -> float:  # fmt: skip
-    """h_p(n) = max(n.a, n.b) + sqrt(n^T S n) + r of person piece p."""
+                   r: FloatArray, pg: FloatArray, p: int) -> float:  # fmt: skip
+    """h_p(n) = max(n.a, n.b) + |n.g| + sqrt(n^T S n) + r of person piece p."""
     da = nx * pa[p, 0] + ny * pa[p, 1]
     db = nx * pb[p, 0] + ny * pb[p, 1]
     q = nx * nx * S[p, 0, 0] + 2.0 * nx * ny * S[p, 0, 1] + ny * ny * S[p, 1, 1]
-    return float(max(da, db) + math.sqrt(max(q, 0.0)) + r[p])
+    return float(max(da, db) + abs(nx * pg[p, 0] + ny * pg[p, 1]) + math.sqrt(max(q, 0.0)) + r[p])
 
 
 @_jit
@@ -517,21 +618,47 @@ def _link_support(nx: float, ny: float, k: int, ends: FloatArray, gen: FloatArra
 
 
 @_jit
+def _link_generators(
+    k: int, a: FloatArray, b: FloatArray, Rw: FloatArray, pw: FloatArray, axis: FloatArray,
+    prismatic: BoolArray, qidx: IntArray, support: BoolArray, gen: FloatArray,
+) -> None:  # fmt: skip
+    """The floor part of g_i(e) at both ends e of link k into ``gen[k]`` (module doc)."""
+    for e in range(2):
+        P = a if e == 0 else b
+        for j in range(qidx.shape[0]):
+            i = qidx[j]
+            if not support[k, i]:
+                continue
+            wx = Rw[j, 0, 0] * axis[j, 0] + Rw[j, 0, 1] * axis[j, 1] + Rw[j, 0, 2] * axis[j, 2]
+            wy = Rw[j, 1, 0] * axis[j, 0] + Rw[j, 1, 1] * axis[j, 1] + Rw[j, 1, 2] * axis[j, 2]
+            wz = Rw[j, 2, 0] * axis[j, 0] + Rw[j, 2, 1] * axis[j, 1] + Rw[j, 2, 2] * axis[j, 2]
+            if prismatic[j]:
+                gen[k, e, i, 0], gen[k, e, i, 1] = wx, wy
+            else:
+                rx, ry, rz = P[k, 0] - pw[j, 0], P[k, 1] - pw[j, 1], P[k, 2] - pw[j, 2]
+                gen[k, e, i, 0] = wy * rz - wz * ry
+                gen[k, e, i, 1] = wz * rx - wx * rz
+
+
+@_jit
 def envelope_kernel(
     q: FloatArray, qd: FloatArray, qdd: FloatArray, A: FloatArray, Jk: FloatArray,
     qd_max: FloatArray, dt: float, ignore_travel: bool,
     qidx: IntArray, parent: IntArray, place_R: FloatArray, place_p: FloatArray,
     axis: FloatArray, prismatic: BoolArray, cap_joint: IntArray, cap_a: FloatArray,
     cap_b: FloatArray, cap_r: FloatArray, support: BoolArray, lever: FloatArray,
-    pa: FloatArray, pb: FloatArray, pS: FloatArray, pr: FloatArray, enough_m: float,
-    dirs: FloatArray, Rw: FloatArray, pw: FloatArray, a: FloatArray, b: FloatArray,
+    pa: FloatArray, pb: FloatArray, pS: FloatArray, pr: FloatArray, pg: FloatArray,
+    ring_cx: float, ring_cy: float, ring_r: float, enough_m: float, dirs: FloatArray, Rw: FloatArray, pw: FloatArray, a: FloatArray, b: FloatArray,
     gen: FloatArray, msup: FloatArray, clearance: FloatArray,
 ) -> None:  # fmt: skip
     """Floor clearance (K,) [m] of every link's stopping envelope from the person pieces,
-    before Z_d and the aging (module doc). ``dirs`` (D, 2): the fixed unit directions;
-    ``Rw``, ``pw``, ``a``, ``b``, ``gen`` (K, 2, n, 2), ``msup`` (K, D): scratch. A link whose
-    bounding-disc distance to every piece is at least ``enough_m`` [m] gets that lower bound
-    without the direction search (it cannot limit any joint)."""
+    before Z_d and the aging (module doc), from the pieces ``pa``, ``pb``, ``pS``, ``pr``,
+    ``pg`` (:class:`PersonRegions`) and the ring (a person anywhere outside the disc
+    ``ring_cx``, ``ring_cy``, ``ring_r``; the link's bounding disc must be inside it).
+    ``dirs`` (D, 2): the fixed unit directions; ``Rw``, ``pw``, ``a``, ``b``, ``gen``
+    (K, 2, n, 2), ``msup`` (K, D): scratch. A piece whose bounding-disc distance to the link's
+    is at least ``enough_m`` [m] gives that lower bound without the direction search (it cannot
+    limit any joint)."""
     nj = qidx.shape[0]
     n = q.shape[0]
     K = cap_r.shape[0]
@@ -569,47 +696,34 @@ def envelope_kernel(
                     acc += L * x[im]
             Rk += path[ij] * acc
         grow = cap_r[k] + Rk
-        # cheap bound: bounding discs of the envelope and of each piece
+        # cheap bounds: bounding discs of the envelope and of each piece; the ring
         mx, my = 0.5 * (a[k, 0] + b[k, 0]), 0.5 * (a[k, 1] + b[k, 1])
         rho = 0.5 * math.hypot(a[k, 0] - b[k, 0], a[k, 1] - b[k, 1]) + sweep + grow
-        lb_k = math.inf
+        lb_k = ring_r - math.hypot(mx - ring_cx, my - ring_cy) - rho
+        searched = False
         for p in range(n_p):
             cx, cy = 0.5 * (pa[p, 0] + pb[p, 0]), 0.5 * (pa[p, 1] + pb[p, 1])
             tr = pS[p, 0, 0] + pS[p, 1, 1]
             det = pS[p, 0, 0] * pS[p, 1, 1] - pS[p, 0, 1] * pS[p, 1, 0]
             lam = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - det, 0.0))
             sig = 0.5 * math.hypot(pa[p, 0] - pb[p, 0], pa[p, 1] - pb[p, 1]) + math.sqrt(lam)
-            lb_k = min(lb_k, math.hypot(mx - cx, my - cy) - rho - sig - pr[p])
-        if lb_k >= enough_m:
-            clearance[k] = lb_k
-            continue
-        # generators g_i(e) (floor part) at both ends
-        for e in range(2):
-            for j in range(nj):
-                i = qidx[j]
-                if not support[k, i]:
-                    continue
-                wx = Rw[j, 0, 0] * axis[j, 0] + Rw[j, 0, 1] * axis[j, 1] + Rw[j, 0, 2] * axis[j, 2]
-                wy = Rw[j, 1, 0] * axis[j, 0] + Rw[j, 1, 1] * axis[j, 1] + Rw[j, 1, 2] * axis[j, 2]
-                wz = Rw[j, 2, 0] * axis[j, 0] + Rw[j, 2, 1] * axis[j, 1] + Rw[j, 2, 2] * axis[j, 2]
-                if prismatic[j]:
-                    gen[k, e, i, 0], gen[k, e, i, 1] = wx, wy
-                else:
-                    if e == 0:
-                        rx, ry, rz = a[k, 0] - pw[j, 0], a[k, 1] - pw[j, 1], a[k, 2] - pw[j, 2]
-                    else:
-                        rx, ry, rz = b[k, 0] - pw[j, 0], b[k, 1] - pw[j, 1], b[k, 2] - pw[j, 2]
-                    gen[k, e, i, 0] = wy * rz - wz * ry
-                    gen[k, e, i, 1] = wz * rx - wx * rz
-        for d in range(D):
-            msup[k, d] = _link_support(dirs[d, 0], dirs[d, 1], k, ends, gen, lo, hi, support)
-        best_k = math.inf
-        for p in range(n_p):
+            sig += math.hypot(pg[p, 0], pg[p, 1])
+            lb_p = math.hypot(mx - cx, my - cy) - rho - sig - pr[p]
+            if lb_p >= enough_m or lb_p >= lb_k:
+                lb_k = min(lb_k, lb_p)
+                continue
+            if not searched:
+                searched = True
+                _link_generators(k, a, b, Rw, pw, axis, prismatic, qidx, support, gen)
+                for d in range(D):
+                    msup[k, d] = _link_support(
+                        dirs[d, 0], dirs[d, 1], k, ends, gen, lo, hi, support
+                    )
             # separating axis: the fixed directions, then refined around the best one
             best = -math.inf
             th_best = 0.0
             for d in range(D):
-                f = msup[k, d] - _piece_support(dirs[d, 0], dirs[d, 1], pa, pb, pS, pr, p)
+                f = msup[k, d] - _piece_support(dirs[d, 0], dirs[d, 1], pa, pb, pS, pr, pg, p)
                 if f > best:
                     best, th_best = f, 2.0 * math.pi * d / D
             step = math.pi / D
@@ -618,12 +732,12 @@ def envelope_kernel(
                     th = th_best + sgn * step
                     nx, ny = math.cos(th), math.sin(th)
                     f = _link_support(nx, ny, k, ends, gen, lo, hi, support)
-                    f -= _piece_support(nx, ny, pa, pb, pS, pr, p)
+                    f -= _piece_support(nx, ny, pa, pb, pS, pr, pg, p)
                     if f > best:
                         best, th_best = f, th
                 step *= 0.5
-            best_k = min(best_k, best)
-        clearance[k] = max(best_k - grow, lb_k)
+            lb_k = min(lb_k, max(best - grow, lb_p))
+        clearance[k] = lb_k
 
 
 @_jit
@@ -758,16 +872,17 @@ class LinkBounds:
         ch, lim = self.chain, self.lim
         if person is None or not math.isfinite(t_s):  # no data yet: fail closed
             self.clearance[:] = 0.0
-        elif len(person) == 0:
+        elif not person.anywhere_near:
             self.clearance[:] = person.clear_m
         else:
             enough = self.enough_m + person.z_d_m + self.v_h * (t_s + self.dt - person.captured_s)
+            (rcx, rcy), rr = person.ring_center_xy, person.ring_radius_m
             envelope_kernel(
                 q, qd, qdd, lim.qdd_max, lim.qddd_max, lim.qd_max, self.dt, self.ignore_travel,
                 ch.qidx, ch.parent, ch.place_R, ch.place_p, ch.axis, ch.prismatic,
                 ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_r, ch.support, ch.lever,
-                person.a, person.b, person.S, person.r, enough, self._dirs, *self._scratch,
-                self.clearance,
+                person.a, person.b, person.S, person.r, person.g, rcx, rcy, rr, enough,
+                self._dirs, *self._scratch, self.clearance,
             )  # fmt: skip
             np.minimum(self.clearance, person.clear_m, out=self.clearance)
         if person is not None and math.isfinite(t_s):
@@ -784,8 +899,9 @@ def envelope_clearance_reference(
     person: PersonRegions, dt: float, directions: int = 720, ignore_travel: bool = False,
 ) -> FloatArray:  # fmt: skip
     """:func:`envelope_kernel` in numpy with pinocchio's kinematics: clearance (K,) [m]
-    before Z_d and aging, the separating-axis maximum over ``directions`` uniform directions
-    (0: the kernel's own search, 24 directions refined around the best)."""
+    before Z_d and aging: per piece the separating-axis maximum over ``directions`` uniform
+    directions (0: the kernel's own search, 24 directions refined around the best), or the
+    bounding discs' distance when larger; the ring's bound beside them."""
     chain = link_chain(body, np.maximum(np.abs(limits.q_min), np.abs(limits.q_max)))
     model, data = body.model, body.model.createData()
     names = body.joint_names
@@ -842,6 +958,7 @@ def envelope_clearance_reference(
             quad = np.einsum("di,ij,dj->d", N, person.S[p], N)
             out_: FloatArray = (
                 np.maximum(N @ person.a[p], N @ person.b[p])
+                + np.abs(N @ person.g[p])
                 + np.sqrt(np.maximum(quad, 0.0))
                 + person.r[p]
             )
@@ -850,8 +967,22 @@ def envelope_clearance_reference(
         def unit(th: FloatArray) -> FloatArray:
             return np.stack([np.cos(th), np.sin(th)], axis=1)
 
-        best = np.inf
+        # bounding discs: the envelope's (centre m, radius rho) and each piece's (sig)
+        m = 0.5 * (caps.a[k, :2] + caps.b[k, :2])
+        grow = caps.radius[k] + Rk
+        rho = 0.5 * np.linalg.norm(caps.a[k, :2] - caps.b[k, :2]) + x @ np.where(
+            sup, chain.lever[k], 0.0
+        ) + grow  # fmt: skip
+        ring = person.ring_radius_m - np.linalg.norm(m - np.asarray(person.ring_center_xy)) - rho
+        best = float(ring)
         for p in range(len(person)):
+            sig = (
+                0.5 * np.linalg.norm(person.a[p] - person.b[p])
+                + np.sqrt(np.linalg.eigvalsh(person.S[p]).max())
+                + np.linalg.norm(person.g[p])
+                + person.r[p]
+            )
+            disc = float(np.linalg.norm(m - 0.5 * (person.a[p] + person.b[p])) - rho - sig)
             if directions > 0:
                 th = 2.0 * np.pi * np.arange(directions) / directions
                 val = float(np.max(m_k(unit(th)) - h_p(unit(th), p)))
@@ -870,8 +1001,8 @@ def envelope_clearance_reference(
                         if fv > val:
                             val, th_best = fv, float(t[0])
                     step *= 0.5
-            best = min(best, val)
-        out[k] = best - caps.radius[k] - Rk
+            best = min(best, max(val - grow, disc))
+        out[k] = best
     return out
 
 

@@ -58,7 +58,7 @@ from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.scenario import ApproachScript
 from svcctl.core.sensor_profile import SensorProfile
 from svcctl.core.simulation import Event, Measurement, RunResult, nominal_reference, simulate
-from svcctl.core.synthetic import perception_settings, person_regions
+from svcctl.core.synthetic import perception_settings, person_regions, unobserved_near_m
 
 FloatArray = NDArray[np.float64]
 
@@ -359,7 +359,7 @@ class BagStream:
                     result.separation_m,
                     t_cap,
                     t_cap + self.t_acq,
-                    self._extra(result, t_cap, f.frame_id),
+                    self._extra(result, perception, t_cap, f.frame_id),
                 )
             )
 
@@ -380,13 +380,17 @@ class BagStream:
         self._view_changed = check.view_changed
         return check.view_changed
 
-    def _extra(self, result: PerceptionResult, t_cap: float, frame_id: str) -> dict[str, Any]:
+    def _extra(
+        self, result: PerceptionResult, perception: Perception, t_cap: float, frame_id: str
+    ) -> dict[str, Any]:
         """The measurement's details; ``adaptive-links`` also gets the people's ellipses."""
         extra: dict[str, Any] = {"people": len(result.people), "frame_id": frame_id}
         ctrl = self.resolved.config.controller
         if ctrl.mode == "adaptive-links":
-            z_d = self.resolved.sensor.position_uncertainty_m
-            extra["regions"] = person_regions(result, t_cap, z_d, ctrl.clear_distance_m)
+            near = unobserved_near_m(self.resolved, self.resolved.sensor)
+            extra["regions"] = person_regions(
+                result, t_cap, perception, ctrl.clear_distance_m, near
+            )
         return extra
 
 

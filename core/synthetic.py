@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.braking import stopping_time
-from svcctl.core.links import PersonRegions
+from svcctl.core.links import PersonRegions, unobserved_floor
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
 from svcctl.core.perception.visibility import VisibilityConfig
 from svcctl.core.perception.workspace import Circle
@@ -231,6 +231,16 @@ def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) 
     return start + sensor.position_uncertainty_m + limb_reach_m(resolved)
 
 
+def unobserved_near_m(resolved: ResolvedPipeline, sensor: SensorProfile) -> float:
+    """``adaptive-links``: unobserved floor within this of the workspace circle is listed
+    piece by piece, the rest is one ring (:func:`svcctl.core.links.unobserved_floor`): the
+    braking start distance, plus what a person covers in two sensor periods (a frame that goes
+    stale) and 0.3 m to spare [m]. Farther unobserved floor limits no link before it is
+    listed."""
+    c = resolved.config.controller
+    return braking_start_distance_m(resolved, sensor) + 2.0 * c.v_h_m_s * sensor.period_s + 0.3
+
+
 def visibility_settings(
     resolved: ResolvedPipeline, sensor: SensorProfile
 ) -> VisibilityConfig | None:
@@ -325,6 +335,7 @@ class RenderedSource:
         #: adaptive-links: also deliver the people's ellipses (svcctl.core.links)
         self.regions = resolved.config.controller.mode == "adaptive-links"
         self.clear_m = resolved.config.controller.clear_distance_m
+        self.near_m = unobserved_near_m(resolved, resolved.sensor)
 
     def _absorbed(
         self, cloud: NDArray[np.floating], robot: Any, a: FloatArray, b: FloatArray, r: FloatArray
@@ -380,17 +391,33 @@ class RenderedSource:
             extra["closest_x_m"], extra["closest_y_m"] = float(cp[0]), float(cp[1])
         if self.regions:
             extra["regions"] = person_regions(
-                result, t_capture_s, self.perception.position_uncertainty_m, self.clear_m
+                result, t_capture_s, self.perception, self.clear_m, self.near_m
             )
         return Reading(result.separation_m, extra)
 
 
 def person_regions(
-    result: PerceptionResult, captured_s: float, z_d_m: float, clear_m: float
-) -> PersonRegions:
-    """Perception's people (their ellipses) as the regions of ``adaptive-links``."""
-    if not result.people:
-        return PersonRegions.empty(captured_s, z_d_m, clear_m)
-    centers = np.array([p.ellipse.center for p in result.people])
-    shapes = np.array([p.ellipse.shape for p in result.people])
-    return PersonRegions.from_ellipses(centers, shapes, captured_s, z_d_m, clear_m)
+    result: PerceptionResult, captured_s: float, perception: Perception, clear_m: float,
+    near_m: float,
+) -> PersonRegions:  # fmt: skip
+    """What one frame says about where people may be, for ``adaptive-links``: the detected
+    people's ellipses (body depth included) and, with the unobserved-region rule on, the
+    floor the frame did not observe (:func:`svcctl.core.links.unobserved_floor`: cells within
+    ``near_m`` of the workspace circle piece by piece, the rest as a ring); the margin is the
+    same as the circle rule's, ``Z_d + C`` (:mod:`svcctl.core.perception.pipeline`)."""
+    margin = perception.position_uncertainty_m + perception.config.limb_reach_m
+    if result.people:
+        centers = np.array([p.ellipse.center for p in result.people])
+        shapes = np.array([p.ellipse.shape for p in result.people])
+        regions = PersonRegions.from_ellipses(centers, shapes, captured_s, margin, clear_m)
+    else:
+        regions = PersonRegions.empty(captured_s, margin, clear_m)
+    grid = perception.free_space
+    if grid is None:
+        return regions
+    ws = perception.workspace
+    floor = unobserved_floor(
+        grid.unobserved_mask(), grid.x0, grid.y0, grid.config.cell_m, ws.center_xy,
+        ws.radius_m, near_m, grid.config.extent_m,
+    )  # fmt: skip
+    return regions.with_unobserved(floor)

@@ -263,6 +263,11 @@ class Perception:
             for f in (np.float32, np.float64)
         }
 
+    @property
+    def free_space(self) -> FreeSpaceGrid | None:
+        """The unobserved-region grid of the last frame processed (None when the rule is off)."""
+        return self._free
+
     def _grid(self, cloud: NDArray[np.floating]) -> tuple[NDArray[np.floating], int]:
         """Validate; decimate an organized cloud (a strided view, no copy). -> (cloud, n_input)."""
         c = cloud

@@ -4,6 +4,7 @@ readable references, the monitor's swept-volume criterion, and the mode end to e
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from svcctl.core.braking import braking_rollout
 from svcctl.core.links import (
     LinkBounds,
     PersonRegions,
+    UnobservedFloor,
     capsule_ends_kernel,
     envelope_clearance_reference,
     envelope_kernel,
@@ -20,6 +22,7 @@ from svcctl.core.links import (
     fk_kernel,
     link_chain,
     stop_excursion,
+    unobserved_floor,
 )
 from svcctl.core.links_monitor import (
     check_links_run,
@@ -43,8 +46,9 @@ def _state(rng: np.random.Generator, speed: float = 1.0) -> tuple[np.ndarray, ..
     return q, qd, qdd
 
 
-def _person(rng: np.random.Generator) -> PersonRegions:
-    """An ellipse and a stadium around the robot, 0.3-1.2 m from the base."""
+def _person(rng: np.random.Generator, ring: bool = False) -> PersonRegions:
+    """An ellipse, a stadium and an unobserved rectangle around the robot, 0.3-1.2 m from the
+    base; with ``ring``, also anyone farther than 0.9-1.3 m from a point near the base."""
     ang = rng.uniform(0, 2 * np.pi)
     c = rng.uniform(0.3, 1.2) * np.array([math.cos(ang), math.sin(ang)])
     a_ax, b_ax, th = rng.uniform(0.1, 0.3), rng.uniform(0.05, 0.1), rng.uniform(0, np.pi)
@@ -54,10 +58,19 @@ def _person(rng: np.random.Generator) -> PersonRegions:
     a3 = np.array([[c[0] + 0.2, c[1], 0.2]])
     b3 = np.array([[c[0] + 0.3, c[1] + 0.2, 1.5]])
     st = PersonRegions.from_capsules(a3, b3, np.array([0.1]), 0.0, 0.0, math.inf)
+    ang2 = ang + rng.uniform(0.5, 2.0)
+    rc = rng.uniform(0.4, 1.0) * np.array([math.cos(ang2), math.sin(ang2)])
+    hx, hy = rng.uniform(0.0, 0.1, 2)
+    half = np.array([hx, 0.0])
+    floor = UnobservedFloor(
+        (rc - half)[None], (rc + half)[None], np.array([[0.0, hy]]),
+        np.array([0.07]), (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
+        float(rng.uniform(0.9, 1.3)) if ring else math.inf,
+    )  # fmt: skip
     return PersonRegions(
         np.vstack([ell.a, st.a]), np.vstack([ell.b, st.b]), np.vstack([ell.S, st.S]),
         np.concatenate([ell.r, st.r]), 0.0, 0.0, math.inf,
-    )  # fmt: skip
+    ).with_unobserved(floor)  # fmt: skip
 
 
 def _kernel_clearance(
@@ -70,25 +83,49 @@ def _kernel_clearance(
         q, qd, qdd, LIM.qdd_max, LIM.qddd_max, LIM.qd_max, DT, ignore,
         ch.qidx, ch.parent, ch.place_R, ch.place_p, ch.axis, ch.prismatic, ch.cap_joint,
         ch.cap_a, ch.cap_b, ch.cap_r, ch.support, ch.lever,
-        person.a, person.b, person.S, person.r, math.inf, lb._dirs, *lb._scratch, out,
+        person.a, person.b, person.S, person.r, person.g, *person.ring_center_xy,
+        person.ring_radius_m, math.inf, lb._dirs, *lb._scratch, out,
     )  # fmt: skip
     return out
 
 
 def _floor_distance(a: np.ndarray, b: np.ndarray, r: np.ndarray, person: PersonRegions) -> float:
-    """Exact floor distance from capsules (K, 3) to the person's pieces, by dense sampling of
-    each ellipse's boundary (inside points are closer to nothing) and exact segment distances."""
+    """Exact floor distance from capsules (K, 3) to the person's pieces and ring: each
+    ellipse's boundary densely sampled (inside points are closer to nothing), each rectangle's
+    edges and the segments exactly (0 when a link end is inside), the ring's circle densely."""
     best = math.inf
     th = np.linspace(0, 2 * np.pi, 360, endpoint=False)
     circle = np.stack([np.cos(th), np.sin(th)], axis=1)
-    for p in range(len(person)):
-        w, V = np.linalg.eigh(person.S[p])
-        boundary = circle @ (V * np.sqrt(np.maximum(w, 0.0))).T
-        for k in range(len(r)):
+    for k in range(len(r)):
+        seg_a, seg_b = a[k : k + 1].copy(), b[k : k + 1].copy()
+        seg_a[:, 2] = seg_b[:, 2] = 0.0
+        if math.isfinite(person.ring_radius_m):  # the farthest point of a segment is an end
+            c = np.asarray(person.ring_center_xy)
+            reach = max(np.linalg.norm(a[k, :2] - c), np.linalg.norm(b[k, :2] - c))
+            best = min(best, max(person.ring_radius_m - reach, 0.0) - r[k])
+        for p in range(len(person)):
+            w, V = np.linalg.eigh(person.S[p])
+            g = person.g[p]
+            if np.any(g != 0.0):  # a rectangle [a, b] + [-g, g], grown by r
+                P = [person.a[p] - g, person.b[p] - g, person.b[p] + g, person.a[p] + g]
+                inside = False
+                for e in (a[k, :2], b[k, :2]):
+                    cross = [
+                        (P[(i + 1) % 4][0] - P[i][0]) * (e[1] - P[i][1])
+                        - (P[(i + 1) % 4][1] - P[i][1]) * (e[0] - P[i][0])
+                        for i in range(4)
+                    ]
+                    inside |= bool(min(cross) >= 0.0 or max(cross) <= 0.0)
+                d = 0.0 if inside else min(
+                    segment_distance_2d(a[k, 0], a[k, 1], b[k, 0], b[k, 1],
+                                        *P[i], *P[(i + 1) % 4])
+                    for i in range(4)
+                )  # fmt: skip
+                best = min(best, d - r[k] - person.r[p])
+                continue
+            boundary = circle @ (V * np.sqrt(np.maximum(w, 0.0))).T
             for end in (person.a[p], person.b[p]):
                 pts = np.column_stack([boundary + end, np.zeros(len(th))])
-                seg_a, seg_b = a[k : k + 1].copy(), b[k : k + 1].copy()
-                seg_a[:, 2] = seg_b[:, 2] = 0.0
                 d = segment_distances(pts, seg_a, seg_b).min() - r[k] - person.r[p]
                 # the whole piece: segment ends and the segment between them
                 d_seg = segment_distance_2d(
@@ -171,9 +208,9 @@ def test_excursion_is_monotone_in_the_state() -> None:
 
 def test_envelope_kernel_matches_the_numpy_reference() -> None:
     rng = np.random.default_rng(4)
-    for _ in range(6):
+    for trial in range(6):
         q, qd, qdd = _state(rng, 0.6)
-        person = _person(rng)
+        person = _person(rng, ring=trial % 2 == 1)
         got = _kernel_clearance(q, qd, qdd, person)
         same = envelope_clearance_reference(BODY, LIM, q, qd, qdd, person, DT, directions=0)
         np.testing.assert_allclose(got, same, atol=1e-9)
@@ -186,9 +223,13 @@ def test_envelope_clearance_bounds_the_swept_distance_from_below() -> None:
     """The envelope contains the links' whole braking sweep: its clearance never exceeds the
     exact floor distance from any roll-out sample's capsules to the person."""
     rng = np.random.default_rng(5)
-    for _ in range(4):
+    for trial in range(9):
         q, qd, qdd = _state(rng, 0.8)
-        person = _person(rng)
+        person = _person(rng, ring=trial % 3 == 1)
+        if trial % 3 == 2:  # the ring alone, through the robot's reach
+            z = np.zeros((0, 2))
+            ring = UnobservedFloor(z, z, z, np.zeros(0), (0.1, -0.1), float(rng.uniform(0.5, 1.0)))
+            person = PersonRegions.empty(0.0, 0.0, math.inf).with_unobserved(ring)
         clearance = _kernel_clearance(q, qd, qdd, person)
         rolls = [
             braking_rollout(float(qd[i]), float(qdd[i]), float(LIM.qdd_max[i]),
@@ -286,8 +327,6 @@ def test_ignoring_the_links_braking_travel_is_caught_on_a_shipped_scenario(
 ) -> None:
     """links-far-end with the ideal sensor: the arm runs toward the person at the task's end;
     an envelope without the links' braking travel lets them get too close."""
-    from pathlib import Path
-
     from svcctl.core.pipeline import resolve_pipeline
     from svcctl.core.simulation import simulate
 
@@ -305,3 +344,105 @@ def test_ignoring_the_links_braking_travel_is_caught_on_a_shipped_scenario(
     assert run.monitor_criterion == "links-swept-volume"
     assert (run.monitor.violations > 0) is caught
     assert run.assumption_violations == []
+
+
+# ------------------------------------------------------------------------------ unobserved floor
+
+
+def test_unobserved_floor_covers_every_unobserved_cell() -> None:
+    """Every unobserved cell's disc (centre, radius h_c = sqrt(2) cell) lies in a rectangle
+    piece (near the circle) or outside the ring's disc (far from it, or beyond the grid)."""
+    rng = np.random.default_rng(8)
+    cell, x0, y0 = 0.05, -2.0, -2.5
+    mask = rng.random((100, 80)) < 0.15
+    mask[40:60, 30:50] = True  # a blind patch
+    center, radius, near = (0.3, 0.0), 0.5, 0.8
+    floor = unobserved_floor(mask, x0, y0, cell, center, radius, near, reach_m=4.0)
+    h_c = math.sqrt(2.0) * cell
+    assert np.all(floor.r == h_c)
+    assert floor.ring_center_xy == center
+    iy, ix = np.nonzero(mask)
+    xy = np.column_stack([x0 + (ix + 0.5) * cell, y0 + (iy + 0.5) * cell])
+    lo = np.minimum(floor.a, floor.b) - np.abs(floor.g)
+    hi = np.maximum(floor.a, floor.b) + np.abs(floor.g)
+    in_piece = np.any(
+        np.all((xy[:, None] >= lo[None] - 1e-12) & (xy[:, None] <= hi[None] + 1e-12), axis=2),
+        axis=1,
+    )
+    outside = np.hypot(xy[:, 0] - center[0], xy[:, 1] - center[1]) - h_c >= floor.ring_radius_m
+    assert np.all(in_piece | outside)
+    near_cells = np.hypot(xy[:, 0] - center[0], xy[:, 1] - center[1]) - radius < near
+    assert np.all(in_piece[near_cells])  # near the circle: piece by piece
+    assert floor.ring_radius_m <= radius + 4.0  # never beyond the grid's reach
+    assert radius + near - h_c <= floor.ring_radius_m
+    assert len(floor.r) < near_cells.sum() / 4  # blocks, not cells
+    # nothing unobserved: no piece, the ring at the grid's reach
+    empty = unobserved_floor(np.zeros_like(mask), x0, y0, cell, center, radius, near, 4.0)
+    assert len(empty.r) == 0
+    assert empty.ring_radius_m == radius + 4.0
+
+
+def test_a_person_the_camera_never_sees_is_braked_for_by_the_links(tmp_path: Path) -> None:
+    """A person in light-absorbing clothes (every pixel on them reads NaN: never detected)
+    walks up to 4 cm beside the hand's path. adaptive-links takes the floor those pixels hide
+    as a possible person (issue 13's unobserved region, piece by piece), so the arm stops
+    beside them: no violation. With the unobserved region ignored it ran on at full speed and
+    the links' monitor catches it (what main did before the unobserved floor reached this
+    mode: 1525 violation periods over 6 s)."""
+    from support import cylinder_script
+
+    from svcctl.core.pipeline import resolve_pipeline
+    from svcctl.core.simulation import nominal_reference, simulate
+
+    script = tmp_path / "dark-beside-the-hand.toml"
+    script.write_text(
+        cylinder_script(
+            "dark-beside-the-hand",
+            4.5,
+            [(0.0, (3.5, 0.4)), (0.5, (3.5, 0.4)), (2.6, (0.74, 0.2)), (4.5, (0.74, 0.2))],
+        )
+        + "[[faults]]\nkind = 'absorbing'\nstart_s = 0.0\nend_s = 4.5\n"
+    )
+    runs = {}
+    for sabotage in ("none", "ignore-unobserved"):
+        r = resolve_pipeline(
+            None,
+            {
+                "scenario": str(script),
+                "controller": {"mode": "adaptive-links", "sabotage": sabotage},
+                "report": {"plots": False, "timeseries": False},
+            },
+        )
+        _, circle = nominal_reference(r)
+        runs[sabotage] = simulate(r, circle=circle)
+    honest, blind = runs["none"], runs["ignore-unobserved"]
+    for run in (honest, blind):
+        assert run.monitor_criterion == "links-swept-volume"
+        assert np.nanmax(run.columns["people"]) == 0  # nobody was ever detected
+    assert honest.monitor.violations == 0
+    qd = np.column_stack([honest.columns[f"qd_{i}"] for i in range(1, 8)])
+    assert np.abs(qd[honest.columns["t_s"] > 3.0]).max() < 0.05  # at rest beside them
+    assert blind.monitor.violations > 100
+
+
+def test_the_links_margin_is_the_circle_rules_z_d_plus_the_limb_reach() -> None:
+    """Perception's and the ideal sensor's regions carry Z_d + C, as the separation does."""
+    from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
+    from svcctl.core.perception.visibility import VisibilityConfig
+    from svcctl.core.perception.workspace import Circle
+    from svcctl.core.synthetic import GroundTruth, IdealSource, person_regions
+
+    circle = Circle((0.3, 0.0), 0.5)
+    config = PerceptionConfig(limb_reach_m=0.4, visibility=VisibilityConfig(extent_m=2.0))
+    perception = Perception(config, np.eye(4), circle, 0.05)
+    nobody = PerceptionResult(math.inf, math.inf, (), None, 0, 0, 0, 0)
+    grid = perception.free_space
+    assert grid is not None
+    grid.reset()  # nothing observed at all
+    regions = person_regions(nobody, 1.0, perception, 4.0, near_m=0.6)
+    assert regions.z_d_m == pytest.approx(0.45)
+    assert regions.n_unobserved == len(regions) > 0  # the unobserved floor, piece by piece
+    assert regions.ring_radius_m == pytest.approx(0.5 + 0.6 - 0.05 * math.sqrt(2.0), abs=0.06)
+    truth = GroundTruth(None, circle, np.zeros(1))
+    ideal = IdealSource(truth, 0.05, limb_reach_m=0.4, regions=True, clear_m=4.0)
+    assert ideal.read(0.0, np.zeros(7)).extra["regions"].z_d_m == pytest.approx(0.45)
