@@ -29,13 +29,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.errors import SolverError
-from svcctl.core.fast import control_kernel
+from svcctl.core.fast import braking_command_kernel, control_kernel
 from svcctl.core.kinematics import Kinematics
 from svcctl.core.links import LinkBounds, PersonRegions, links_control_kernel
 from svcctl.core.pipeline import ControllerConfig
 from svcctl.core.qp import BoxQP, BoxSolver, make_solver
 from svcctl.core.robot_profile import RobotProfile
-from svcctl.core.safe_bounds import braking_command, command_bounds
+from svcctl.core.safe_bounds import command_bounds
 from svcctl.core.trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -173,7 +173,7 @@ class Controller:
         if not feasible:
             s = 0.0
             fallback = "infeasible bounds"
-            command = braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
+            command = self._braking_command(qd, qdd)
         elif inside and not self.always_solve:
             command = self._u.copy()
         else:
@@ -184,7 +184,7 @@ class Controller:
             except SolverError as exc:
                 s = 0.0
                 fallback = str(exc)
-                command = braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
+                command = self._braking_command(qd, qdd)
         self.time_scale = s
         self.tau = min(self.tau + s * dt, self.traj.duration_s)
         e, v_fb, vt = self._e, self._v_fb, self._v_traj
@@ -230,9 +230,16 @@ class Controller:
         lim, dt, p = self.lim, self.dt, self._pinned
         reach_lo = qd + np.maximum(-lim.qdd_max, qdd - lim.qddd_max * dt) * dt
         reach_hi = qd + np.minimum(lim.qdd_max, qdd + lim.qddd_max * dt) * dt
-        brake = np.clip(braking_command(qd, qdd, lim.qdd_max, lim.qddd_max, dt), reach_lo, reach_hi)
+        brake = np.clip(self._braking_command(qd, qdd), reach_lo, reach_hi)
         for arr in (self._lo, self._hi, self._safe_lo, self._safe_hi):
             arr[p] = brake[p]
+
+    def _braking_command(self, qd: FloatArray, qdd: FloatArray) -> FloatArray:
+        """The discrete robot's time-optimal braking step for every joint
+        (:func:`svcctl.core.safe_bounds.braking_command`, compiled)."""
+        out = np.empty_like(qd)
+        braking_command_kernel(qd, qdd, self.lim.qdd_max, self.lim.qddd_max, self.dt, out)
+        return out
 
     def _misprinted_box(self, qd: FloatArray, qdd: FloatArray, t_avail: float) -> None:
         """Sabotage for mutation tests: the seed's Eq. 5 (2.5 / j), clipped naively."""

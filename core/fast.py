@@ -41,37 +41,228 @@ def stop_duration_1(v: float, a: float, A: float, J: float) -> float:
     return (a + 2.0 * ap) / J
 
 
+#: Velocity and acceleration round-off in the discrete stop conditions, as in
+#: :mod:`svcctl.core.braking` (REST_TOLERANCE [rad/s], ACCEL_TOLERANCE [rad/s^2]).
+REST_TOLERANCE = 1e-12
+ACCEL_TOLERANCE = 1e-9
+
+
 @_jit
-def upper_1(
-    v0: float, a0: float, T: float, A: float, J: float, dt: float
-) -> tuple[float, bool, bool]:
-    """:func:`svcctl.core.safe_bounds._upper` for one joint: (c, feasible, limiting)."""
-    a_top = min(A, a0 + J * dt)
-    a_bot = max(-A, a0 - J * dt)
-    c_top = v0 + a_top * dt
-    if stop_duration_1(c_top, a_top, A, J) <= T + T_TOLERANCE_S:
-        return c_top, True, False
-    if c_top + a_top * abs(a_top) / (2.0 * J) < 0.0:
-        return c_top, False, True
-    b = 4.0 * J * dt + 2.0 * J * T
-    disc = b * b - 4.0 * (4.0 * J * v0 - J * J * T * T)
-    a_star = math.nan
-    if disc >= 0.0:
-        a_short = 0.5 * (-b + math.sqrt(disc))
-        c_short = v0 + a_short * dt
-        if J * c_short + 0.5 * a_short * a_short <= A * A and a_short <= J * T:
-            a_star = a_short
-    if math.isnan(a_star):
-        k = dt + A / J
-        disc2 = k * k - 2.0 * (v0 + A * A / J - A * T) / J
-        if disc2 >= 0.0:
-            a_star = J * (-k + math.sqrt(disc2))
-    if math.isnan(a_star) or a_star < a_bot - 1e-6:
-        return v0 + a_bot * dt, False, True
-    a_n = min(max(a_star, a_bot), a_top)
-    c = v0 + a_n * dt
-    ok = stop_duration_1(c, a_n, A, J) <= T + T_TOLERANCE_S
-    return c, ok, True
+def stop_sum_1(x: float, n: int, A: float, u: float) -> float:
+    """:func:`svcctl.core.braking.discrete_stop_sum` in closed form (arithmetic series)."""
+    if n <= 0:
+        return 0.0
+    nf = float(n)
+    # Terms k < kc follow the ramp down x - (k+1) u, the rest the ramp up -(n-k) u; each is
+    # clipped at -A.
+    kc = min(max(math.floor((x / u + nf - 1.0) / 2.0) + 1.0, 0.0), nf)
+    kd = min(max(math.floor((x + A) / u), 0.0), kc)
+    jr = min(max(math.floor(A / u), 0.0), nf - kc)
+    return (
+        kd * x - u * kd * (kd + 1.0) / 2.0 - A * (kc - kd)
+        - u * jr * (jr + 1.0) / 2.0 - A * (nf - kc - jr)
+    )  # fmt: skip
+
+
+@_jit
+def _stop_sum_slope(x: float, n: int, A: float, u: float) -> float:
+    """d/dx of :func:`stop_sum_1` (from the right): the unclipped ramp-down terms."""
+    nf = float(n)
+    kc = min(max(math.floor((x / u + nf - 1.0) / 2.0) + 1.0, 0.0), nf)
+    return min(max(math.floor((x + A) / u), 0.0), kc)
+
+
+@_jit
+def release_sum_1(x: float, u: float) -> float:
+    """:func:`svcctl.core.braking.release_sum` in closed form."""
+    if x >= -u:
+        return 0.0
+    m = math.ceil(-x / u) - 1.0
+    return m * x + u * m * (m + 1.0) / 2.0
+
+
+@_jit
+def release_accel_1(v: float, u: float, dt: float) -> float:
+    """:func:`svcctl.core.braking.release_accel` in closed form.
+
+    With p periods of release (p (p+1)/2 >= v / (u dt), the smallest such p >= 1) the lowest
+    acceleration is ``-v / (p dt) - u (p - 1) / 2``.
+    """
+    if v <= 0.0:
+        return -v / dt
+    w = v / (u * dt)
+    p = max(math.ceil((math.sqrt(1.0 + 8.0 * w) - 1.0) / 2.0), 1.0)
+    while p > 1.0 and (p - 1.0) * p / 2.0 >= w:
+        p -= 1.0
+    while p * (p + 1.0) / 2.0 < w:
+        p += 1.0
+    return -v / (p * dt) - u * (p - 1.0) / 2.0
+
+
+@_jit
+def _releases_in_time(v: float, a: float, u: float, dt: float) -> bool:
+    return v + dt * release_sum_1(a, u) >= -REST_TOLERANCE
+
+
+@_jit
+def _stops_within(v: float, a: float, n: int, A: float, u: float, dt: float) -> bool:
+    """:func:`svcctl.core.braking.stops_within`."""
+    return (
+        abs(a) <= (n + 1) * u + ACCEL_TOLERANCE
+        and v + dt * stop_sum_1(a, n, A, u) <= REST_TOLERANCE
+    )
+
+
+@_jit
+def stop_periods_1(v: float, a: float, A: float, J: float, dt: float) -> int:
+    """:func:`svcctl.core.braking.discrete_stop_periods`, searched from the continuous stop."""
+    u = J * dt
+    if abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE:
+        return 0
+    if not (v > REST_TOLERANCE or (abs(v) <= REST_TOLERANCE and a > 0.0)):
+        v, a = -v, -a
+    if not _releases_in_time(v, a, u, dt):
+        v, a = -v, -a
+    guess = max(int(stop_duration_1(v, a, A, J) / dt), 1)
+    # lo: not enough periods (0 never is: the joint is not at rest); hi: enough.
+    if _stops_within(v, a, guess, A, u, dt):
+        hi, step = guess, 1
+        lo = hi - step
+        while lo >= 1 and _stops_within(v, a, lo, A, u, dt):
+            hi = lo
+            step *= 2
+            lo = hi - step
+        lo = max(lo, 0)
+    else:
+        lo, step = guess, 1
+        hi = lo + step
+        while not _stops_within(v, a, hi, A, u, dt):
+            lo = hi
+            step *= 2
+            hi = lo + step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if _stops_within(v, a, mid, A, u, dt):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@_jit
+def braking_accel_1(v: float, a: float, A: float, J: float, dt: float) -> float:
+    """:func:`svcctl.core.braking.discrete_braking_accel` (the time-optimal braking step)."""
+    u = J * dt
+    if abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE:
+        return 0.0
+    s = 1.0 if v > REST_TOLERANCE or (abs(v) <= REST_TOLERANCE and a > 0.0) else -1.0
+    v, a = s * v, s * a
+    lo, hi = max(-A, a - u), min(A, a + u)
+    return s * min(max(lo, release_accel_1(v, u, dt)), hi)
+
+
+@_jit
+def cap_upper_1(
+    v: float, lo: float, hi: float, n: int, A: float, J: float, dt: float
+) -> tuple[float, float]:
+    """:func:`svcctl.core.braking.cap_interval`: the x in [lo, hi] with
+    ``v + x dt + S_n(x) dt <= 0``, an interval [lo, x_max] (lo > hi when empty). The upper end
+    by Newton's method on that convex piecewise-linear function (bracketed, from above, each
+    step aimed just below the root)."""
+    u = J * dt
+    if lo > hi:
+        return lo, hi
+    h_hi = v + hi * dt + dt * stop_sum_1(hi, n, A, u)
+    if h_hi <= 0.0:
+        return lo, hi
+    h_lo = v + lo * dt + dt * stop_sum_1(lo, n, A, u)
+    if h_lo > REST_TOLERANCE:
+        return 1.0, 0.0
+    if h_lo > 0.0:  # tight within round-off: only lo, which carries the residual no further
+        return lo, lo
+    good, bad, x, hx = lo, hi, hi, h_hi
+    for _ in range(200):
+        slope = dt * (1.0 + _stop_sum_slope(x, n, A, u))
+        x_new = x - hx / slope * (1.0 + 1e-9) - 1e-15  # aim just below the root
+        if not good < x_new < bad:
+            x_new = 0.5 * (good + bad)
+        x = x_new
+        hx = v + x * dt + dt * stop_sum_1(x, n, A, u)
+        if hx <= 0.0:
+            good = x
+            if hx >= -1e-14:
+                break
+        else:
+            bad = x
+        if bad - good <= 1e-13 * max(1.0, abs(bad)):
+            break
+    return lo, good
+
+
+@_jit
+def accel_interval_1(
+    v: float, a: float, n: int, A: float, J: float, dt: float
+) -> tuple[float, float, bool]:
+    """:func:`svcctl.core.braking.next_accel_interval`."""
+    s = 1.0 if v > 0.0 or (v == 0.0 and a >= 0.0) else -1.0
+    v, a = s * v, s * a
+    u = J * dt
+    fit = (n + 1) * u + ACCEL_TOLERANCE
+    r_lo, r_hi = max(-A, a - u, -fit), min(A, a + u, fit)
+    a_rel = release_accel_1(v, u, dt)
+    if a_rel <= r_hi + ACCEL_TOLERANCE:  # releasing at once is enough, within round-off
+        a_rel = min(a_rel, r_hi)
+    p_lo, p_hi = cap_upper_1(v, max(r_lo, a_rel), r_hi, n, A, J, dt)
+    m_lo, m_hi = cap_upper_1(-v, -min(r_hi, a_rel), -r_lo, n, A, J, dt)
+    lo, hi = -m_hi, -m_lo
+    if p_lo <= p_hi and m_lo <= m_hi:
+        lo, hi = min(lo, p_lo), max(hi, p_hi)
+    elif p_lo <= p_hi:
+        lo, hi = p_lo, p_hi
+    elif not m_lo <= m_hi:
+        return 0.0, 0.0, False
+    return (lo, hi, True) if s > 0.0 else (-hi, -lo, True)
+
+
+@_jit
+def deadline_periods_1(t_avail: float, A: float, J: float, dt: float) -> int:
+    """:func:`svcctl.core.braking.discrete_deadline_periods` (finite t_avail)."""
+    return max(0, math.floor((t_avail - 2.5 * A / J) / dt + 1e-9) - 1)
+
+
+@_jit
+def braking_command_kernel(
+    qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float, out: FloatArray
+) -> None:
+    """:func:`svcctl.core.safe_bounds.braking_command` into ``out``."""
+    for i in range(qd.shape[0]):
+        out[i] = qd[i] + braking_accel_1(qd[i], qdd[i], A[i], J[i], dt) * dt
+
+
+@_jit
+def rollout_periods_kernel(
+    qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float, out: FloatArray
+) -> None:
+    """The monitor's roll-out: per row of ``qd``/``qdd`` (T, n), the periods until every joint
+    is at rest braking with :func:`braking_accel_1` through the rate limiter's arithmetic
+    (:func:`svcctl.core.braking.discrete_rollout`), into ``out`` (T,)."""
+    rows, n = qd.shape
+    for r in range(rows):
+        worst = 0
+        for i in range(n):
+            v, a = qd[r, i], qdd[r, i]
+            u = J[i] * dt
+            k = 0
+            while not (abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE):
+                c = v + braking_accel_1(v, a, A[i], J[i], dt) * dt
+                a_n = min(max((c - v) / dt, a - u), a + u)
+                a = min(max(a_n, -A[i]), A[i])
+                v = v + a * dt
+                k += 1
+                if k > 100_000_000:
+                    break
+            worst = max(worst, k)
+        out[r] = worst
 
 
 @_jit
@@ -96,26 +287,34 @@ def bounds_kernel(
     pinned: BoolArray,
 ) -> float:
     """:func:`svcctl.core.safe_bounds.command_bounds` without the pinned joints' braking
-    command (the caller fills those in). Writes the outputs; returns max_i T_i [s]."""
+    command (the caller fills those in). Writes the outputs; returns max_i T_i [s]
+    (t'_stop - 2.5 a_i / j_i - dt)."""
     n = qd.shape[0]
     apply_safe = safe and math.isfinite(t_avail)
     t_left = -math.inf
     for i in range(n):
         reach_lo = qd[i] + max(-A[i], qdd[i] - J[i] * dt) * dt
         reach_hi = qd[i] + min(A[i], qdd[i] + J[i] * dt) * dt
-        low = max(-qd_max[i], reach_lo)
-        high = min(qd_max[i], reach_hi)
+        u = J[i] * dt
+        # The velocity limit as a bound the joint can still release its acceleration before.
+        v_hi = qd[i] - release_accel_1(qd_max[i] - qd[i], u, dt) * dt
+        v_lo = qd[i] + release_accel_1(qd_max[i] + qd[i], u, dt) * dt
+        low = max(-qd_max[i], reach_lo, min(v_lo, reach_hi))
+        high = min(qd_max[i], reach_hi, max(v_hi, reach_lo))
         pinned[i] = False
         safe_lo[i] = -math.inf
         safe_hi[i] = math.inf
         if apply_safe:
-            T = max(max(t_avail, 0.0) - 2.5 * A[i] / J[i] - 2.0 * dt, 0.0)
-            t_left = max(t_left, T)
-            s_hi, ok_hi, lim_hi = upper_1(qd[i], qdd[i], T, A[i], J[i], dt)
-            neg_lo, ok_lo, lim_lo = upper_1(-qd[i], -qdd[i], T, A[i], J[i], dt)
-            low = max(low, -neg_lo)
-            high = min(high, s_hi)
-            if not (ok_hi and ok_lo) or low > high:
+            t_left = max(t_left, max(t_avail, 0.0) - 2.5 * A[i] / J[i] - dt)
+            periods = deadline_periods_1(max(t_avail, 0.0), A[i], J[i], dt)
+            a_lo, a_hi, ok = accel_interval_1(qd[i], qdd[i], periods, A[i], J[i], dt)
+            lim_lo = lim_hi = False
+            if ok:
+                lim_lo = a_lo > max(-A[i], qdd[i] - J[i] * dt) + 1e-12
+                lim_hi = a_hi < min(A[i], qdd[i] + J[i] * dt) - 1e-12
+                low = max(low, qd[i] + a_lo * dt)
+                high = min(high, qd[i] + a_hi * dt)
+            if not ok or low > high:
                 pinned[i] = True
             if lim_hi or pinned[i]:
                 safe_hi[i] = high

@@ -39,7 +39,7 @@ import numpy as np
 import pinocchio as pin
 from pydantic import ValidationError
 
-from svcctl.core.braking import stopping_times, worst_case_rollout
+from svcctl.core.braking import discrete_worst_stop_s, stopping_times, worst_case_rollout
 from svcctl.core.config_loading import problems_from_validation, read_toml, resolve_path
 from svcctl.core.errors import InputError, Problem
 from svcctl.core.model_checks import ModelCheck, check_model
@@ -268,6 +268,43 @@ def _urdf_problems(
     return out
 
 
+#: Slack on the discrete stop against Eq. 3 [s] (round-off only).
+DISCRETE_STOP_TOLERANCE_S = 1e-9
+#: Jerk ramps a / j longer than this [s] are not rolled out period by period (see below).
+MAX_CHECKED_RAMP_S = 1.0
+
+
+def _discrete_stop_problems(sheets: list[JointSheet], dt: float, file: str) -> list[Problem]:
+    """Eq. 3 must bound the stop of the robot as the controller drives it: the rate limiter holds
+    the acceleration per period of ``dt`` (issue 14). When the period is long against a / j the
+    discrete stop from Eq. 3's worst state outlasts Eq. 3, and every figure built on it (Eq. 5's
+    band, the braking start distance) understates what the joint needs."""
+    if dt <= 0.0:
+        return []
+    out = []
+    for s in sheets:
+        A, j = s.acceleration_max, s.jerk_max
+        if A / j > MAX_CHECKED_RAMP_S:
+            continue  # a jerk ramp of seconds: the unit heuristic reports it; Eq. 3's 2.5 a/j
+            # margin then dwarfs the period (the discrete stop exceeds Eq. 3 only for a/j < dt)
+        excess, speed = discrete_worst_stop_s(s.velocity_max, A, j, dt)
+        if excess > DISCRETE_STOP_TOLERANCE_S:
+            eq3 = speed / A + 2.5 * A / j
+            out.append(
+                Problem(
+                    f"at the {dt * 1e3:g} ms control period the rate-limited joint needs "
+                    f"{(eq3 + excess) * 1e3:.4g} ms to stop from {speed:.4g} rad/s still "
+                    f"accelerating at {A:g} rad/s^2, longer than Eq. 3's {eq3 * 1e3:.4g} ms: "
+                    f"the jerk ramp a/j = {A / j * 1e3:.3g} ms is too short against the period "
+                    "for Eq. 3-5 to bound the discrete stop (is jerk_max too high?)",
+                    file,
+                    "jerk_max",
+                    s.name,
+                )
+            )
+    return out
+
+
 def _rows(sheets: list[JointSheet]) -> tuple[JointRow, ...]:
     if not sheets:
         return ()
@@ -348,6 +385,8 @@ def check_robot_sheet(
         except ValidationError:
             continue  # already reported by the whole-profile validation above
     rows = _rows(sheets)
+    problems.extend(_discrete_stop_problems(sheets, dt, file))
+    problems.sort(key=lambda p: -1 if p.joint is None else order.get(p.joint, len(raw)))
     name = data.get("name")
     robot = name if isinstance(name, str) else None
 

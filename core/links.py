@@ -103,7 +103,7 @@ from numpy.typing import NDArray
 
 from svcctl.core.braking import braking_rollout
 from svcctl.core.errors import InputError
-from svcctl.core.fast import pose_error_kernel, qp_kernel, stop_duration_1, upper_1
+from svcctl.core.fast import accel_interval_1, pose_error_kernel, qp_kernel, stop_duration_1
 from svcctl.core.robot_body import RobotBody
 from svcctl.core.robot_profile import JointArrays
 
@@ -791,11 +791,16 @@ def links_control_kernel(
         if math.isfinite(Ti):
             qd_brake[i] = min(max((Ti - A[i] / Jk[i]) * A[i], 0.0), qd_max[i])
             t_left = max(t_left, Ti)
-            s_hi, ok_hi, lim_hi = upper_1(qd[i], qdd[i], Ti, A[i], Jk[i], dt)
-            neg_lo, ok_lo, lim_lo = upper_1(-qd[i], -qdd[i], Ti, A[i], Jk[i], dt)
-            low = max(low, -neg_lo)
-            high = min(high, s_hi)
-            if not (ok_hi and ok_lo) or low > high:
+            # the discrete stop from the next state ends within floor(T_j / dt) periods
+            a_lo, a_hi, ok = accel_interval_1(
+                qd[i], qdd[i], max(math.floor(Ti / dt + 1e-9), 0), A[i], Jk[i], dt
+            )
+            lim_lo = ok and a_lo > max(-A[i], qdd[i] - Jk[i] * dt) + 1e-12
+            lim_hi = ok and a_hi < min(A[i], qdd[i] + Jk[i] * dt) - 1e-12
+            if ok:
+                low = max(low, qd[i] + a_lo * dt)
+                high = min(high, qd[i] + a_hi * dt)
+            if not ok or low > high:
                 pinned[i] = True
             if lim_hi or pinned[i]:
                 safe_hi[i] = high

@@ -472,13 +472,13 @@ def simulate(
         criterion = "links-swept-volume"
         mon = check_run(
             data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], np.full(done, np.inf), lim,
-            ccfg.v_h_m_s,
+            ccfg.v_h_m_s, dt,
         )  # fmt: skip
     else:
         if links_mode:  # a replay: the measured clearance of the nearest link (no truth)
             criterion = "links-measured-clearance"
         mon = check_run(
-            data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s
+            data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s, dt
         )
     assumptions = run_assumptions(
         resolved,

@@ -8,18 +8,26 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from svcctl.core import braking
 from svcctl.core.fast import (
+    accel_interval_1,
     bounds_kernel,
+    braking_accel_1,
+    braking_command_kernel,
     pose_error_kernel,
     qp_kernel,
     rate_limit_kernel,
+    release_accel_1,
+    release_sum_1,
+    rollout_periods_kernel,
     stop_duration_1,
-    upper_1,
+    stop_periods_1,
+    stop_sum_1,
 )
 from svcctl.core.kinematics import Pose, pose_error
 from svcctl.core.qp import build_qp
 from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.safe_bounds import _upper, command_bounds, stop_duration
+from svcctl.core.safe_bounds import braking_command, command_bounds, stop_duration
 
 LIM = load_robot_profile("franka-panda").arrays()
 DT = 1e-3
@@ -27,20 +35,68 @@ unit = st.floats(-1, 1)
 
 
 @settings(max_examples=500, deadline=None)
-@given(v=st.floats(-3, 3), a=unit, T=st.floats(0, 0.5), i=st.integers(0, 6))
-def test_scalar_kernels_match_numpy(v: float, a: float, T: float, i: int) -> None:
+@given(v=st.floats(-3, 3), a=unit, i=st.integers(0, 6))
+def test_stop_duration_kernel_matches_numpy(v: float, a: float, i: int) -> None:
     A, J = LIM.qdd_max[i : i + 1], LIM.qddd_max[i : i + 1]
     acc = a * A[0]
     assert (
         stop_duration_1(v, acc, A[0], J[0])
         == stop_duration(np.array([v]), np.array([acc]), A, J)[0]
     )
-    c, ok, limiting = upper_1(v, acc, T, A[0], J[0], DT)
-    c_ref, ok_ref, lim_ref = _upper(np.array([v]), np.array([acc]), np.array([T]), A, J, DT)
-    assert ok == bool(ok_ref[0])
-    assert limiting == bool(lim_ref[0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    A=st.floats(1.0, 30.0),
+    J=st.floats(100.0, 20000.0),
+    v=st.floats(-3, 3),
+    scale=st.sampled_from([0.1, 0.01, 0.001]),
+    a=unit,
+    n=st.integers(0, 300),
+)
+def test_discrete_braking_kernels_match_the_references(
+    A: float, J: float, v: float, scale: float, a: float, n: int
+) -> None:
+    """Closed forms and Newton (fast) against explicit sums and bisection (braking.py); short
+    stops (scaled speeds) keep the references quick."""
+    v, acc, u = v * scale, a * A, J * DT
+    x = acc - 0.7 * u
+    assert stop_sum_1(x, n, A, u) == pytest.approx(braking.discrete_stop_sum(x, n, A, u), abs=1e-9)
+    assert release_sum_1(x, u) == pytest.approx(braking.release_sum(x, u), abs=1e-9)
+    assert release_accel_1(v, u, DT) == pytest.approx(braking.release_accel(v, u, DT), abs=1e-7)
+    periods = stop_periods_1(v, acc, A, J, DT)
+    assert periods == braking.discrete_stop_periods(v, acc, A, J, DT)
+    assert braking_accel_1(v, acc, A, J, DT) == pytest.approx(
+        braking.discrete_braking_accel(v, acc, A, J, DT), abs=1e-7
+    )
+    lo, hi, ok = accel_interval_1(v, acc, n, A, J, DT)
+    lo_r, hi_r, ok_r = braking.next_accel_interval(v, acc, n, A, J, DT)
+    assert ok == ok_r
     if ok:
-        assert abs(c - c_ref[0]) < 1e-12
+        assert (lo, hi) == pytest.approx((lo_r, hi_r), abs=1e-7)
+    assert len(braking.discrete_rollout(v, acc, A, J, DT)) - 1 == periods
+    cmd = np.zeros(1)
+    braking_command_kernel(np.array([v]), np.array([acc]), np.array([A]), np.array([J]), DT, cmd)
+    ref = braking_command(np.array([v]), np.array([acc]), np.array([A]), np.array([J]), DT)
+    assert cmd[0] == pytest.approx(ref[0], abs=1e-10)
+
+
+def test_the_monitor_rollout_counts_the_exact_stop_of_every_joint() -> None:
+    """rollout_periods_kernel (the monitor) rolls the braking step through the rate limiter's
+    arithmetic; its count is the exact stop count, full speeds and sheets included."""
+    rng = np.random.default_rng(5)
+    rows = 300
+    A, J = rng.uniform(1, 30, 7), rng.uniform(100, 20000, 7)
+    qd = rng.uniform(-3, 3, (rows, 7)) * rng.choice([1.0, 0.01], (rows, 1))
+    qdd = rng.uniform(-1, 1, (rows, 7)) * A
+    qd[rng.random((rows, 7)) < 0.1] = 0.0
+    out = np.zeros(rows)
+    rollout_periods_kernel(qd, qdd, A, J, DT, out)
+    want = [
+        max(stop_periods_1(qd[r, i], qdd[r, i], A[i], J[i], DT) for i in range(7))
+        for r in range(rows)
+    ]
+    np.testing.assert_array_equal(out, want)
 
 
 @settings(max_examples=500, deadline=None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from support import sheet
 
@@ -257,3 +258,40 @@ def test_unreadable_inputs_raise(tmp_path: Path) -> None:
 def test_bad_v_h_or_dt(v_h: float, dt: float, match: str) -> None:
     with pytest.raises(InputError, match=match):
         check_robot_sheet("franka-panda", [], v_h=v_h, dt=dt)
+
+
+def test_a_sheet_whose_1khz_stop_outlasts_eq3_is_refused(tmp_path: Path) -> None:
+    """Issue 14: with a / j far below the 1 ms period the rate-limited joint's stop from Eq. 3's
+    worst state takes longer than Eq. 3 (here 0.875 ms longer): invalid, naming joint and field.
+    The same joint with a / j of a few periods (Table I, or jerk_max = 500) is accepted."""
+    edits = (
+        "acceleration_max = 15.0\njerk_max = 7500.0",
+        "acceleration_max = 1.0\njerk_max = 20000.0",
+    )
+    r = check_robot_sheet(sheet(tmp_path, edits), SENSORS)
+    assert not r.valid
+    assert found(r) == {("panda_joint1", "jerk_max")}
+    m = message(r, "panda_joint1", "jerk_max")
+    assert "Eq. 3" in m
+    assert "1 ms" in m
+    assert check_robot_sheet(
+        sheet(tmp_path, (edits[0], edits[0].replace("7500.0", "500.0"))), SENSORS
+    ).valid
+    assert check_robot_sheet("franka-panda", SENSORS, dt=0.0).valid  # no period, no discrete stop
+
+
+def test_the_discrete_stop_check_is_the_supremum_over_speeds() -> None:
+    """discrete_worst_stop_s against the stop count on a grid of speeds and accelerations: no
+    state of the sheet stops slower than the returned supremum says."""
+    from svcctl.core.braking import discrete_worst_stop_s
+    from svcctl.core.fast import stop_periods_1
+
+    for A, J in ((15.0, 7500.0), (1.0, 20000.0), (3.0, 20000.0), (30.0, 100.0)):
+        excess, _ = discrete_worst_stop_s(2.0, A, J, 1e-3)
+        worst = max(
+            stop_periods_1(v, a, A, J, 1e-3) * 1e-3 - (v / A + 2.5 * A / J)
+            for v in np.linspace(1e-6, 2.0, 200)
+            for a in np.linspace(-A, A, 11)
+        )
+        assert worst <= excess + 1e-12
+        assert worst >= excess - (2.0 / 199) / A - 1e-12  # the grid comes within one step

@@ -12,11 +12,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from support import ruckig_stop
 
-from svcctl.core.braking import available_stop_time, braking_rollout, braking_velocity_limits
+from svcctl.core.braking import (
+    available_stop_time,
+    braking_velocity_limits,
+    discrete_stop_periods,
+)
 from svcctl.core.controller import Controller
 from svcctl.core.errors import SolverError
 from svcctl.core.kinematics import Kinematics
@@ -240,23 +245,25 @@ def test_the_monitor_never_passes_a_state_that_cannot_stop_in_time(
     sep = rng.uniform(0.0, 0.6 * near + 1e-3, rows)
     sep[rng.random(rows) < 0.1] = np.nan
     t = np.arange(rows) * DT
-    mon = check_run(t, qd, qdd, sep, LIM, v_h)
+    mon = check_run(t, qd, qdd, sep, LIM, v_h, DT)
     cannot_stop = False
     for k in range(rows):
         d = 0.0 if math.isnan(sep[k]) else sep[k]
         t_col = d / v_h
-        stops = [
-            ruckig_stop(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i])[0] for i in range(N)
-        ]
-        rollouts = [
-            braking_rollout(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i]).duration_s
+        # the discrete robot's exact stop (test_discrete_braking: a linear program's optimum)
+        stop = DT * max(
+            discrete_stop_periods(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i], DT)
             for i in range(N)
-        ]
-        np.testing.assert_allclose(stops, rollouts, atol=1e-9)
-        if max(stops) > t_col + 1e-6:
+        )
+        ruckig = max(
+            ruckig_stop(qd[k, i], qdd[k, i], LIM.qdd_max[i], LIM.qddd_max[i])[0] for i in range(N)
+        )
+        assert abs(stop - ruckig) <= 5 * DT  # near the continuous oracle
+        assert mon.stop_duration_s[k] == pytest.approx(stop, abs=1e-12)
+        if stop > t_col + 1e-9:
             cannot_stop = True
-            assert mon.violation[k], f"row {k}: stop {max(stops):.6f} s > t_col {t_col:.6f} s"
-        elif max(stops) < t_col - 1e-6:
+            assert mon.violation[k], f"row {k}: stop {stop:.6f} s > t_col {t_col:.6f} s"
+        else:
             assert not mon.violation[k]  # nor does it flag a state that can stop
     if cannot_stop:
         assert mon.violations > 0  # so the report's "compliant" is false
