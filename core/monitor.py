@@ -19,12 +19,17 @@ scripted person never walks faster than :math:`v_h`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.fast import rollout_periods_kernel
+from svcctl.core.perception.workspace import Circle
 from svcctl.core.robot_profile import JointArrays
+
+if TYPE_CHECKING:
+    from svcctl.core.robot_body import RobotBody
 
 FloatArray = NDArray[np.float64]
 
@@ -41,6 +46,13 @@ class MonitorResult:
     violation: NDArray[np.bool_]  # (T,)
     first_violation_s: float | None
     assumption_violations: list[str] = field(default_factory=list)
+    #: (T,) how far the robot reached beyond the workspace circle [m] (<= 0: inside; empty when
+    #: no circle was judged); a breach is a violation.
+    workspace_excess_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def breaches(self) -> int:
+        return int(np.count_nonzero(self.workspace_excess_m > CONTAINMENT_TOLERANCE_M))
 
     @property
     def violations(self) -> int:
@@ -78,3 +90,88 @@ def check_run(
     violation = t_col + TIME_TOLERANCE_S < D
     first = float(t_s[np.argmax(violation)]) if violation.any() else None
     return MonitorResult(D, t_col, violation, first)
+
+
+#: A capsule this far outside the workspace circle is a breach [m] (round-off only).
+CONTAINMENT_TOLERANCE_M = 1e-9
+
+
+def with_containment(result: MonitorResult, t_s: FloatArray, excess_m: FloatArray) -> MonitorResult:
+    """``result`` with the workspace check: each period the robot leaves the circle (excess above
+    :data:`CONTAINMENT_TOLERANCE_M`) is a violation too."""
+    violation = result.violation | (excess_m > CONTAINMENT_TOLERANCE_M)
+    first = float(t_s[np.argmax(violation)]) if violation.any() else None
+    return MonitorResult(
+        result.stop_duration_s,
+        result.time_to_collision_s,
+        violation,
+        first,
+        result.assumption_violations,
+        excess_m,
+    )
+
+
+def body_excess_m(body: RobotBody, q: FloatArray, circle: Circle) -> float:
+    """How far the robot's XY projection at q reaches beyond the circle [m] (<= 0: inside).
+
+    A capsule (segment a-b, radius r) projects to the stadium of its endpoint discs, so its
+    farthest point from the center c is ``max(|a_xy - c|, |b_xy - c|) + r``.
+    """
+    caps = body.capsules(q)
+    c = circle.center
+    da = np.hypot(caps.a[:, 0] - c[0], caps.a[:, 1] - c[1])
+    db = np.hypot(caps.b[:, 0] - c[0], caps.b[:, 1] - c[1])
+    return float((np.maximum(da, db) + caps.radius).max() - circle.radius_m)
+
+
+def lever_arms_m(body: RobotBody) -> FloatArray:
+    """Per profile joint i: an upper bound [m] on the distance from joint i's axis to any point
+    of the bodies it moves, whatever q (the joint offsets along the chain plus the capsule's
+    extent). A point then moves at most ``sum_i |qd_i| lever_i`` [m/s]."""
+    model = body.model
+    out = np.zeros(body.n)
+    slot = {}
+    for jid in range(1, model.njoints):
+        iq = model.joints[jid].idx_q
+        for i, k in enumerate(body._idx_q):
+            if k == iq:
+                slot[jid] = i
+    ext = np.maximum(np.linalg.norm(body._a_local, axis=1), np.linalg.norm(body._b_local, axis=1))
+    ext = ext + body.radius
+    for k, jid in enumerate(body._parent):
+        length, j = float(ext[k]), int(jid)
+        while j > 0:
+            if j in slot:
+                out[slot[j]] = max(out[slot[j]], length)
+            length += float(np.linalg.norm(model.jointPlacements[j].translation))
+            j = int(model.parents[j])
+    return out
+
+
+def workspace_excess_m(
+    q: FloatArray, qd: FloatArray, body: RobotBody, circle: Circle, dt_s: float
+) -> FloatArray:
+    """Per row of q, qd (T, n): how far the robot reaches beyond the workspace circle [m].
+
+    Exact (:func:`body_excess_m`) at the rows it evaluates; a row is skipped only when the
+    robot was far enough inside at the last evaluated row that it cannot have reached the circle
+    since, at ``sum_i |qd_i| lever_i`` (:func:`lever_arms_m`); skipped rows hold that bound
+    (negative). So every period is judged, at a fraction of the forward kinematics.
+    """
+    rows = q.shape[0]
+    out = np.zeros(rows)
+    if rows == 0:
+        return out
+    speed = np.abs(qd) @ lever_arms_m(body)  # [m/s] bound per row
+    k = 0
+    while k < rows:
+        out[k] = body_excess_m(body, q[k], circle)
+        margin = -out[k]
+        k += 1
+        while k < rows:
+            margin -= dt_s * max(speed[k - 1], speed[k])
+            if margin <= 1e-6:  # close enough to the circle: evaluate this row exactly
+                break
+            out[k] = -margin
+            k += 1
+    return out

@@ -56,7 +56,12 @@ from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pi
 from svcctl.core.replay import base_frame
 from svcctl.core.robot_body import Capsules
 from svcctl.core.scenario import human_heading, human_xy
-from svcctl.core.simulation import RunResult, ScheduledSensor, simulate, workspace_circle
+from svcctl.core.simulation import (
+    RunResult,
+    ScheduledSensor,
+    nominal_workspace_circle,
+    simulate,
+)
 from svcctl.core.synthetic import RenderedSource, make_people
 
 FloatArray = NDArray[np.float64]
@@ -310,7 +315,7 @@ def record_script(
         )
 
     nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
-    circle = workspace_circle(resolved, nominal.q_samples)
+    circle = nominal_workspace_circle(resolved, nominal)
     run = simulate(
         resolved,
         circle=circle,
@@ -372,7 +377,7 @@ def bench_recording(resolved: ResolvedPipeline, path: Path, duration_s: float) -
     _check_sensor(full)
     fmt: BagFormat = "ros1" if path.suffix == ".bag" else "ros2-mcap"
     nominal = simulate(full, with_person=False, circle=Circle((0.0, 0.0), 0.0))
-    circle = workspace_circle(full, nominal.q_samples)
+    circle = nominal_workspace_circle(full, nominal)
     run = simulate(full, circle=circle, duration_s=duration_s)
     captures: list[RecordedCapture] = []
     items = _messages(

@@ -38,7 +38,7 @@ from svcctl.core.coverage import (
 from svcctl.core.kinematics import Kinematics, Pose
 from svcctl.core.links import LinkBounds, PersonRegions
 from svcctl.core.links_monitor import check_links_run
-from svcctl.core.monitor import MonitorResult, check_run
+from svcctl.core.monitor import MonitorResult, check_run, with_containment, workspace_excess_m
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
 from svcctl.core.robot_body import RobotBody
@@ -480,6 +480,21 @@ def simulate(
         mon = check_run(
             data[:, 0], qd_all, data[:, i_qdd : i_qdd + n], monitor_sep, lim, ccfg.v_h_m_s, dt
         )
+    if criterion == "workspace-circle" and circle.radius_m > 0.0:
+        # the robot must stay inside the circle it is judged by
+        excess = workspace_excess_m(
+            data[:, i_q : i_q + n], qd_all, RobotBody(robot_profile), circle, dt
+        )
+        mon = with_containment(mon, data[:, 0], excess)
+        if mon.breaches:
+            k_worst = int(np.argmax(excess))
+            events.append(
+                Event(
+                    float(data[k_worst, 0]),
+                    "workspace_breach",
+                    {"periods": mon.breaches, "max_excess_m": round(float(excess[k_worst]), 6)},
+                )
+            )
     assumptions = run_assumptions(
         resolved,
         spec,
@@ -520,6 +535,7 @@ def simulate(
             mon.violation,
             mon.first_violation_s,
             [a.message for a in assumptions],
+            mon.workspace_excess_m,
         ),
         circle=circle,
         trajectory=traj,
@@ -679,13 +695,39 @@ def workspace_circle(resolved: ResolvedPipeline, q_samples: FloatArray) -> Circl
     return workspace_circle_auto(body, q_samples[::step])
 
 
+def nominal_workspace_circle(resolved: ResolvedPipeline, nominal: RunResult) -> Circle:
+    """:func:`workspace_circle` over the nominal run's samples, grown until it contains the
+    robot at *every* period of that run (the samples are 50 ms apart; the periods between them
+    are judged by :func:`svcctl.core.monitor.workspace_excess_m` and the configurations that
+    stick out join the samples). ``fixed`` circles are returned as given."""
+    circle = workspace_circle(resolved, nominal.q_samples)
+    if resolved.config.workspace.mode == "fixed" or nominal.cycles == 0:
+        return circle
+    n = resolved.robot.arrays().n
+    c = nominal.columns
+    q = np.column_stack([c[f"q_{i + 1}"] for i in range(n)])
+    qd = np.column_stack([c[f"qd_{i + 1}"] for i in range(n)])
+    body = RobotBody(resolved.robot)
+    step = max(1, len(nominal.q_samples) // resolved.config.workspace.samples)
+    samples = nominal.q_samples[::step]
+    for _ in range(10):
+        excess = workspace_excess_m(q, qd, body, circle, resolved.config.controller.dt_s)
+        out = np.flatnonzero(excess > 0.0)
+        if out.size == 0:
+            break
+        worst = int(np.argmax(excess))
+        samples = np.vstack([samples, q[out[:: max(1, out.size // 32)]], q[worst : worst + 1]])
+        circle = workspace_circle_auto(body, samples)
+    return circle
+
+
 def nominal_reference(resolved: ResolvedPipeline) -> tuple[RunResult, Circle]:
     """The pipeline's task with nobody around, until it is done, and the workspace circle from
     its configurations: the reference every run (simulate, replay, compare) is measured to."""
     nominal = simulate(
         resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
     )
-    return nominal, workspace_circle(resolved, nominal.q_samples)
+    return nominal, nominal_workspace_circle(resolved, nominal)
 
 
 @dataclass
