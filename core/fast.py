@@ -314,6 +314,8 @@ def bounds_kernel(
                 lim_hi = a_hi < min(A[i], qdd[i] + J[i] * dt) - 1e-12
                 low = max(low, qd[i] + a_lo * dt)
                 high = min(high, qd[i] + a_hi * dt)
+            if ok and high < low <= high + 1e-12:
+                high = low  # a box tight within round-off (riding a bound exactly)
             if not ok or low > high:
                 pinned[i] = True
             if lim_hi or pinned[i]:

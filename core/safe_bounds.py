@@ -133,6 +133,8 @@ def command_bounds(
                     safe_lo[i] = lo[i]
             # No admissible command (a person faster than v_h, a band that fell faster than one
             # period's shrink): the joint is pinned to its fastest admissible deceleration.
+            if ok and hi[i] < lo[i] <= hi[i] + 1e-12:
+                hi[i] = lo[i]  # a box tight within round-off (riding a bound exactly)
             pinned[i] = not ok or lo[i] > hi[i]
         if np.any(pinned):
             brake = np.clip(braking_command(qd, qdd, A, J, dt), reach_lo, reach_hi)

@@ -299,7 +299,10 @@ def simulate(
     )  # fmt: skip
     robot = KinematicRobot(lim, q0, dt)
     estimate = SeparationEstimate(
-        ccfg.v_h_m_s, ccfg.clear_distance_m, age_measurements=ccfg.sabotage != "no-t-acq"
+        ccfg.v_h_m_s,
+        ccfg.clear_distance_m,
+        age_measurements=ccfg.sabotage != "no-t-acq",
+        z_d_m=sensor.position_uncertainty_m,
     )
     n = lim.n
     names = [
@@ -446,6 +449,8 @@ def simulate(
         if until_task_done and task_time is not None:
             finished_early = True
             break
+    if estimate.contradictions:  # frames closer than Z_d and v_h allow: taken, fail closed
+        events.append(Event(0.0, "measurements_contradicted", {"frames": estimate.contradictions}))
     done = k if interrupted else (k + 1 if n_cycles else 0)
     data = data[:done]
     if progress is not None:

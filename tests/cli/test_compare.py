@@ -24,7 +24,7 @@ def _pipeline(tmp_path: Path) -> Path:
     p.write_text(
         'name = "short"\nsensor = "ideal"\nscenario = "short.toml"\n'
         '[trajectory]\nrepeat = 1\n[workspace]\nmode = "fixed"\n'
-        "center_xy_m = [0.28, 0.0]\nradius_m = 0.46\n"
+        "center_xy_m = [0.28, 0.0]\nradius_m = 0.56\n"
     )
     return p
 

@@ -26,7 +26,7 @@ def _pipeline(tmp: Path) -> Path:
     p.write_text(
         'name = "replay"\nsensor = "laser-scanner"\nscenario = "nobody.toml"\n'
         f"[trajectory]\nrepeat = 1\nq_init_rad = {Q0}\n"
-        '[workspace]\nmode = "fixed"\ncenter_xy_m = [0.28, 0.0]\nradius_m = 0.46\n'
+        '[workspace]\nmode = "fixed"\ncenter_xy_m = [0.28, 0.0]\nradius_m = 0.56\n'
         # the clouds are the person's ring alone (no scan of the room): the whole scene
         "[perception]\nunobserved_region = false\n"
         "[report]\nplots = false\n"

@@ -21,7 +21,7 @@ def _pipeline(tmp_path: Path, extra: str = "") -> Path:
     p.write_text(
         'name = "short"\nsensor = "ideal"\nscenario = "short.toml"\n'
         '[trajectory]\nrepeat = 1\n[workspace]\nmode = "fixed"\n'
-        "center_xy_m = [0.28, 0.0]\nradius_m = 0.46\n" + extra
+        "center_xy_m = [0.28, 0.0]\nradius_m = 0.56\n" + extra
     )
     return p
 
@@ -38,7 +38,7 @@ def test_simulate_json_is_one_document_and_writes_the_report(
     for key in ("summary", "stop_time", "events", "workspace", "timeseries"):
         assert key in doc
     assert doc["stop_time"]["limiting_joint"] == "panda_joint2"
-    assert doc["workspace"] == {"center_xy": [0.28, 0.0], "radius_m": 0.46}
+    assert doc["workspace"] == {"center_xy": [0.28, 0.0], "radius_m": 0.56}
     for name in ("report.json", "timeseries.csv", "summary.md", "fig5.png", "fig6.png"):
         assert (out / name).is_file()
     assert json.loads((out / "report.json").read_text()) == doc

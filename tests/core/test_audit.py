@@ -49,7 +49,7 @@ def write_inputs(tmp: Path) -> Path:
     p.write_text(
         'name = "audit"\nsensor = "scanner.toml"\nscenario = "script.toml"\n'
         f"[trajectory]\nrepeat = 1\nq_init_rad = {Q0}\n"
-        '[workspace]\nmode = "fixed"\ncenter_xy_m = [0.28, 0.0]\nradius_m = 0.46\n'
+        '[workspace]\nmode = "fixed"\ncenter_xy_m = [0.28, 0.0]\nradius_m = 0.56\n'
         # the clouds are the person's ring alone (no scan of the room): the whole scene
         "[perception]\nunobserved_region = false\n"
     )

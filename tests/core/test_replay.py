@@ -319,7 +319,7 @@ def test_the_stream_reads_clouds_only_when_their_capture_time_comes(
             counted(),
             placer=FramePlacer(bags.tf_tree(), resolved.robot, resolved.sensor, "b", "/points"),
             resolved=resolved,
-            circle=Circle((0.28, 0.0), 0.46),
+            circle=Circle((0.28, 0.0), 0.56),
             body=RobotBody(resolved.robot),
             z_d_m=0.0,
             t_acq_s=0.04,
