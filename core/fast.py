@@ -240,6 +240,48 @@ def braking_command_kernel(
 
 
 @_jit
+def _rollout_1(v: float, a: float, A: float, J: float, dt: float) -> int:
+    """Periods until one joint is at rest, braking with :func:`braking_accel_1` through the rate
+    limiter's arithmetic."""
+    u = J * dt
+    k = 0
+    while not (abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE):
+        c = v + braking_accel_1(v, a, A, J, dt) * dt
+        a_n = min(max((c - v) / dt, a - u), a + u)
+        a = min(max(a_n, -A), A)
+        v = v + a * dt
+        k += 1
+        if k > 100_000_000:
+            break
+    return k
+
+
+@_jit
+def monitor_periods_kernel(
+    qd: FloatArray,
+    qdd: FloatArray,
+    A: FloatArray,
+    J: FloatArray,
+    dt: float,
+    t_col: FloatArray,
+    out: FloatArray,
+) -> None:
+    """The monitor's stop count per row (T, n) -> ``out`` (T,): the exact count of
+    :func:`stop_periods_1` for every joint, and wherever it comes within two periods of the time
+    to collision ``t_col`` (T,) [s], also the explicit roll-out of :func:`_rollout_1` (the
+    larger of the two is kept; they agree, tests/core/test_fast.py)."""
+    rows, n = qd.shape
+    for r in range(rows):
+        worst = 0
+        for i in range(n):
+            k = stop_periods_1(qd[r, i], qdd[r, i], A[i], J[i], dt)
+            if k * dt >= t_col[r] - 2.0 * dt:
+                k = max(k, _rollout_1(qd[r, i], qdd[r, i], A[i], J[i], dt))
+            worst = max(worst, k)
+        out[r] = worst
+
+
+@_jit
 def rollout_periods_kernel(
     qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float, out: FloatArray
 ) -> None:

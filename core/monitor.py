@@ -1,11 +1,12 @@
 r"""The compliance monitor: an independent check of every control period.
 
 It does not trust the controller's numbers. From the robot's *actual* state at each period
-(velocity and the acceleration the rate limiter applied over the last period) it rolls the
-discrete robot out, period by period, braking as fast as the rate limiter allows
-(:func:`svcctl.core.fast.rollout_periods_kernel`: full jerk, released in time; the fewest
-periods to rest, checked against a linear program over every acceleration sequence and against
-Ruckig's continuous stop), and requires every joint to be at rest before a person walking at
+(velocity and the acceleration the rate limiter applied over the last period) it counts the
+periods the discrete robot needs to rest, braking as fast as the rate limiter allows (the exact
+count, checked against a linear program over every acceleration sequence and against Ruckig's
+continuous stop; wherever the verdict is within two periods it also rolls the braking out period
+by period through the rate limiter's arithmetic, :func:`svcctl.core.fast.monitor_periods_kernel`),
+and requires every joint to be at rest before a person walking at
 :math:`v_h` from the *true* position (synthetic runs) or the measured one (replays) could reach
 the workspace circle:
 
@@ -24,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.fast import rollout_periods_kernel
+from svcctl.core.fast import monitor_periods_kernel
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.robot_profile import JointArrays
 
@@ -60,15 +61,25 @@ class MonitorResult:
 
 
 def braking_rollout_s(
-    qd: FloatArray, qdd: FloatArray, limits: JointArrays, dt_s: float
+    qd: FloatArray,
+    qdd: FloatArray,
+    limits: JointArrays,
+    dt_s: float,
+    t_col_s: FloatArray | None = None,
 ) -> FloatArray:
-    """Per row of qd, qdd (T, n): the discrete robot's time to rest [s], slowest joint (T,)."""
+    """Per row of qd, qdd (T, n): the discrete robot's time to rest [s], slowest joint (T,).
+
+    The exact stop count everywhere; rows within two periods of ``t_col_s`` [s] (all rows when
+    None) are also rolled out period by period (:func:`svcctl.core.fast.monitor_periods_kernel`).
+    """
     out = np.zeros(qd.shape[0])
     if qd.shape[0]:
-        rollout_periods_kernel(
+        # without a time to collision every row is rolled out as well
+        t_col = np.zeros(qd.shape[0]) if t_col_s is None else np.asarray(t_col_s, np.float64)
+        monitor_periods_kernel(
             np.ascontiguousarray(qd, dtype=np.float64),
             np.ascontiguousarray(qdd, dtype=np.float64),
-            limits.qdd_max, limits.qddd_max, dt_s, out,
+            limits.qdd_max, limits.qddd_max, dt_s, t_col, out,
         )  # fmt: skip
     return out * dt_s
 
@@ -84,9 +95,9 @@ def check_run(
 ) -> MonitorResult:
     """Check every period: t_s (T,), qd and qdd (T, n) actual, true separation (T,) [m];
     ``dt_s`` the rate limiter's period [s]."""
-    D = braking_rollout_s(qd, qdd, limits, dt_s)
     sep = np.where(np.isnan(separation_true_m), 0.0, separation_true_m)
     t_col = sep / v_h_m_s
+    D = braking_rollout_s(qd, qdd, limits, dt_s, t_col)
     violation = t_col + TIME_TOLERANCE_S < D
     first = float(t_s[np.argmax(violation)]) if violation.any() else None
     return MonitorResult(D, t_col, violation, first)

@@ -67,7 +67,7 @@ def refused(lim: JointArrays) -> bool:
 
 def approach(rng: np.random.Generator, periods: int) -> tuple[str, np.ndarray]:
     """True separation [m] per period: the person reaches the circle (0) and stays."""
-    t = np.arange(periods) * DT
+    t = np.arange(periods) * DT  # long enough for the slowest approach (3 m at 0.48 m/s)
     if rng.random() < 0.5:
         kind = "straight-in"
         speed = rng.uniform(0.3, 1.0) * V_H
@@ -88,8 +88,9 @@ def run_case(seed: int, refused_too: bool = False) -> CaseResult:
     is_refused = refused(lim)
     if is_refused and not refused_too:
         return CaseResult(seed, True, "")
-    periods = 4000
-    kind, d_true = approach(rng, periods)
+    kind, d_true = approach(rng, 8000)
+    periods = int(np.argmax(d_true <= 0.0)) + 300  # until 0.3 s after the person arrived
+    d_true = d_true[:periods]
     # The speeds the task wants: new random targets every 0.05-0.5 s, up to the limit.
     wanted = np.zeros((periods, N))
     for i in range(N):

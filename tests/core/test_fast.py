@@ -14,6 +14,7 @@ from svcctl.core.fast import (
     bounds_kernel,
     braking_accel_1,
     braking_command_kernel,
+    monitor_periods_kernel,
     pose_error_kernel,
     qp_kernel,
     rate_limit_kernel,
@@ -92,6 +93,11 @@ def test_the_monitor_rollout_counts_the_exact_stop_of_every_joint() -> None:
     qd[rng.random((rows, 7)) < 0.1] = 0.0
     out = np.zeros(rows)
     rollout_periods_kernel(qd, qdd, A, J, DT, out)
+    counted = np.zeros(rows)
+    monitor_periods_kernel(qd, qdd, A, J, DT, np.zeros(rows), counted)  # every row rolled out
+    np.testing.assert_array_equal(counted, out)
+    monitor_periods_kernel(qd, qdd, A, J, DT, np.full(rows, np.inf), counted)  # counts only
+    np.testing.assert_array_equal(counted, out)
     want = [
         max(stop_periods_1(qd[r, i], qdd[r, i], A[i], J[i], DT) for i in range(7))
         for r in range(rows)
