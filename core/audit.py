@@ -13,12 +13,13 @@ the replay's clock (:mod:`svcctl.core.replay`: captured at :math:`t_m`, usable f
 joint i, each failure listed with its time and joint:
 
 - ``eq5_band``: :math:`|\dot q_i| \le |\dot q_{brake,i}|(t'_{stop})` (Eq. 5-6);
-- ``braking_rollout``: the monitor's criterion, the time-optimal jerk-limited stop from
-  :math:`(\dot q_i, \ddot q_i)` lasts no longer than :math:`t_{col}`, with :math:`\ddot q_i` the
-  forward difference of the recorded velocities (the motion over the next interval; backward
-  at the last message). Eq. 5's band is the stricter check: a joint inside it passes the
-  roll-out whatever its acceleration, so the roll-out adds only what the band cannot see
-  (a joint at rest that is about to move).
+- ``braking_rollout``: the monitor's criterion (:func:`svcctl.core.monitor.joint_braking_s`):
+  the discrete robot (the controller's period, acceleration piecewise constant, the rate
+  limiter as it is) braking from :math:`(\dot q_i, \ddot q_i)` is at rest within
+  :math:`t_{col}`, with :math:`\ddot q_i` the acceleration over the last interval (the backward
+  difference of the recorded velocities, forward at the first message; held inside
+  :math:`\pm\ddot q_{max,i}`, the most the rate limiter applies). The roll-out adds what the
+  band cannot see: a joint whose acceleration still has to be released.
 
 Perception runs per cloud with the robot at the last joint state recorded at or before its
 capture (the self-filter). The workspace circle is the pipeline's ``fixed`` one, or (``auto``)
@@ -40,6 +41,7 @@ from numpy.typing import NDArray
 from svcctl.core.bags.failures import bag_error
 from svcctl.core.bags.reader import BagSet, JointStateFrame, open_bags
 from svcctl.core.braking import braking_velocity_limits, stopping_times
+from svcctl.core.monitor import joint_braking_s
 from svcctl.core.perception.pipeline import Perception
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
@@ -57,7 +59,6 @@ from svcctl.core.replay import (
 )
 from svcctl.core.report_schema import SCHEMA_VERSION
 from svcctl.core.robot_body import RobotBody
-from svcctl.core.safe_bounds import stop_duration
 from svcctl.core.separation import SeparationEstimate
 from svcctl.core.serialize import to_jsonable
 from svcctl.core.simulation import REST_SPEED, Event
@@ -245,7 +246,9 @@ def audit_bags(
         next_cloud = next(clouds, None)
         last_capture = -math.inf
         pending: deque[tuple[float, float]] = deque()  # (captured_s, separation_m)
-        estimate = SeparationEstimate(ccfg.v_h_m_s, ccfg.clear_distance_m)
+        estimate = SeparationEstimate(
+            ccfg.v_h_m_s, ccfg.clear_distance_m, z_d_m=resolved.sensor.position_uncertainty_m
+        )
         js_count = next((t.count for t in js_bags.topics() if t.name == js_name), 0)
 
         states = _states(js_bags.iter_joint_states(js_name), names, clock, bags.source, result)
@@ -317,8 +320,8 @@ def _check(
     result: AuditResult,
 ) -> None:
     """Both checks of the module docstring at one joint state."""
-    # Forward differences (the motion over the next interval; backward at the last message).
-    lo, hi = (cur, nxt) if nxt is not None else (prev if prev is not None else cur, cur)
+    # Backward differences (the motion over the last interval; forward at the first message).
+    lo, hi = (prev, cur) if prev is not None else (cur, nxt if nxt is not None else cur)
     span = hi.t_s - lo.t_s
     if cur.qd is not None:
         qd = cur.qd
@@ -333,7 +336,7 @@ def _check(
     sep = estimate.at(cur.t_s)
     t_col = sep / v_h
     qd_brake = braking_velocity_limits(max(0.0, t_col - dt), lim)
-    D = stop_duration(qd, qdd, lim.qdd_max, lim.qddd_max)
+    D = joint_braking_s(qd, np.clip(qdd, -lim.qdd_max, lim.qdd_max), lim, dt, t_col)
     result.joint_states += 1
     result.first_t_s = cur.t_s if result.first_t_s is None else result.first_t_s
     result.last_t_s = cur.t_s

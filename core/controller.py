@@ -161,7 +161,7 @@ class Controller:
         any_pinned: bool, time_left: float, feasible: bool, t_col: float, t_avail: float,
     ) -> StepResult:  # fmt: skip
         """The rare paths (pinned joints, infeasible box, the box QP) and the result."""
-        lim, dt, qp = self.lim, self.dt, self._qp
+        dt, qp = self.dt, self._qp
         fallback = None
         if any_pinned:  # rare: brake those joints at their limit, then solve the box QP
             self._pin_to_braking(qd, qdd)

@@ -274,11 +274,18 @@ def monitor_periods_kernel(
     for r in range(rows):
         worst = 0
         for i in range(n):
-            k = stop_periods_1(qd[r, i], qdd[r, i], A[i], J[i], dt)
-            if k * dt >= t_col[r] - 2.0 * dt:
-                k = max(k, _rollout_1(qd[r, i], qdd[r, i], A[i], J[i], dt))
-            worst = max(worst, k)
+            worst = max(worst, monitor_periods_1(qd[r, i], qdd[r, i], A[i], J[i], dt, t_col[r]))
         out[r] = worst
+
+
+@_jit
+def monitor_periods_1(v: float, a: float, A: float, J: float, dt: float, t_col: float) -> int:
+    """:func:`monitor_periods_kernel` for one joint: the exact count of :func:`stop_periods_1`,
+    and within two periods of ``t_col`` [s] the larger of it and the roll-out's."""
+    k = stop_periods_1(v, a, A, J, dt)
+    if k * dt >= t_col - 2.0 * dt:
+        k = max(k, _rollout_1(v, a, A, J, dt))
+    return k
 
 
 @_jit

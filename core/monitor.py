@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.fast import monitor_periods_kernel
+from svcctl.core.fast import monitor_periods_1, monitor_periods_kernel
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.robot_profile import JointArrays
 
@@ -82,6 +82,21 @@ def braking_rollout_s(
             limits.qdd_max, limits.qddd_max, dt_s, t_col, out,
         )  # fmt: skip
     return out * dt_s
+
+
+def joint_braking_s(
+    qd: FloatArray, qdd: FloatArray, limits: JointArrays, dt_s: float, t_col_s: float
+) -> FloatArray:
+    """One state (n,): each joint's discrete time to rest [s] (n,), as :func:`braking_rollout_s`
+    judges it (the exact count, rolled out too within two periods of ``t_col_s`` [s])."""
+    A, J = limits.qdd_max, limits.qddd_max
+    return np.array(
+        [
+            monitor_periods_1(float(qd[i]), float(qdd[i]), float(A[i]), float(J[i]), dt_s, t_col_s)
+            * dt_s
+            for i in range(limits.n)
+        ]
+    )
 
 
 def check_run(

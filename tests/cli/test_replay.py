@@ -90,25 +90,35 @@ def test_audit_exits_1_with_the_planted_violation_and_0_without(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pipe = _pipeline(tmp_path)
-    # a person 0.1 m + Z_d (0.15 m, the laser scanner's) from the circle: joint 2 at 2 rad/s.
-    # The scanner's leg pairing gives the ring (one leg-sized cluster) the body disc of
+    # a person 0.1 m + Z_d (0.15 m, the laser scanner's) from the circle (r 0.56 m): joint 2
+    # at 2 rad/s. The scanner's leg pairing gives the ring (one leg-sized cluster) the body disc of
     # BODY_R around its centre: that is the footprint's radius.
-    x0 = 0.28 + 0.46 + 0.15 + 0.1 + BODY_R
+    x0 = 0.28 + 0.56 + 0.15 + 0.1 + BODY_R
     bad = _bag(tmp_path / "bad.bag", x0, planted_qd=2.0)
     args = ["replay", "--audit", "--pipeline", str(pipe), "--joint-states-topic", "/joint_states"]
     rc = main([*args, str(bad), "--out", str(tmp_path / "a"), "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert rc == 1
-    assert {(v["t_s"], v["joint"]) for v in doc["violations"]} == {(0.5, "panda_joint2")}
+    # At 0.5 s the band and the roll-out; at 0.51 s the joint is back at 0 rad/s but still
+    # decelerating at its limit (the last interval's mean, held at -qdd_max): the discrete robot
+    # needs 3 periods to release that, and the aged separation there is 0 (25 Hz clouds).
+    found = {(v["t_s"], v["joint"], v["kind"]) for v in doc["violations"]}
+    assert found == {
+        (0.5, "panda_joint2", "eq5_band"),
+        (0.5, "panda_joint2", "braking_rollout"),
+        (0.51, "panda_joint2", "braking_rollout"),
+    }
+    late = next(v for v in doc["violations"] if v["t_s"] == 0.51)
+    assert (late["value"], late["limit"]) == (pytest.approx(0.003), 0.0)
     assert json.loads((tmp_path / "a" / "report.json").read_text()) == doc
     # a person 0.4 m + Z_d away (inside the 0.54 m braking start distance), joint 2 moving at
     # 0.05 rad/s, well inside its band: compliant
-    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.46 + 0.15 + BODY_R + 0.4, planted_qd=0.05)
+    ok = _bag(tmp_path / "ok.bag", 0.28 + 0.56 + 0.15 + BODY_R + 0.4, planted_qd=0.05)
     assert main([*args, str(ok), "--out", str(tmp_path / "b"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)["summary"]
     assert (s["violations"], s["verdict"]) == (0, "compliant")
     # a robot at rest the whole recording tests nothing
-    rest = _bag(tmp_path / "rest.bag", 0.28 + 0.46 + 0.15 + 0.25)
+    rest = _bag(tmp_path / "rest.bag", 0.28 + 0.56 + 0.15 + 0.25)
     assert main([*args, str(rest), "--out", str(tmp_path / "c"), "--json"]) == 1
     s = json.loads(capsys.readouterr().out)["summary"]
     assert (s["violations"], s["verdict"]) == (0, "inconclusive")

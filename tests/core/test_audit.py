@@ -73,7 +73,7 @@ def audit_bag(
     """Clouds at 100 Hz of a person ``separation_m`` from the circle (frame panda_link0) and
     joint states at 100 Hz at rest, except ``planted`` {t: {joint index: qd}}."""
     items: list[BagItem] = []
-    cloud = person_ring(0.28 + 0.46 + 0.15 + separation_m)
+    cloud = person_ring(0.28 + 0.56 + 0.15 + separation_m)
     for j in range(round(duration_s * 100)):
         stamp = T0_NS + j * 10_000_000
         msg = pointcloud2_message("ros1", cloud, stamp_ns=stamp, frame_id="panda_link0")

@@ -222,25 +222,39 @@ def test_a_person_faster_than_v_h_is_flagged_and_the_monitor_reports_violations(
     assert "violation" in _kinds(run)
 
 
-def test_a_person_appearing_inside_the_braking_distance_is_reported_honestly() -> None:
-    r, run = _run("fault-occlusion", "ideal")
+@pytest.mark.parametrize("sensor", ["ideal", "kinect-v2"])
+def test_a_person_appearing_inside_the_braking_distance_is_reported_honestly(sensor: str) -> None:
+    """The person jumps to 0.1 m from the circle while the robot moves at task speed. Whether
+    the exact discrete stop still fits the time left depends on the robot's state at that
+    instant (with the ideal sensor it fits; the Kinect learns of the person t_acq later), so
+    the test does not ask for a count of violations: it asks that the verdict is never
+    compliant, that it names the broken assumption (the closing speed; with the Kinect also
+    the coverage: first seen inside the braking start distance), that whatever violations
+    there are lie within Eq. 3's worst case (0.3 s) of the appearance and are all reported,
+    and that the robot then works on inside Eq. 5's band."""
+    r, run = _run("fault-occlusion", sensor)
     t_appear = r.scenario.human.waypoints[2].t if r.scenario.human else 0.0
-    fallbacks = [e for e in run.events if e.kind == "braking_fallback"]
-    assert fallbacks
-    assert all(e.t_s >= t_appear for e in fallbacks)
-    assert run.fallbacks > 0
-    assert run.monitor.violations > 0
-    assert run.monitor.first_violation_s is not None
-    assert run.monitor.first_violation_s >= t_appear - 1e-9
-    assert any("closes in" in a for a in run.assumption_violations)
     report = build_report(r, run, None)
-    assert report["summary"]["compliant"] is False
-    assert report["summary"]["braking_fallbacks"] == run.fallbacks
-    # The violations are the unavoidable ones: within Eq. 3's worst case (0.3 s) of the
-    # appearance. Then the robot works on inside Eq. 5's band for the person's separation.
+    s = report["summary"]
+    assert s["compliant"] is False
+    assert s["verdict"] == "assumptions_broken"
+    assert any("closes in" in a for a in s["verdict_reasons"])
     c = run.columns
-    t_violating = c["t_s"][run.monitor.violation]
-    assert t_violating.max() < t_appear + 0.3
+    after = c["t_s"] >= t_appear
+    assert np.nanmin(c["separation_true_m"][after]) < s["braking_start_distance_m"]
+    if sensor != "ideal":  # seen only once it appears: the coverage names it
+        assert s["coverage"]["first_detection_s"] >= t_appear
+        assert any(
+            a.startswith("coverage:") and "inside the braking start distance" in a
+            for a in s["verdict_reasons"]
+        )
+    assert all(e.t_s >= t_appear for e in run.events if e.kind == "braking_fallback")
+    assert s["braking_fallbacks"] == run.fallbacks
+    assert s["violations"] == run.monitor.violations
+    if run.monitor.violations:
+        assert run.monitor.first_violation_s is not None
+        assert run.monitor.first_violation_s >= t_appear - 1e-9
+        assert c["t_s"][run.monitor.violation].max() < t_appear + 0.3
     qd = np.abs(_qd(run))
     assert qd[c["t_s"] < t_appear].max() > 1.0
     standing = (c["t_s"] > t_appear + 0.3) & (c["t_s"] < 5.0)
