@@ -58,7 +58,12 @@ from svcctl.core.robot_profile import RobotProfile
 from svcctl.core.scenario import ApproachScript
 from svcctl.core.sensor_profile import SensorProfile
 from svcctl.core.simulation import Event, Measurement, RunResult, nominal_reference, simulate
-from svcctl.core.synthetic import perception_settings, person_regions, unobserved_near_m
+from svcctl.core.synthetic import (
+    as_recording,
+    perception_settings,
+    person_regions,
+    unobserved_near_m,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -530,6 +535,7 @@ def replay_bags(
             resolved, first.frame_id, given=given, source=bags.source,
             topic=span.topic, pipeline=pipeline, overrides=overrides,
         )  # fmt: skip
+        resolved = as_recording(resolved)  # real people: C from ISO 13855 unless set
         perception_config(resolved)
         dt = resolved.config.controller.dt_s
         t_acq = resolved.sensor.t_acq_s

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -195,9 +196,10 @@ def limb_reach_m(resolved: ResolvedPipeline) -> float:
     """The intrusion distance C of a run [m] (the person model of issue 13).
 
     ``controller.limb_reach_m`` when the pipeline sets it; unset, from the class of person
-    the run has: 0 when every scripted person is a rigid cylinder (a body without limbs: its
-    footprint *is* the person), or nobody is scripted; otherwise (the example-robot-data human,
-    whose gait and reach gestures move hands and feet faster than v_h) ISO 13855:2010's
+    the run has: 0 when there are scripted people and every one is a rigid cylinder (a body
+    without limbs: its footprint *is* the person); otherwise (the example-robot-data human,
+    whose gait and reach gestures move hands and feet faster than v_h, and a run without
+    scripted people, such as a replay of a recording: real people have arms) ISO 13855:2010's
     C = 0.85 m (:data:`ISO_13855_BODY_C_M`), which bounds that model's reach (its straight arm
     held horizontally, the farthest any of its limbs gets beyond the trunk, reaches 0.78 m;
     a test holds the model under C).
@@ -205,18 +207,36 @@ def limb_reach_m(resolved: ResolvedPipeline) -> float:
     c = resolved.config.controller.limb_reach_m
     if c is not None:
         return float(c)
-    people = resolved.scenario.people
-    if all(p.model == "cylinder" for p in people):
+    if rigid_people_only(resolved):
         return 0.0
     return ISO_13855_BODY_C_M
+
+
+def rigid_people_only(resolved: ResolvedPipeline) -> bool:
+    """True when the run's people are scripted and all rigid cylinders (no limbs at all)."""
+    people = resolved.scenario.people
+    return bool(people) and all(p.model == "cylinder" for p in people)
+
+
+def as_recording(resolved: ResolvedPipeline) -> ResolvedPipeline:
+    """The pipeline for a recording's clouds: its scenario's scripted people removed (the
+    recording's people are real, with limbs: :func:`limb_reach_m` then defaults to ISO 13855's
+    C unless the pipeline sets ``controller.limb_reach_m``)."""
+    script = resolved.scenario.model_copy(update={"human": None, "humans": []})
+    return dataclasses.replace(resolved, scenario=script)
 
 
 def limb_reach_source(resolved: ResolvedPipeline) -> str:
     """Where :func:`limb_reach_m` took C from (one phrase, for the report)."""
     if resolved.config.controller.limb_reach_m is not None:
         return "controller.limb_reach_m"
-    if all(p.model == "cylinder" for p in resolved.scenario.people):
+    if rigid_people_only(resolved):
         return "rigid cylinder people: no limbs"
+    if not resolved.scenario.people:
+        return (
+            "ISO 13855:2010 (whole-body detection, K = 1.6 m/s): the reach of an arm; no "
+            "scripted people (a recording's people have limbs)"
+        )
     return "ISO 13855:2010 (whole-body detection, K = 1.6 m/s): the reach of an arm"
 
 

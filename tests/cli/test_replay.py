@@ -29,6 +29,8 @@ def _pipeline(tmp: Path) -> Path:
         '[workspace]\nmode = "fixed"\ncenter_xy_m = [0.28, 0.0]\nradius_m = 0.56\n'
         # the clouds are the person's ring alone (no scan of the room): the whole scene
         "[perception]\nunobserved_region = false\n"
+        # a rigid ring, no limbs (a replay's default C is ISO 13855's 0.85 m: real people)
+        "[controller]\nlimb_reach_m = 0.0\n"
         "[report]\nplots = false\n"
     )
     return p

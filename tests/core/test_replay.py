@@ -16,6 +16,7 @@ import math
 from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -75,6 +76,8 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (d / "pipe.toml").write_text(
         'name = "short"\nsensor = "laser-scanner"\nscenario = "walk.toml"\ncell = "paper-cell"\n'
         "[trajectory]\nrepeat = 1\n[report]\nplots = false\n"
+        # the recorded person is the rigid cylinder: C = 0, as in the simulate it must reproduce
+        "[controller]\nlimb_reach_m = 0.0\n"
     )
     return d
 
@@ -429,3 +432,18 @@ def test_bags_days_apart_are_refused_in_one_line(inputs: Path, tmp_path: Path) -
     sensor = _obstacle_sensor(tmp_path, "kinect2_tripodA_rgb_optical_frame")
     with pytest.raises(BagError, match=r"the clouds span 494879.3 s, longer than the 3600 s"):
         replay_bags([path], pipeline=inputs / "pipe.toml", sensor=sensor)
+
+
+def test_a_replay_takes_iso_13855_reach_for_recorded_people_unless_the_pipeline_sets_it(
+    inputs: Path, tmp_path: Path
+) -> None:
+    """Recorded people are real, with arms: the scenario's rigid cylinder does not decide C."""
+    bag = _clouds_bag(tmp_path / "c.bag", [5.0, 5.04])
+    pipe = inputs / "nolimbs.toml"  # beside walk.toml, which it names
+    pipe.write_text((inputs / "pipe.toml").read_text().replace("limb_reach_m = 0.0", ""))
+    kw: dict[str, Any] = {"sensor": "laser-scanner"}
+    default = replay_bags([bag], pipeline=pipe, **kw).report["pipeline"]
+    assert default["limb_reach_m"] == 0.85
+    assert "a recording's people have limbs" in default["limb_reach_source"]
+    rigid = replay_bags([bag], pipeline=inputs / "pipe.toml", **kw).report["pipeline"]
+    assert (rigid["limb_reach_m"], rigid["limb_reach_source"]) == (0.0, "controller.limb_reach_m")
