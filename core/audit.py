@@ -62,6 +62,7 @@ from svcctl.core.robot_body import RobotBody
 from svcctl.core.separation import SeparationEstimate
 from svcctl.core.serialize import to_jsonable
 from svcctl.core.simulation import REST_SPEED, Event
+from svcctl.core.synthetic import as_recording, limb_reach_m, limb_reach_source
 
 FloatArray = NDArray[np.float64]
 
@@ -222,6 +223,7 @@ def audit_bags(
             resolved, first.frame_id, given=given, source=bags.source,
             topic=span.topic, pipeline=pipeline, overrides=over,
         )  # fmt: skip
+        resolved = as_recording(resolved)  # real people: C from ISO 13855 unless set
         perception_config(resolved)
         ccfg = resolved.config.controller
         lim = resolved.robot.arrays()
@@ -443,6 +445,8 @@ def audit_report(
                 "dt_s": resolved.config.controller.dt_s,
                 "v_h_m_s": resolved.config.controller.v_h_m_s,
                 "t_acq_s": resolved.sensor.t_acq_s,
+                "limb_reach_m": limb_reach_m(resolved),
+                "limb_reach_source": limb_reach_source(resolved),
             },
         }
     )
