@@ -16,7 +16,11 @@ What a beam without a return says (:func:`scan_to_rays`, the reader's decoding),
   such values are to be discarded; legacy drivers use 0 or codes below ``range_min`` for
   errors, and a finite value beyond ``range_max`` is no REP 117 code): the beam observed
   *nothing*, an all-NaN point. A covered or blinded scanner therefore shows as invalid beams,
-  never as free space.
+  never as free space;
+- except where no leg fits between the valid beams around an invalid run
+  (:func:`bridge_invalid_runs`): a real scanner drops single beams (the leg_tracker demo:
+  3.5 per scan, mostly one beam between two ``+inf``), and a one-beam strip of "unobserved"
+  floor 3 cm wide, reaching into the room, is no place a person can stand unseen.
 
 :func:`scan_to_points` keeps only the returns (the message definition's reading).
 """
@@ -83,13 +87,67 @@ def scan_to_points(msg: LaserScanLike) -> Points:
 NO_RETURN_FACTOR = 1.0 + 1e-6
 
 
+#: A leg is at least this wide [m] at a scanner's height: the detection capability of safety
+#: laser scanners for leg detection (70 mm, IEC 61496-3 and ISO 13855's leg-detection case).
+LEG_WIDTH_M = 0.07
+
+
+def bridge_invalid_runs(
+    ranges: npt.NDArray[np.float64],
+    far: npt.NDArray[np.bool_],
+    angle_increment: float,
+    range_max: float,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Fill the runs of invalid beams no leg fits through -> (ranges, no-return mask).
+
+    ``ranges`` (n,) [m]: a return, or NaN (no return or invalid); ``far`` (n,): no return
+    (``+inf``). A run of ``k`` invalid beams (NaN and not ``far``) between two valid beams
+    (a return, or ``far``) is observed up to ``rho_f``, the nearer of the two's free distances
+    (a return's range; ``range_max`` for ``far``), when the two are at most
+    :data:`LEG_WIDTH_M` apart there, ``(k + 1) * |angle_increment| * rho_f <= LEG_WIDTH_M``: a
+    leg standing in the gap within ``rho_f`` crosses one of them. The run then takes the nearer
+    neighbour's reading: no return (``far``), or a return at ``rho_f`` (the object that
+    neighbour hit, one beam wider: only conservative). Runs at either end of the scan, and
+    wider gaps, stay invalid.
+    """
+    r = ranges.copy()
+    far = far.copy()
+    n = r.size
+    ok = np.isfinite(r) | far
+    free = np.where(far, range_max, r)
+    step = abs(float(angle_increment))
+    i = 0
+    while i < n:
+        if ok[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and not ok[j]:
+            j += 1
+        if i > 0 and j < n:
+            near = i - 1 if free[i - 1] <= free[j] else j
+            rho_f = float(free[near])
+            if (j - i + 1) * step * rho_f <= LEG_WIDTH_M:
+                if far[near]:
+                    far[i:j] = True
+                else:
+                    r[i:j] = rho_f
+        i = j
+    return r, far
+
+
 def scan_to_rays(msg: LaserScanLike) -> Points:
     """Every beam of ``msg`` as one organized row float32 ``(1, n_beams, 3)`` [m], scan frame
     (z = 0): a return at its point, ``+inf`` at ``range_max * NO_RETURN_FACTOR`` along the beam,
-    every other beam all-NaN (module docstring: REP 117)."""
+    every other beam all-NaN, runs of invalid beams no leg fits through bridged
+    (module docstring: REP 117, :func:`bridge_invalid_runs`)."""
     r = np.asarray(msg.ranges, dtype=np.float64)
-    far = np.isposinf(r)
-    r = np.where(scan_valid_mask(msg), r, np.nan)
+    r, far = bridge_invalid_runs(
+        np.where(scan_valid_mask(msg), r, np.nan),
+        np.isposinf(r),
+        float(msg.angle_increment),
+        float(msg.range_max),
+    )
     r[far] = float(msg.range_max) * NO_RETURN_FACTOR
     theta = float(msg.angle_min) + np.arange(r.size, dtype=np.float64) * float(msg.angle_increment)
     out = np.zeros((1, r.size, 3), dtype=np.float32)

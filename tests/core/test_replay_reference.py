@@ -3,6 +3,7 @@ real scanner's beams without return say (issue 22)."""
 
 from __future__ import annotations
 
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
@@ -102,10 +103,26 @@ def test_a_no_return_beam_observes_free_floor_and_an_invalid_one_nothing() -> No
     clear = p.process(frame.points, None)
     assert clear.valid
     assert clear.unobserved_separation_m > 0.3  # the floor along the +inf beams is observed
-    # only the returns are points perception may cluster: no ray at range_max is one
-    assert clear.n_valid == int(np.isfinite(r).sum())
+    # only returns are points perception may cluster, no ray just beyond range_max: the
+    # recorded ones and the few single invalid beams bridged to a neighbour's return
+    rho = np.linalg.norm(frame.points[0], axis=1)
+    within = np.isfinite(rho) & (rho < 5.6)
+    assert clear.n_valid == int(within.sum())
+    assert np.isfinite(r).sum() <= within.sum() <= np.isfinite(r).sum() + 6
     invalid = frame.points.copy()
     invalid[0, no_return] = np.nan  # the same beams reported as NaN: no information
     blind = p.process(invalid, None)
     assert blind.valid_fraction < clear.valid_fraction
     assert blind.unobserved_separation_m == 0.0  # unobserved floor at the circle: fail closed
+
+
+def test_single_dropped_beams_open_no_hiding_strip_into_the_room() -> None:
+    """The demo scanner drops ~3.5 single beams per scan (NaN between two +inf, 6.9 cm apart at
+    5.6 m: no leg fits through). Unbridged, each was a strip of unobserved floor reaching
+    0.43 m from the circle in 9 of these 15 scans; bridged, the nearest unobserved floor is
+    the room beyond the scanner's range, >= 0.7 m away, in every one."""
+    with open_bags([DEMO]) as bags:
+        frames = list(islice(bags.iter_clouds("/scan"), 15))
+    p = _demo_perception(frames[0])
+    d_u = [p.process(f.points, None).unobserved_separation_m for f in frames]
+    assert min(d_u) >= 0.7, d_u

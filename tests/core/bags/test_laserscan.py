@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from svcctl.core.bags.laserscan import (
+    LEG_WIDTH_M,
     NO_RETURN_FACTOR,
+    bridge_invalid_runs,
     encode_laserscan,
     scan_to_points,
     scan_to_rays,
@@ -72,6 +74,43 @@ def test_rays_say_no_return_is_free_to_range_max_and_invalid_is_nothing() -> Non
     theta = 0.1 * np.arange(n)[~nan]
     np.testing.assert_allclose(np.arctan2(rays[0, ~nan, 1], rays[0, ~nan, 0]), theta, atol=1e-6)
     assert (rays[0, ~nan, 2] == 0).all()
+
+
+def test_an_invalid_beam_no_leg_fits_beside_takes_its_nearer_neighbours_reading() -> None:
+    da = 0.006  # rad: 3 cm between beams at 5 m
+    nan, inf = np.nan, np.inf
+    r = np.array([nan, 4.0, nan, inf, nan, inf, 2.0, nan, 2.1, inf, nan, nan, nan, inf, nan])
+    far = np.isposinf(r)
+    out, out_far = bridge_invalid_runs(np.where(far, nan, r), far, da, 5.0)
+    # the ends stay invalid; between two no-returns: no return; beside a return: that return
+    assert np.isnan(out[0])
+    assert np.isnan(out[-1])
+    assert out_far[4]
+    assert not out_far[7]
+    assert out[7] == 2.0
+    assert out[2] == 4.0  # between 4.0 and +inf: observed up to the return at 4 m
+    # three beams between two no-returns: 4 * 0.006 * 5 m = 0.12 m > a leg: unobserved
+    assert np.isnan(out[10:13]).all()
+    assert not out_far[10:13].any()
+    # a single beam is bridged only where its neighbours are less than a leg apart
+    coarse, coarse_far = bridge_invalid_runs(
+        np.array([nan, nan, nan]), np.array([True, False, True]), LEG_WIDTH_M / 8.0, 5.0
+    )
+    assert not coarse_far[1]  # 2 * (0.07 / 8) * 5 m = 0.0875 m > 0.07 m
+    assert np.isnan(coarse[1])
+
+
+def test_a_covered_half_stays_invalid() -> None:
+    ranges = np.r_[np.full(50, 0.0), np.full(50, np.inf)]  # covered: range 0 (error)
+    ranges[10] = 1.0  # one return inside the cover does not bridge the rest
+    msg = encode_laserscan(
+        ranges, typestore=typestore_for("ros1"), stamp_ns=1, frame_id="laser",
+        angle_min=0.0, angle_increment=0.006, range_min=0.05, range_max=5.0,
+    )  # fmt: skip
+    rays = scan_to_rays(msg)[0]
+    assert np.isnan(rays[:10]).all()
+    assert np.isnan(rays[11:50]).all()
+    assert np.isfinite(rays[50:]).all()
 
 
 def test_encoder_rejects_a_grid_of_ranges() -> None:
