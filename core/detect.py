@@ -38,7 +38,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.messages import JOINTSTATE
 from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
 from svcctl.core.errors import BagError
 from svcctl.core.labels import DEFAULT_STEP_M, assign_labels, read_labels, score
@@ -58,6 +57,7 @@ from svcctl.core.replay import (
     decode_stride,
     overrides_with_sensor,
     perception_config,
+    recorded_joint_states,
 )
 from svcctl.core.robot_body import RobotBody
 
@@ -127,31 +127,6 @@ def _cloud_frame_config(
     )
 
 
-def _joint_states(
-    bags: BagSet, resolved: ResolvedPipeline
-) -> tuple[tuple[FloatArray, FloatArray] | None, str]:
-    """The recorded robot for the self-filter: (clock values (M,) [s], q (M, n) [rad]) sorted by
-    time, or None, and a sentence saying which."""
-    topics = [t.name for t in bags.topics() if JOINTSTATE in t.msgtypes]
-    if len(topics) != 1:
-        why = "no JointState topic" if not topics else f"several JointState topics ({topics})"
-        return None, f"none: {why}; the robot, if in view, counts as a person"
-    names = resolved.robot.joint_names
-    ts: list[float] = []
-    qs: list[FloatArray] = []
-    for f in bags.iter_joint_states(topics[0]):
-        if all(n in f.names for n in names):
-            ts.append(clock_value(f.stamp_s, f.bag_time_s))
-            qs.append(f.position[[f.names.index(n) for n in names]])
-    if not ts:
-        return None, f"none: {topics[0]} does not name the robot's joints"
-    order = np.argsort(ts, kind="stable")
-    return (
-        (np.asarray(ts)[order], np.asarray(qs)[order]),
-        f"the robot at its latest joint state of {topics[0]}",
-    )
-
-
 def _returns(f: CloudFrame) -> NDArray[np.bool_]:
     """Which elements of the frame returned: a scan's beams with a range (not its no-return
     rays), an organized cloud's finite pixels; shaped like the reference's elements."""
@@ -199,7 +174,7 @@ def detect_bags(
     in_base = False  # some frame was detected in the base frame (a tilted sensor)
     origin: float | None = None
     with open_bags(list(paths)) as bags:
-        states, self_filter = _joint_states(bags, resolved)
+        states, self_filter = recorded_joint_states(bags, resolved)
         body = RobotBody(resolved.robot) if states is not None else None
         first = next(bags.iter_clouds(topic), None)
         if first is None:

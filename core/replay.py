@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.messages import CLOUD_TYPES, normalise_frame, stamp_seconds
+from svcctl.core.bags.messages import CLOUD_TYPES, JOINTSTATE, normalise_frame, stamp_seconds
 from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
 from svcctl.core.bags.tf import TfTree
 from svcctl.core.errors import BagError, InputError
@@ -259,6 +259,32 @@ class StreamStats:
     events: list[Event] = field(default_factory=list)
 
 
+def recorded_joint_states(
+    bags: BagSet, resolved: ResolvedPipeline
+) -> tuple[tuple[FloatArray, FloatArray] | None, str]:
+    """The recorded robot for the self-filter: (clock values (M,) [s], q (M, n) [rad]) sorted by
+    time, or None, and a sentence saying which. The clouds hold the robot that was recorded,
+    so that is the one whose returns are removed (issue 22: ``detect``; replays too)."""
+    topics = [t.name for t in bags.topics() if JOINTSTATE in t.msgtypes]
+    if len(topics) != 1:
+        why = "no JointState topic" if not topics else f"several JointState topics ({topics})"
+        return None, f"none: {why}; the robot, if in view, counts as a person"
+    names = resolved.robot.joint_names
+    ts: list[float] = []
+    qs: list[FloatArray] = []
+    for f in bags.iter_joint_states(topics[0]):
+        if all(n in f.names for n in names):
+            ts.append(clock_value(f.stamp_s, f.bag_time_s))
+            qs.append(f.position[[f.names.index(n) for n in names]])
+    if not ts:
+        return None, f"none: {topics[0]} does not name the robot's joints"
+    order = np.argsort(ts, kind="stable")
+    return (
+        (np.asarray(ts)[order], np.asarray(qs)[order]),
+        f"the robot at its latest joint state of {topics[0]}",
+    )
+
+
 #: Called with (capture time [s], the points perception clustered (base frame [m]), its
 #: result) for every cloud a replay measured: how ``--mcap`` gets the replay's frames.
 FrameSink = Callable[[float, FloatArray, PerceptionResult], None]
@@ -285,9 +311,11 @@ class BagStream:
         clock: CaptureClock,
         reference: BackgroundReference | None = None,
         frame_sink: FrameSink | None = None,
+        recorded: tuple[FloatArray, FloatArray] | None = None,
     ) -> None:
         self._frames = frames
         self.frame_sink = frame_sink
+        self.recorded = recorded
         self.reference = reference
         self._view_changed = False
         self._next: CloudFrame | None = None
@@ -350,7 +378,9 @@ class BagStream:
                     continue  # no measurement: the estimate ages, the robot brakes
                 candidates = check.candidates
             perception = self._perception_for(T, f)
-            result = perception.process(f.points, self.body.capsules(q), candidates)
+            result = perception.process(
+                f.points, self.body.capsules(self._q_seen(value, q)), candidates
+            )
             if self.frame_sink is not None:
                 self.frame_sink(t_cap, perception.last_points, result)
             self.stats.used += 1
@@ -367,6 +397,16 @@ class BagStream:
                     self._extra(result, perception, t_cap, f.frame_id),
                 )
             )
+
+    def _q_seen(self, value_s: float, q: FloatArray) -> FloatArray:
+        """The robot in the frame taken at clock value ``value_s``: the latest recorded joint
+        state by then when the bag has them (the robot the sensor saw), else the replay's own."""
+        if self.recorded is None:
+            return q
+        ts, qs = self.recorded
+        k = int(np.searchsorted(ts, value_s, side="right")) - 1
+        seen: FloatArray = qs[max(k, 0)]
+        return seen
 
     def _view(self, check: BackgroundCheck, t_s: float, t_cap: float) -> bool:
         """Track the background check's verdict; True: the view changed, drop the frame.
@@ -551,6 +591,9 @@ def replay_bags(
         placer.place(first.frame_id, clock_value(first.stamp_s, first.bag_time_s))  # fail early
         nominal, circle = nominal_reference(resolved)
         nominal_time = nominal.task_time_s
+        recorded, self_filter = recorded_joint_states(bags, resolved)
+        if recorded is None:  # the clouds' robot is unknown: filter the replay's own
+            self_filter = "the replay's simulated robot (" + self_filter.split(";")[0] + ")"
         stream = BagStream(
             bags.iter_clouds(span.topic, stride=decode_stride(resolved)),
             placer=placer,
@@ -562,6 +605,7 @@ def replay_bags(
             clock=CaptureClock(span.origin_s, t_acq),
             reference=reference,
             frame_sink=frame_sink,
+            recorded=recorded,
         )
         rate = measured_rate(span, resolved.sensor)
         duration = span.span_s + dt
@@ -614,6 +658,7 @@ def replay_bags(
         "span_s": span.span_s,
         "frames": dict(placer.how),
         "base_frame": placer.root,
+        "self_filter": self_filter,
         "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
         "rate": {
             "profile_hz": resolved.sensor.rate_hz,

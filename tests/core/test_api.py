@@ -111,6 +111,10 @@ def test_compare_and_replay(short_script: str) -> None:
     bag = REPO / "recordings" / "paper-walk-in-laser.bag"
     replayed = svcctl.replay(bag, sensor="laser-scanner", set=QUICK)
     assert replayed.report["replay"]["clouds_used"] > 0
+    # The clouds hold the recorded robot: its returns are removed at its recorded joint states.
+    assert replayed.report["replay"]["self_filter"] == (
+        "the robot at its latest joint state of /joint_states"
+    )
     assert replayed.summary["cycles"] == replayed.timeseries["t_s"].size
 
 

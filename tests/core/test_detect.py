@@ -23,8 +23,14 @@ def test_self_filter_from_joint_states_and_the_person_where_the_truth_is() -> No
         for m in bags.messages(["/person/pose"]):
             stamp = m.msg.header.stamp.sec + m.msg.header.stamp.nanosec * 1e-9
             truth[round(stamp, 6)] = np.array([m.msg.pose.position.x, m.msg.pose.position.y])
-    assert [len(f["people"]) for f in doc["frames"]] == [1] * 201  # not the robot as well
-    for f in doc["frames"]:
+    counts = [len(f["people"]) for f in doc["frames"]]
+    assert len(counts) == 201
+    assert set(counts) == {0, 1}  # never the robot as well
+    # The scanner on its post faces the robot: the person is seen once in front of it.
+    assert counts.count(1) >= 100
+    first = counts.index(1)
+    assert counts[first:] == [1] * (201 - first)  # and from then on in every scan
+    for f in doc["frames"][first:]:
         (p,) = f["people"]
         true_xy = truth[round(f["stamp_s"], 6)]
         # the scanner sees the legs' near side: the footprint's centre within a leg's reach

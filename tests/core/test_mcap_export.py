@@ -151,18 +151,13 @@ def test_replay_mcap_has_the_measured_clouds_and_ellipses_but_no_person_truth(
     assert all(m.markers[0].action == 3 for m in msgs["/svcctl/ellipses"])
     seen = [p for p in people if p]
     assert len(seen) >= used // 2  # the recorded person walks in front of the scanner
-    # The nearest fitted ellipse is where the replay measured the person: its distance to the
-    # workspace circle is the recorded separation plus Z_d (to the ellipse, not its centre).
-    circle = run.report["workspace"]
-    c, r = np.array(circle["center_xy"]), circle["radius_m"]
-    sep = run.timeseries["separation_m"]
-    finite = sep[np.isfinite(sep)]
-    nearest_centre = min(
-        float(np.hypot(e.pose.position.x - c[0], e.pose.position.y - c[1])) - r
-        for p in seen
-        for e in p
-    )
-    assert nearest_centre >= float(finite.min())  # the centre is behind the ellipse's edge
+    # Each frame's ellipses are the people that measurement reported, when it was delivered
+    # (capture + t_acq): the timeseries' ``people`` column.
+    t, n_people = run.timeseries["t_s"], run.timeseries["people"]
+    t_acq = run.report["pipeline"]["t_acq_s"]
+    for stamp, markers in zip(stamps, msgs["/svcctl/ellipses"], strict=True):
+        k = int(np.searchsorted(t, stamp + t_acq - 1e-9))
+        assert n_people[k] == len(markers.markers) - 1
     for cloud in msgs["/svcctl/person_points"]:
         assert cloud.header.frame_id == "panda_link0"
         assert cloud.width * cloud.height <= MAX_CLOUD_POINTS

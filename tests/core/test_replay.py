@@ -447,3 +447,13 @@ def test_a_replay_takes_iso_13855_reach_for_recorded_people_unless_the_pipeline_
     assert "a recording's people have limbs" in default["limb_reach_source"]
     rigid = replay_bags([bag], pipeline=inputs / "pipe.toml", **kw).report["pipeline"]
     assert (rigid["limb_reach_m"], rigid["limb_reach_source"]) == (0.0, "controller.limb_reach_m")
+
+
+def test_without_recorded_joint_states_the_replay_filters_its_own_robot(
+    inputs: Path, tmp_path: Path
+) -> None:
+    bag = _clouds_bag(tmp_path / "c.bag", [5.0, 5.04])
+    out = replay_bags([bag], pipeline=inputs / "pipe.toml", sensor="laser-scanner")
+    assert out.report["replay"]["self_filter"] == (
+        "the replay's simulated robot (none: no JointState topic)"
+    )
