@@ -17,6 +17,25 @@ Each period, from the robot's measured state (q, qd, qdd) and the assumed separa
 5. Eq. 10: if the minimiser with the scaled :math:`v_{des}` is inside the box it is the QP's
    solution; otherwise the box QP is solved (piqp by default). An infeasible box, a failed
    solver or a solution outside the box gives the fastest admissible deceleration instead.
+
+Feedback bandwidth (issue 14; a rule this implementation adds). The command is a velocity that
+the rate limiter reaches only with the jerk limit: a joint needs :math:`a_{max,i}/j_{max,i}` to
+build up or release its full acceleration. A proportional loop (Eq. 7's :math:`k_p`, Eq. 9's
+:math:`k_{p,reg}`) much faster than that drives the jerk-limited joints into a limit cycle: the
+acceleration swings between :math:`\pm a_{max}` at full jerk, the tracking error grows without
+bound and the hand leaves the workspace circle. Measured on one joint (a P-loop on a moving
+reference through the rate limiter, a/j from 10 to 60 ms) the cycle starts between
+:math:`k\,\tau = 0.3` and 0.5, with :math:`\tau = a/j`; on the Panda with ``jerk_max = 500``
+(:math:`\tau` = 41 ms) the paper's gains (20 and 40 s^-1) give tracking errors of 0.25 m. A
+reference that itself asks for most of the acceleration limit can still start the cycle at
+lower gains (not handled here: the reference is not planned with the jerk limits).
+Both gains are therefore used as
+
+.. math:: k \leftarrow \min(k, \kappa / \tau), \quad
+          \tau = \max_i a_{max,i} / j_{max,i} + \Delta t, \quad \kappa = 0.25
+
+(:func:`feedback_gain_cap`). With every bundled robot (a/j = 2 ms) the cap is 83 s^-1, above
+the paper's gains: nothing changes there.
 """
 
 from __future__ import annotations
@@ -45,6 +64,15 @@ SpeedOverride = Callable[[float, FloatArray], float]
 
 #: Time scaling recovers from 0 to 1 in no less than this [s] (it may fall at once).
 TIME_SCALE_RISE_S = 0.2
+
+#: kappa: the feedback gains stay below this share of the joints' acceleration build-up rate.
+FEEDBACK_BANDWIDTH = 0.25
+
+
+def feedback_gain_cap(qdd_max: FloatArray, qddd_max: FloatArray, dt_s: float) -> float:
+    """The largest gain of Eq. 7 and Eq. 9 the jerk-limited joints follow without a limit
+    cycle (module docstring): kappa / (max_i a_max,i / j_max,i + dt) [1/s]."""
+    return FEEDBACK_BANDWIDTH / (float(np.max(qdd_max / qddd_max)) + dt_s)
 
 
 @dataclass(slots=True)
@@ -82,7 +110,13 @@ class Controller:
         self.traj = trajectory
         self.cfg = config
         self.dt = config.dt_s
-        self.k_p = np.asarray(config.k_p, dtype=np.float64)
+        #: Eq. 7's and Eq. 9's gains as used: the configured ones below the joints' bandwidth.
+        self.gain_cap = feedback_gain_cap(self.lim.qdd_max, self.lim.qddd_max, self.dt)
+        self.k_p = np.minimum(np.asarray(config.k_p, dtype=np.float64), self.gain_cap)
+        self.k_p_reg = min(config.k_p_reg, self.gain_cap)
+        self.gains_capped = bool(
+            np.any(self.k_p < np.asarray(config.k_p)) or self.k_p_reg < config.k_p_reg
+        )
         self.q_reg = 0.5 * (self.lim.q_max + self.lim.q_min)
         self.solver = solver or make_solver(config.solver, self.lim.n)
         if config.mode not in ("adaptive", "adaptive-links") and speed_override is None:
@@ -146,7 +180,7 @@ class Controller:
         s, inside, binds, any_pinned, time_left, feasible = control_kernel(
             R, p, self.traj.R, p_traj, self._v_traj, J, q, qd, qdd, t_box,
             lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
-            self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, safe,
+            self.k_p, self.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, safe,
             not misprinted, s_override, self.time_scale, dt / TIME_SCALE_RISE_S,
             self._e, self._v_fb, self._qd_reg, self._qd_brake,
             self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,
@@ -214,7 +248,7 @@ class Controller:
         s, inside, binds, any_pinned, time_left, feasible = links_control_kernel(
             R, p, self.traj.R, self._p_traj, self._v_traj, J, q, qd, qdd, T,
             lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
-            self.k_p, cfg.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad,
+            self.k_p, self.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad,
             self.time_scale, dt / TIME_SCALE_RISE_S,
             self._e, self._v_fb, self._qd_reg, self._qd_brake,
             self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,

@@ -333,6 +333,18 @@ def simulate(
     t_acq = sensor.t_acq_s
     pending: deque[Measurement] = deque()
     events: list[Event] = []
+    if controller.gains_capped:  # the jerk limits allow less feedback than configured
+        events.append(
+            Event(
+                0.0,
+                "feedback_gains_capped",
+                {
+                    "k_p": [round(float(k), 4) for k in controller.k_p],
+                    "k_p_reg": round(controller.k_p_reg, 4),
+                    "cap_1_s": round(controller.gain_cap, 4),
+                },
+            )
+        )
     fallbacks = 0
     stale = False
     invalid = False
