@@ -158,7 +158,10 @@ def test_c_follows_the_person_model_unless_the_pipeline_sets_it(tmp_path: Path) 
     assert limb_reach_m(resolve_pipeline(None, {"scenario": str(mixed)})) == 0.85
     nobody = tmp_path / "nobody.toml"
     nobody.write_text("name = 'nobody'\nduration_s = 1.0\n")
-    assert limb_reach_m(resolve_pipeline(None, {"scenario": str(nobody)})) == 0.0
+    # nobody scripted (a replay's people are recorded ones, with arms): ISO 13855's C
+    unscripted = resolve_pipeline(None, {"scenario": str(nobody)})
+    assert limb_reach_m(unscripted) == 0.85
+    assert "a recording's people have limbs" in limb_reach_source(unscripted)
     set_ = resolve_pipeline(None, {"scenario": str(mixed), "controller": {"limb_reach_m": 0.3}})
     assert limb_reach_m(set_) == 0.3
     assert limb_reach_source(set_) == "controller.limb_reach_m"
