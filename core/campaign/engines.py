@@ -12,6 +12,17 @@ so the table (sorted by case) is the same whatever the engine and the number of 
   127.0.0.1 (the HTTP port is any free one, no worker dashboards): nothing listens beyond the
   loopback interface.
 
+Worker processes run one single-threaded case at a time, one process per core, so each gets
+:data:`WORKER_ENVIRON`: BLAS/OpenMP pools of one thread (a second pool thread per process only
+oversubscribes the cores: measured, a 120 x 120 matmul loop took 5x longer with OpenBLAS's
+two threads than with one) and, for Dask, one glibc malloc arena. A Dask worker runs its task in
+a thread of its own, whose per-thread arena (with the nanny's ``MALLOC_TRIM_THRESHOLD_``)
+gives each of the sensor's per-frame arrays back to the kernel and faults it in again: measured
+on 20 cases with 2 workers, 57-63 s against 47 s on the local pool, and 48 s with
+``MALLOC_ARENA_MAX=1``. These are set before a worker process starts (glibc and the BLAS read
+them at start-up); workers of an existing cluster (``--scheduler``) keep the environment their
+operator gave them (the README says what to set).
+
 A chunk whose task itself fails (a worker process that died, a lost connection) becomes one
 error row per case of the chunk; an exception inside a case is already a row of its own
 (:func:`~svcctl.core.campaign.cases.run_case`).
@@ -23,6 +34,8 @@ import logging
 import math
 import multiprocessing
 import os
+import threading
+import time
 from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -91,6 +104,44 @@ def _error_rows(chunk: list[CaseJob], exc: BaseException) -> Rows:
     ]
 
 
+#: Environment of every campaign worker process (see the module docstring for the measurements).
+WORKER_ENVIRON: dict[str, str] = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "MALLOC_ARENA_MAX": "1",
+}
+
+
+class _WorkerEnviron:
+    """``os.environ`` with :data:`WORKER_ENVIRON` while the local pool is open: the pool
+    spawns its processes as work arrives, and they inherit it (this process's own libraries
+    read theirs at start-up, so it is unaffected)."""
+
+    def __init__(self) -> None:
+        self._saved = {k: os.environ.get(k) for k in WORKER_ENVIRON}
+        os.environ.update(WORKER_ENVIRON)
+
+    def restore(self) -> None:
+        for k, v in self._saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Pool initializer: a worker whose campaign process is gone (killed, even with SIGKILL)
+    exits within a second instead of finishing its chunk for nobody."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="svcctl-parent-watch", daemon=True).start()
+
+
 class Session:
     """An open engine: a process pool or a Dask client, reused for every batch of chunks (the
     search runs one batch per generation); close it with ``with``."""
@@ -101,6 +152,7 @@ class Session:
         self._pool: ProcessPoolExecutor | None = None
         self._client: Any = None
         self._cluster: Any = None
+        self._environ: _WorkerEnviron | None = None
 
     def __enter__(self) -> Session:
         return self
@@ -117,6 +169,9 @@ class Session:
                     proc.terminate()
             self._pool.shutdown(wait=not abort, cancel_futures=True)
             self._pool = None
+        if self._environ is not None:
+            self._environ.restore()
+            self._environ = None
         if self._client is not None:
             self._client.close()
             self._client = None
@@ -127,7 +182,13 @@ class Session:
     def _local(self) -> ProcessPoolExecutor:
         if self._pool is None:
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.cfg.n_workers(), mp_context=ctx)
+            self._environ = _WorkerEnviron()
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.cfg.n_workers(),
+                mp_context=ctx,
+                initializer=_exit_with_parent,
+                initargs=(os.getpid(),),
+            )
         return self._pool
 
     def _dask(self) -> Any:
@@ -137,17 +198,16 @@ class Session:
 
         d: Any = distributed  # partly typed: calls go through Any
         if self.cfg.scheduler is None:
-            self._cluster = d.LocalCluster(
-                n_workers=self.cfg.n_workers(),
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                # the scheduler's HTTP server always starts (health, metrics): loopback,
-                # any free port (a fixed 8787 would clash with a neighbour's cluster)
-                dashboard_address="127.0.0.1:0",
-                worker_dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
+            import dask
+
+            environ = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENVIRON}
+            saved = dict(os.environ)  # the nannies live here and export their workers' variables
+            try:
+                with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+                    self._cluster = self._local_cluster(d)
+            finally:
+                os.environ.clear()
+                os.environ.update(saved)
             self._client = d.Client(self._cluster)
         else:
             try:
@@ -158,6 +218,19 @@ class Session:
                     field="--scheduler",
                 ) from exc
         return self._client
+
+    def _local_cluster(self, d: Any) -> Any:
+        return d.LocalCluster(
+            n_workers=self.cfg.n_workers(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            # the scheduler's HTTP server always starts (health, metrics): loopback,
+            # any free port (a fixed 8787 would clash with a neighbour's cluster)
+            dashboard_address="127.0.0.1:0",
+            worker_dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
 
     def run(self, spec: CampaignSpec, chunks: list[list[CaseJob]]) -> Iterator[Rows]:
         """Every chunk's rows, as the chunks finish (completion order)."""

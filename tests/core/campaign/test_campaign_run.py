@@ -4,6 +4,11 @@ written back reproduces its summary through the `simulate` code path."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import time
+from functools import partial
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -11,7 +16,7 @@ import pytest
 
 from svcctl.core.campaign.aggregate import write_case, write_report
 from svcctl.core.campaign.cases import campaign_job, run_case
-from svcctl.core.campaign.engines import EngineConfig
+from svcctl.core.campaign.engines import WORKER_ENVIRON, EngineConfig, Session
 from svcctl.core.campaign.runner import run_campaign
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.campaign.store import COLUMNS, ResultStore
@@ -166,3 +171,55 @@ def test_a_campaign_of_two_people_per_case_runs_them_both() -> None:
     assert len(people) == 2
     assert row["fastest_m_s"] >= row["speed_m_s"]
     assert row["verdict"] in ("compliant", "not_compliant", "assumptions_broken", "inconclusive")
+
+
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_workers_start_single_threaded_with_one_malloc_arena(engine: str) -> None:
+    """Every worker process starts with WORKER_ENVIRON (one BLAS thread, one malloc arena),
+    and the campaign's own process gets its environment back when the engine closes."""
+    before = {k: os.environ.get(k) for k in WORKER_ENVIRON}
+    with Session(EngineConfig(engine, 2)) as session:  # type: ignore[arg-type]
+        if engine == "local":
+            pool = session._local()
+            seen = [{k: pool.submit(os.getenv, k).result() for k in WORKER_ENVIRON}]
+        else:
+            client = session._dask()
+            per_key = {k: client.run(partial(os.getenv, k)) for k in WORKER_ENVIRON}
+            workers = list(per_key["MALLOC_ARENA_MAX"])
+            assert len(workers) == 2
+            seen = [{k: per_key[k][w] for k in WORKER_ENVIRON} for w in workers]
+    assert all(s == WORKER_ENVIRON for s in seen)
+    assert {k: os.environ.get(k) for k in WORKER_ENVIRON} == before
+
+
+def test_local_workers_exit_when_the_campaign_process_is_killed(tmp_path: Path) -> None:
+    """SIGKILL of the campaign process: its busy pool workers exit within seconds instead of
+    finishing their chunk for nobody (before: they ran on at 100 % CPU)."""
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import os, sys, time\n"
+        "from svcctl.core.campaign.engines import EngineConfig, Session\n"
+        "if __name__ == '__main__':\n"
+        "    pool = Session(EngineConfig('local', 1))._local()\n"
+        "    print(pool.submit(os.getpid).result(), flush=True)\n"
+        "    pool.submit(time.sleep, 120)\n"
+        "    time.sleep(120)\n"
+    )
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    assert parent.stdout is not None
+    worker = int(parent.stdout.readline())
+    time.sleep(1.0)  # the worker is inside time.sleep(120)
+    parent.kill()
+    parent.wait()
+    deadline = time.monotonic() + 30.0
+    while _alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _alive(worker)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
