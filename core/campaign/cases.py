@@ -137,7 +137,8 @@ def case_script(
     base = case_pipeline(spec, job)
     v_h = base.config.controller.v_h_m_s
     name = f"{spec.name}-case-{job.index}"
-    script, params = approach_script(np.array(job.u), spec, v_h, name)
+    fences = tuple(np.asarray(f.polygon_xy_m, dtype=np.float64) for f in base.cell.fences)
+    script, params = approach_script(np.array(job.u), spec, v_h, name, fences)
     return with_scenario(base, script), script, params
 
 

@@ -23,10 +23,22 @@ comes as close as ``r_c`` to it, body centre):
 
 The person walks every segment at one speed: in ``[speed_min, v_h]``, or, for the share
 ``beyond_v_h_share`` of cases, in ``(v_h, beyond_v_h_max]`` (the verdict must flag those).
+
+**Fences.** People walk only where the pipeline's cell lets them (``[[cell.fences]]``: floor no
+person comes from, e.g. the wall behind the paper cell's robot). Every path is the same shape
+rotated by its bearing, so the generator finds the bearings (0.5 deg apart, within the spec's
+range) at which the whole route, sampled every 5 cm, keeps its centre :data:`FENCE_CLEARANCE_M`
+clear of every fence, and maps the direction coordinate uniformly onto them
+(:func:`outside_fences`): the draw stays uniform over where people can be, and still a pure
+function of the spec and the index. A route that fits at no bearing (a circle of 180 deg or
+more around a robot that stands against a wall) has its shape coordinates ``shape_a`` and
+``shape_b`` (arc, width, chord) scaled down in steps of 10% until it does; one that never fits
+keeps its draw, and the verdict flags the fence it enters (a broken assumption, not a skip).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass, replace
 from typing import Any, Literal
@@ -192,6 +204,72 @@ def _route(pp: PersonParams) -> list[tuple[tuple[float, float], float]]:
     raise ValueError(f"unknown path {pp.path!r}")
 
 
+#: Body-centre clearance a generated route keeps from every fence [m] (a person's half-width).
+FENCE_CLEARANCE_M = 0.25
+_BEARING_STEP_DEG = 0.5
+_ROUTE_STEP_M = 0.05
+
+
+def _route_samples(pp: PersonParams) -> FloatArray:
+    """(N, 2) points every :data:`_ROUTE_STEP_M` along the route at bearing 0 [m]."""
+    pts = np.array([p for p, _ in _route(replace(pp, direction_deg=0.0))], dtype=np.float64)
+    out = [pts[:1]]
+    for a, b in itertools.pairwise(pts):
+        n = max(1, math.ceil(float(np.hypot(*(b - a))) / _ROUTE_STEP_M))
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.concatenate(out)
+
+
+def _clear_of(points: FloatArray, polygon: FloatArray, clearance_m: float) -> NDArray[np.bool_]:
+    """Per leading index of ``points`` (..., N, 2): every point outside ``polygon`` (M, 2) and
+    at least ``clearance_m`` from its edges."""
+    x, y = points[..., 0, None], points[..., 1, None]  # (..., N, 1)
+    x0, y0 = polygon[:, 0], polygon[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crosses = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / (y1 - y0) + x0)
+    inside = np.count_nonzero(crosses, axis=-1) % 2 == 1
+    ex, ey = x1 - x0, y1 - y0
+    t = np.clip(((x - x0) * ex + (y - y0) * ey) / np.maximum(ex * ex + ey * ey, 1e-300), 0, 1)
+    near = np.hypot(x - (x0 + t * ex), y - (y0 + t * ey)).min(axis=-1) < clearance_m
+    return np.asarray(~(inside | near).any(axis=-1), dtype=np.bool_)
+
+
+def outside_fences(
+    pp: PersonParams,
+    fences: tuple[FloatArray, ...],
+    direction_range_deg: tuple[float, float],
+    u_direction: float,
+) -> PersonParams:
+    """``pp`` with its bearing the ``u_direction`` quantile of the bearings in
+    ``direction_range_deg`` at which its route stays clear of every fence polygon (module
+    docstring); ``pp`` unchanged when there are no fences or no bearing fits."""
+    if not fences:
+        return pp
+    lo, hi = direction_range_deg
+    n = max(1, math.ceil((hi - lo) / _BEARING_STEP_DEG))
+    bearings = lo + (hi - lo) * np.arange(n) / n  # [lo, hi): -180 and 180 are one bearing
+    th = np.radians(bearings)[:, None]
+    for shrink in np.linspace(1.0, 0.0, 11):
+        shaped = replace(pp, shape_a=pp.shape_a * shrink, shape_b=pp.shape_b * shrink)
+        r = _route_samples(shaped)
+        pts = np.stack(
+            [
+                r[:, 0] * np.cos(th) - r[:, 1] * np.sin(th),
+                r[:, 0] * np.sin(th) + r[:, 1] * np.cos(th),
+            ],
+            axis=-1,
+        )  # (bearings, N, 2)
+        ok = np.ones(n, dtype=np.bool_)
+        for polygon in fences:
+            ok &= _clear_of(pts, polygon, FENCE_CLEARANCE_M)
+        good = bearings[ok]
+        if good.size:
+            k = min(good.size - 1, int(u_direction * good.size))
+            return replace(shaped, direction_deg=float(good[k]))
+    return pp
+
+
 def _waypoints(pp: PersonParams) -> list[Waypoint]:
     """Timed waypoints: stand ``delay_s`` at the start, then walk the route at ``speed_m_s``."""
     route = _route(pp)
@@ -265,11 +343,19 @@ def _human(u: FloatArray, pp: PersonParams) -> HumanSpec:
 
 
 def approach_script(
-    u: FloatArray, spec: CampaignSpec, v_h_m_s: float, name: str
+    u: FloatArray,
+    spec: CampaignSpec,
+    v_h_m_s: float,
+    name: str,
+    fences: tuple[FloatArray, ...] = (),
 ) -> tuple[ApproachScript, PersonParams]:
     """The approach script of the unit-cube point ``u`` under ``spec``, and the parameters of
-    its table row: person 1's, with ``beyond_v_h`` true when anyone walks faster than v_h."""
-    everyone = people_params(u, spec, v_h_m_s)
+    its table row: person 1's, with ``beyond_v_h`` true when anyone walks faster than v_h.
+    ``fences``: the cell's fence polygons (M, 2) [m], which every route keeps clear of."""
+    everyone = [
+        outside_fences(pp, fences, spec.people.direction_deg, float(u[k * DIM + _I["direction"]]))
+        for k, pp in enumerate(people_params(u, spec, v_h_m_s))
+    ]
     humans = [_human(u[k * DIM : (k + 1) * DIM], pp) for k, pp in enumerate(everyone)]
     pp = everyone[0]
     duration = spec.people.duration_s

@@ -190,3 +190,33 @@ def test_a_case_count_beyond_the_limit_names_the_field() -> None:
         "spec.toml: people.count: Input should be less than or equal to 6, found 99"
         in "\n".join(exc.value.lines())
     )
+
+
+def test_people_walk_only_where_the_cell_lets_them() -> None:
+    """The bundled spec's cell fences off the wall behind the robot (x < -0.15 m): no generated
+    route enters it (the circle-then-dive of 180 deg or more included), the bearings cover the
+    open side in both quadrants, and the same draw without fences is the plain mapping."""
+    from svcctl.core.coverage import fence_assumptions
+
+    spec, _ = load_campaign_spec("paper-randomized")
+    seen_paths: set[str] = set()
+    bearings = []
+    for i in range(0, 2400, 8):
+        job = campaign_job(spec, i)
+        resolved, script, pp = case_script(spec, job)
+        assert resolved.cell.fences  # the test means something only with a fence
+        t = np.arange(0.0, script.duration_s, 0.01)
+        for human in [script.human, *script.humans]:
+            assert fence_assumptions(resolved, human, t) == []
+            assert min(w.xy[0] for w in human.waypoints) >= -0.15 + 0.25 - 1e-9
+        seen_paths.add(pp.path)
+        bearings.append(pp.direction_deg)
+        plain = approach_script(np.array(job.u), spec, V_H, script.name)[1]
+        assert plain.path == pp.path
+        assert plain.speed_m_s == pp.speed_m_s
+    assert seen_paths == set(PATHS)
+    b = np.array(bearings)
+    assert (b > 45).sum() > 40
+    assert (b < -45).sum() > 40
+    assert (np.abs(b) < 45).sum() > 40
+    assert np.all(np.abs(b) < 120)  # nothing from behind the wall
