@@ -94,6 +94,7 @@ def detect(
         if count:
             table.add_row(f"frames with {n} people", str(count))
     table.add_row("view changed (no measurement)", str(s["view_changed_frames"]))
+    table.add_row("held people (walked into the static band), summed", str(s["held_people"]))
     table.add_row("placed", ", ".join(f"{k}: {v}" for k, v in out.doc["placed"].items()))
     lab = out.doc.get("labels")
     if lab is not None and lab["positions"]:

@@ -15,6 +15,11 @@ is no measurement), and the people perception finds, each as its footprint ellip
   tilted depth camera) is detected in the base frame with the replay's crop box and floor,
   and its cloud-frame fields are null.
 
+With a scan reference, people who walk into its static band persist there
+(:mod:`svcctl.core.perception.persistence`): a held person is listed with its reach disc as
+footprint, ``points`` 0 and ``held_s`` the time since it was last seen (null for a detected
+person); the counts include them.
+
 Self-filter: when the bags hold one ``JointState`` topic naming the robot's joints and the
 cloud is placed, the robot's own returns (within its capsules + margin, posed at the latest
 recorded joint state) are removed as in ``replay``; otherwise the robot, if in view, counts
@@ -44,10 +49,12 @@ from svcctl.core.labels import DEFAULT_STEP_M, assign_labels, read_labels, score
 from svcctl.core.perception.background import (
     BackgroundCheck,
     BackgroundReference,
+    element_ranges,
     load_reference,
     on_background,
 )
 from svcctl.core.perception.ellipse import Ellipse
+from svcctl.core.perception.persistence import Held, Persistence, move_ellipse, planar
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig, Person
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
@@ -62,9 +69,6 @@ from svcctl.core.replay import (
 from svcctl.core.robot_body import RobotBody
 
 FloatArray = NDArray[np.float64]
-
-#: A placement is planar when its rotation's (z, z) entry is within this of 1.
-PLANAR_TOLERANCE = 1e-6
 
 
 @dataclass
@@ -98,17 +102,6 @@ def _ellipse_doc(e: Ellipse) -> dict[str, Any]:
         "axes_m": [round(float(v), 4) for v in e.semi_axes],
         "angle_rad": round(float(e.angle_rad), 4),
     }
-
-
-def _planar(T: FloatArray) -> bool:
-    return abs(float(T[2, 2]) - 1.0) <= PLANAR_TOLERANCE
-
-
-def _move(e: Ellipse, T: FloatArray) -> Ellipse:
-    """The ellipse moved by the planar part of ``T`` (a rotation about z and a translation)."""
-    yaw = math.atan2(float(T[1, 0]), float(T[0, 0]))
-    center = T[:2, :2] @ e.center + T[:2, 3]
-    return Ellipse.from_axes(center, e.semi_axes, e.angle_rad + yaw)
 
 
 def _cloud_frame_config(
@@ -173,6 +166,11 @@ def detect_bags(
     frame_id = base_frame = ""
     in_base = False  # some frame was detected in the base frame (a tilted sensor)
     origin: float | None = None
+    hold = (
+        Persistence(reference, resolved.config.controller.v_h_m_s)
+        if reference is not None and reference.doc.kind == "scan"
+        else None
+    )
     with open_bags(list(paths)) as bags:
         states, self_filter = recorded_joint_states(bags, resolved)
         body = RobotBody(resolved.robot) if states is not None else None
@@ -204,7 +202,7 @@ def detect_bags(
                 bg, view_changed = check.summary(), check.view_changed
                 candidates = check.candidates
                 static = check.static[_returns(f)].ravel()
-            in_cloud = T is None or _planar(T)
+            in_cloud = T is None or planar(T)
             in_base = in_base or not in_cloud
             shape = f.points.shape if f.points.ndim == 3 else ()
             key = (
@@ -239,25 +237,39 @@ def detect_bags(
                 if view_changed
                 else list(perception.process(f.points, capsules, candidates).people)
             )
+            held: list[Held] = []
+            if hold is not None and check is not None and not view_changed and in_cloud:
+                ranges = element_ranges(f)
+                held = hold.step(value, ranges, check, [p.ellipse for p in people])
             docs: list[dict[str, Any]] = []
             ellipses: list[Ellipse] = []
             for p in people:
                 if in_cloud:
-                    base = None if T is None else _ellipse_doc(_move(p.ellipse, T))
+                    base = None if T is None else _ellipse_doc(move_ellipse(p.ellipse, T))
                     docs.append(
                         {
                             **_ellipse_doc(p.ellipse),
                             "points": p.n_points,
                             "legs": p.legs,
+                            "held_s": None,
                             "base": base,
                         }
                     )
                 else:
                     docs.append(
                         {"center_xy_m": None, "axes_m": None, "angle_rad": None,
-                         "points": p.n_points, "legs": p.legs, "base": _ellipse_doc(p.ellipse)}
+                         "points": p.n_points, "legs": p.legs, "held_s": None,
+                         "base": _ellipse_doc(p.ellipse)}
                     )  # fmt: skip
                 ellipses.append(p.ellipse)
+            for h in held:  # in the cloud's frame (persistence runs there)
+                e = h.ellipse
+                base = None if T is None else _ellipse_doc(move_ellipse(e, T))
+                docs.append(
+                    {**_ellipse_doc(e), "points": 0, "legs": 0, "held_s": round(h.age_s, 3),
+                     "base": base}
+                )  # fmt: skip
+                ellipses.append(e)
             det = FrameDetection(t_rel, value, docs, bg, view_changed, ellipses)
             det.bag_time_s = f.bag_time_s
             if labels is not None and not view_changed:
@@ -292,6 +304,7 @@ def detect_bags(
             "people_per_frame": np.bincount(counts).tolist() if counts else [],
             "mean_people_per_frame": round(float(np.mean(counts)), 3) if counts else 0.0,
             "view_changed_frames": sum(1 for fr in frames if fr.view_changed),
+            "held_people": sum(1 for fr in frames for p in fr.people if p["held_s"] is not None),
         },
         "frames": [
             {

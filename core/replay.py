@@ -48,7 +48,15 @@ from svcctl.core.errors import BagError, InputError
 from svcctl.core.perception.background import (
     BackgroundCheck,
     BackgroundReference,
+    element_ranges,
     load_reference,
+)
+from svcctl.core.perception.persistence import (
+    Persistence,
+    invert_planar,
+    move_ellipse,
+    planar,
+    with_held,
 )
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
 from svcctl.core.perception.workspace import Circle
@@ -255,6 +263,7 @@ class StreamStats:
     zero_stamps: int = 0
     view_changed: int = 0
     first_view_changed_s: float | None = None
+    held_people: int = 0  # persistence: held people summed over the clouds used
     captures: list[ReplayedCapture] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
 
@@ -317,6 +326,11 @@ class BagStream:
         self.frame_sink = frame_sink
         self.recorded = recorded
         self.reference = reference
+        self._hold = (
+            Persistence(reference, resolved.config.controller.v_h_m_s)
+            if reference is not None and reference.doc.kind == "scan"
+            else None
+        )
         self._view_changed = False
         self._next: CloudFrame | None = None
         self._next_value = self._next_cap = math.inf  # _next's clock value and capture [s]
@@ -372,6 +386,7 @@ class BagStream:
             self._last_capture = t_cap
             T = self.placer.place(f.frame_id, value)
             candidates = None
+            check: BackgroundCheck | None = None
             if self.reference is not None:
                 check = self.reference.check(f)
                 if self._view(check, t_s, t_cap):
@@ -381,6 +396,8 @@ class BagStream:
             result = perception.process(
                 f.points, self.body.capsules(self._q_seen(value, q)), candidates
             )
+            if self._hold is not None and check is not None and planar(T):
+                result = self._with_held(result, perception, f, check, T, value)
             if self.frame_sink is not None:
                 self.frame_sink(t_cap, perception.last_points, result)
             self.stats.used += 1
@@ -397,6 +414,28 @@ class BagStream:
                     self._extra(result, perception, t_cap, f.frame_id),
                 )
             )
+
+    def _with_held(
+        self,
+        result: PerceptionResult,
+        perception: Perception,
+        f: CloudFrame,
+        check: BackgroundCheck,
+        T: FloatArray,
+        value_s: float,
+    ) -> PerceptionResult:
+        """Persistence (:mod:`svcctl.core.perception.persistence`) in the scan's plane: the
+        people who walked into the static band and may still be there join the frame's people
+        (their reach discs moved into the base frame), and its separation."""
+        assert self._hold is not None
+        to_scan = invert_planar(T)
+        held = self._hold.step(
+            value_s, element_ranges(f), check,
+            [move_ellipse(p.ellipse, to_scan) for p in result.people],
+        )  # fmt: skip
+        self.stats.held_people += len(held)
+        margin = perception.position_uncertainty_m + perception.config.limb_reach_m
+        return with_held(result, [move_ellipse(h.ellipse, T) for h in held], self.circle, margin)
 
     def _q_seen(self, value_s: float, q: FloatArray) -> FloatArray:
         """The robot in the frame taken at clock value ``value_s``: the latest recorded joint
@@ -672,6 +711,7 @@ def replay_bags(
             "frame_id": reference.doc.frame_id,
             "learned": reference.doc.learned,
             "view_changed_clouds": stats.view_changed,
+            "held_people": stats.held_people,
         },
     }
     return ReplayOutcome(report, run, stats, resolved)

@@ -17,9 +17,19 @@ Learning (:func:`learn_reference`), from the frames of one topic:
 An element is *referenced* only when its learned range is the background's, i.e. when both
 hold (with the tolerance ``tol`` below):
 
-- *agreement*: at least ``agreement_min`` (30 %) of the frames return within ``tol`` of it
-  (a beam that sees open space beyond its range, glass, or only the people passing through
-  it, has no consistent range);
+- *agreement*: at least ``agreement_min`` (30 %) of the frames *with information* return
+  within ``tol`` of it (a beam that sees open space beyond its range, glass, or only the people
+  passing through it, has no consistent range). A scan's invalid readings (NaN, ``-inf``, 0:
+  :mod:`svcctl.core.bags.laserscan`) observe nothing, so they neither support nor contradict
+  a background and are left out of the share; its no-return beams (``+inf``, REP 117: nothing
+  within range) count against it. So a grazing or dark surface that returns sometimes, at one
+  range, and reads invalid otherwise (the upper wall of the labelled leg_tracker bags, 15-30 %
+  returns) is learned, while a doorway people cross, with nothing within range (``+inf``) or a
+  farther room behind it when nobody is in it, stays open. The cost: a scanner reporting "out
+  of range" as invalid rather than ``+inf`` makes such a doorway look like that surface; its
+  beams then observe nothing behind the learned range (the unobserved floor,
+  :mod:`svcctl.core.perception.visibility`), but a person standing exactly in it is taken for
+  it;
 - *never seen through*: in fewer than ``seen_through_frames`` (2) frames did the element and
   all its neighbours return beyond it by more than ``tol`` (a background cannot be seen
   through; something that stood still while learning, such as a person who waits, can).
@@ -55,7 +65,8 @@ adjacent beams; the 3 x 3 pixels), which absorbs an edge's angular jitter:
 also by a person right in front of it -- or the reference belongs to another
 cell): the frame is no measurement, so the robot fails closed as for a silent sensor. A
 person within ``tol`` of the background (against a wall) is taken for it: that is the
-tolerance's stated cost.
+tolerance's stated cost, except for a person the scan saw walk there
+(:mod:`svcctl.core.perception.persistence`).
 
 Files (:func:`save_reference`, :func:`load_reference`): JSON, ``format`` =
 ``svcctl-background-reference/1``, with the sensor profile's name, the frame id, the element
@@ -127,6 +138,14 @@ class CheckSettings(BaseModel):
         1.2, ge=0.0, le=10.0, allow_inf_nan=False, description="learning, scans: a learned "
         "segment no wider than this can walk away, so it loses its reference when seen "
         "through [m]",
+    )  # fmt: skip
+    clear_tolerance_m: float = Field(
+        0.03, ge=0.0, le=0.5, allow_inf_nan=False, description="persistence: a static return "
+        "this much in front of its band's near edge may be a leg pressed into the band [m]",
+    )  # fmt: skip
+    hidden_leg_min_m: float = Field(
+        0.035, gt=0.0, le=1.0, allow_inf_nan=False, description="persistence: adjacent such "
+        "returns this wide across may hide a held person's leg [m]",
     )  # fmt: skip
 
 
@@ -381,6 +400,17 @@ def on_background(ref: BackgroundReference, xy: FloatArray, check: BackgroundChe
     return out
 
 
+def _informative(f: CloudFrame, r: FloatArray) -> BoolArray:
+    """Which elements of a learning frame carry information (module docstring, *agreement*):
+    a scan's returns and no-return rays (a finite ray point beyond its range), not its invalid
+    beams; every element of an organized cloud (its NaN pixels count as frames without a
+    return, as before)."""
+    if f.scan_ranges_m is not None and f.points.ndim == 3 and f.points.shape[1] == r.shape[0]:
+        ray_ok: BoolArray = np.all(np.isfinite(f.points[0]), axis=1)
+        return ray_ok | np.isfinite(r)
+    return np.ones(r.shape, dtype=bool)
+
+
 def learn_reference(
     frames: Iterable[CloudFrame],
     *,
@@ -405,6 +435,7 @@ def learn_reference(
     q = 50.0 if method == "empty" else percentile
     settings = settings or CheckSettings()
     rows: list[NDArray[np.float32]] = []
+    informed: list[BoolArray] = []
     first: CloudFrame | None = None
     for f in frames:
         r = element_ranges(f, source)
@@ -417,6 +448,7 @@ def learn_reference(
                 file=source or None,
             )
         rows.append(r.astype(np.float32))
+        informed.append(_informative(f, r))
     if first is None:
         raise InputError("no frames to learn a background reference from", file=source or None)
     stack = np.stack(rows).astype(np.float64)
@@ -427,7 +459,9 @@ def learn_reference(
         ranges[some] = np.nanpercentile(stack[:, some], q, axis=0)
     with np.errstate(invalid="ignore"):
         tol = settings.tolerance_m + settings.tolerance_per_m * ranges
-        agreement = (np.abs(stack - ranges) <= tol).mean(axis=0)
+        agreed = (np.abs(stack - ranges) <= tol).sum(axis=0)
+    n_informed = np.stack(informed).sum(axis=0)
+    agreement = agreed / np.maximum(n_informed, 1)
     ranges[~(agreement >= settings.agreement_min)] = np.nan
     # Seen through: an element returning beyond its neighbourhood's learned range (by more than
     # the tolerance) in a few frames learned something that moved, not the background.

@@ -53,8 +53,8 @@ def scan(
 
 
 def wall() -> np.ndarray:
-    """A wall 3 m away over beams 0-89; beams 90-119 see open space (no return)."""
-    r = np.full(N, np.nan)
+    """A wall 3 m away over beams 0-89; beams 90-119 see open space (no return, REP 117 +inf)."""
+    r = np.full(N, np.inf)
     r[:90] = 3.0
     return r
 
@@ -107,6 +107,30 @@ def test_check_static_candidate_beyond_lost(ref: BackgroundReference) -> None:
     assert np.flatnonzero(c2.lost).tolist() == [20, 21, 22]
     assert c2.candidate[10:12].all()
     assert c2.changed_share == pytest.approx(5 / 90)
+
+
+def test_a_surface_returning_sometimes_and_invalid_otherwise_is_learned_a_doorway_not() -> None:
+    """Invalid readings observe nothing: agreement counts the frames with information only.
+    A grazing wall (beams 90-104) returns at 3.2 m in 20 % of the frames and is invalid (NaN)
+    otherwise; a doorway (beams 105-119) returns only when a person crosses it, at 3.2 m in
+    20 % of the frames, and nothing within range (+inf) otherwise."""
+    rng = np.random.default_rng(3)
+    frames = []
+    for k in range(100):
+        r = wall()
+        r[90:105] = np.where(rng.random(15) < 0.2, 3.2, np.nan)
+        r[105:120] = 3.2 if k % 5 == 0 else np.inf
+        frames.append(scan(r + rng.normal(0.0, 0.01, N)))
+    ref = learn_reference(frames, sensor="test")
+    assert ref.referenced[90:105].all()
+    assert np.allclose(ref.ranges_m[90:105], 3.2, atol=0.03)
+    assert not ref.solid[90:105].any()  # returning in 20 % of the frames: never "lost"
+    assert not ref.referenced[105:].any()  # the doorway stays open: a person there is one
+    r = wall()
+    r[90:120] = 3.2
+    c = ref.check(scan(r))
+    assert c.static[90:105].all()
+    assert c.candidate[106:119].all()
 
 
 def test_edge_jitter_matches_the_neighbouring_beams_reference() -> None:
