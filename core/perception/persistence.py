@@ -19,7 +19,8 @@ one measured frame after the other):
    returns inside ``G(t)`` could hide a leg: a run of adjacent beams returning at least
    ``clear_tolerance_m`` (0.03 m) in front of their band's near edge (``lo``, the nearest
    reference of the beam and its two neighbours) and spanning at least ``hidden_leg_min_m``
-   (0.035 m) across, ``sum r_k * angle_increment``. A leg as thick as the 70 mm test object of
+   (0.035 m) across, ``sum r_k * angle_increment``, over at least
+   :data:`HIDDEN_LEG_MIN_BEAMS` (3) beams. A leg as thick as the 70 mm test object of
    IEC 61496-3 (a safety scanner's leg detection) touching the background returns at least
    35 mm in front of it over its whole 70 mm width; so when no such run is left, the band there
    is the bare background (within 3 cm, the order of a scanner's range error) or was seen
@@ -47,6 +48,11 @@ from svcctl.core.perception.workspace import Circle
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: A run that may hide a leg has at least this many beams: a scanner's cluster of people has 3
+#: points (:func:`svcctl.core.synthetic.perception_settings`); fewer is one reading that some
+#: scanners repeat over 2-3 message beams (the leg_tracker bags).
+HIDDEN_LEG_MIN_BEAMS = 3
 
 #: A placement is planar when its rotation's (z, z) entry is within this of 1.
 PLANAR_TOLERANCE = 1e-6
@@ -134,10 +140,10 @@ class Persistence:
         if not front.any():
             return False
         width = np.where(front, r * self._da, 0.0)
-        run = 0.0
+        run, n = 0.0, 0
         for k in range(front.shape[0]):
-            run = run + width[k] if front[k] else 0.0
-            if run >= s.hidden_leg_min_m:
+            run, n = (run + width[k], n + 1) if front[k] else (0.0, 0)
+            if run >= s.hidden_leg_min_m and n >= HIDDEN_LEG_MIN_BEAMS:
                 return True
         return False
 

@@ -305,3 +305,16 @@ def test_learning_a_pointcloud_topic_needs_organized_clouds(tmp_path: Path) -> N
     with pytest.raises(InputError, match="no frames"):
         learn_reference([], sensor="cam")
     assert math.isfinite(CheckSettings().tolerance_m)
+
+
+def test_the_labelled_bags_grazing_wall_is_learned_from_its_returns_only() -> None:
+    """positive_2 of leg_tracker: the upper wall at 2.85-3.05 m (beams 714-727) returns in
+    15-30 % of the scans and reads invalid otherwise (never beyond, never "no return"); it was
+    a "person" in up to 27 % of the scans of one 0.25 m cell while it stayed open."""
+    bag = DATA / "realpeople" / "positive_2_extracted.bag"
+    ref = learn_from_bags([bag], "/training_scan", sensor="laser-scanner")
+    wall_beams = slice(714, 728)
+    assert (ref.return_share[wall_beams] < 0.31).all()
+    assert ref.referenced[wall_beams].all()
+    assert np.allclose(ref.ranges_m[wall_beams], np.linspace(2.86, 3.05, 14), atol=0.03)
+    assert not ref.solid[wall_beams].any()
