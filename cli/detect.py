@@ -111,6 +111,13 @@ def detect(
                 f"{lab['inside_off_background']} of {off}"
                 + ("" if share is None else f" ({100 * share:.2f} %)"),
             )
+        if lab["on_bare_background"] is not None:
+            share = lab["share_inside_off_bare_background"]
+            table.add_row(
+                "labels on the bare background (no leg there) / inside, the others",
+                f"{lab['on_bare_background']} / "
+                + ("-" if share is None else f"{100 * share:.2f} %"),
+            )
         table.add_row(
             "labels / people per labelled frame",
             f"{lab['labels_per_labelled_frame']:.2f} / {lab['people_per_labelled_frame']:.2f}",

@@ -52,6 +52,7 @@ from svcctl.core.perception.background import (
     element_ranges,
     load_reference,
     on_background,
+    on_bare_background,
 )
 from svcctl.core.perception.ellipse import Ellipse
 from svcctl.core.perception.persistence import Held, Persistence, move_ellipse, planar
@@ -85,6 +86,7 @@ class FrameDetection:
     points_xy: FloatArray | None = None
     static: NDArray[np.bool_] | None = None
     check: BackgroundCheck | None = None
+    ranges_m: FloatArray | None = None
 
 
 @dataclass
@@ -274,6 +276,8 @@ def detect_bags(
             det.bag_time_s = f.bag_time_s
             if labels is not None and not view_changed:
                 det.check = check  # which labels lie on the static background
+                if f.scan_ranges_m is not None:
+                    det.ranges_m = element_ranges(f)
             if keep_points is not None and keep_points(t_rel):
                 raw = np.asarray(f.points, dtype=np.float64).reshape(-1, 3)
                 ok = _returns(f).ravel()
@@ -351,7 +355,7 @@ def _labels(
         np.array([fr.stamp_s for fr in frames]),
         np.array([fr.bag_time_s for fr in frames]),
     )
-    on_bg = None
+    on_bg = on_bare = None
     if reference is not None:
         ref = reference
 
@@ -361,6 +365,12 @@ def _labels(
                 return np.zeros(xy.shape[0], dtype=bool)
             return on_background(ref, xy, check)
 
+        def on_bare(i: int, xy: FloatArray) -> NDArray[np.bool_]:
+            check, r = frames[i].check, frames[i].ranges_m
+            if check is None or r is None or ref.doc.kind != "scan":
+                return np.zeros(xy.shape[0], dtype=bool)
+            return on_bare_background(ref, xy, check, r)
+
     legs = resolved.sensor.legs
     return score(
         owned,
@@ -369,6 +379,7 @@ def _labels(
         topic,
         on_bg,
         legs.step_length_max_m if legs is not None else DEFAULT_STEP_M,
+        on_bare,
     )
 
 

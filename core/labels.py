@@ -12,6 +12,11 @@ structure there (:func:`svcctl.core.perception.background.on_background`: the be
 is at its reference and the position within the reference's tolerance of that range): no
 detector that keeps static structure out of the people can find a leg there, so the summary
 gives the share both over all positions and over those off the background, and counts them.
+A position on the *bare* background
+(:func:`svcctl.core.perception.background.on_bare_background`) is one where the scan shows
+the background itself, with nothing 3 cm or more in front of it within 0.07 m: a leg of a
+safety scanner's 70 mm test object standing there would show at least 35 mm, so nobody stands
+there (an annotation on the wall, not a person at it); the summary counts them too.
 
 People: the annotated positions of a frame are grouped into people by the legs' pairing rule
 (:func:`svcctl.core.perception.legs.pair_legs`, within ``step_length_max_m``), to compare
@@ -122,13 +127,15 @@ def score(
     topic: str,
     on_background: Callable[[int, FloatArray], NDArray[np.bool_]] | None = None,
     step_length_m: float = DEFAULT_STEP_M,
+    on_bare: Callable[[int, FloatArray], NDArray[np.bool_]] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """(summary, per-frame entries) of the labels against the detections of each frame.
 
     ``on_background(frame index, positions (K, 2))`` -> which lie on that frame's static
-    background (module docstring); None: none do.
+    background (module docstring); None: none do. ``on_bare`` likewise: which lie on its bare
+    background (no leg can stand there); None: none do.
     """
-    total = hit = labelled = bg = bg_hit = 0
+    total = hit = labelled = bg = bg_hit = bare = bare_hit = 0
     per_frame: list[dict[str, Any]] = []
     n_labels: list[int] = []
     n_people: list[int] = []
@@ -143,6 +150,9 @@ def score(
         static = (
             on_background(i, xy) if on_background is not None else np.zeros(len(xy), dtype=bool)
         )
+        naked = on_bare(i, xy) if on_bare is not None else np.zeros(len(xy), dtype=bool)
+        bare += int(naked.sum())
+        bare_hit += int((inside & naked).sum())
         total += xy.shape[0]
         hit += int(inside.sum())
         bg += int(static.sum())
@@ -158,6 +168,8 @@ def score(
         }
         if on_background is not None:
             entry["labels_on_background"] = static.tolist()
+        if on_bare is not None:
+            entry["labels_on_bare_background"] = naked.tolist()
         per_frame.append(entry)
     off = total - bg
 
@@ -175,13 +187,19 @@ def score(
         "share_inside_off_background": (hit - bg_hit) / off
         if on_background is not None and off
         else None,
+        "on_bare_background": bare if on_bare is not None else None,
+        "share_inside_off_bare_background": (hit - bare_hit) / (total - bare)
+        if on_bare is not None and total > bare
+        else None,
         "labels_per_labelled_frame": mean(n_labels),
         "annotated_people_per_labelled_frame": mean(n_annotated),
         "people_per_labelled_frame": mean(n_people),
         "people_holding_a_label_per_labelled_frame": mean(n_holding),
         "rule": "a position is inside when it lies in the footprint ellipse of a person "
         "detected in its cloud; on the background when its scan returned static structure "
-        "there (the beam toward it at its reference, the position within the tolerance); "
+        "there (the beam toward it at its reference, the position within the tolerance); on "
+        "the bare background when also no return within 0.07 m of it lies 3 cm or more in "
+        "front of the reference (a 70 mm leg there would show 35 mm); "
         f"annotated people: positions paired within {step_length_m} m as legs are",
     }
     return summary, per_frame

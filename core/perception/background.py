@@ -102,6 +102,8 @@ MAX_LEARN_FRAMES = 400
 ANGLE_TOLERANCE_RAD = 1e-6
 
 Method = Literal["percentile", "empty"]
+#: :func:`on_bare_background` looks this far around a position [m] (a 70 mm leg's width).
+BARE_RADIUS_M = 0.07
 
 
 class CheckSettings(BaseModel):
@@ -397,6 +399,31 @@ def on_background(ref: BackgroundReference, xy: FloatArray, check: BackgroundChe
     with np.errstate(invalid="ignore"):
         band = (rho[ok] >= ref.lo[kk] - tol) & (rho[ok] <= ref.hi[kk] + tol)
     out[ok] = check.static[kk] & band
+    return out
+
+
+def on_bare_background(
+    ref: BackgroundReference, xy: FloatArray, check: BackgroundCheck, ranges_m: FloatArray
+) -> BoolArray:
+    """Which positions (K, 2) [m] lie on the frame's *bare* background: on it
+    (:func:`on_background`), and no return of the frame within ``BARE_RADIUS_M`` (0.07 m) of
+    the position lies ``clear_tolerance_m`` or more in front of its band's near edge. A leg of
+    a safety scanner's 70 mm test object there would show at least 35 mm in front of the
+    background (:mod:`svcctl.core.perception.persistence`): nobody can stand there.
+    ``ranges_m`` (n,) are the frame's beam ranges (NaN: no return)."""
+    out = on_background(ref, xy, check)
+    if not out.any() or ref.doc.scan_angles_rad is None:
+        return out
+    a0, da = ref.doc.scan_angles_rad
+    r = np.asarray(ranges_m, dtype=np.float64)
+    theta = a0 + da * np.arange(r.shape[0])
+    with np.errstate(invalid="ignore"):
+        pts = np.column_stack([r * np.cos(theta), r * np.sin(theta)])
+        front = r < ref.lo - ref.settings.clear_tolerance_m
+    for i in np.flatnonzero(out):
+        with np.errstate(invalid="ignore"):
+            near = np.hypot(pts[:, 0] - xy[i, 0], pts[:, 1] - xy[i, 1]) <= BARE_RADIUS_M
+        out[i] = not (near & front).any()
     return out
 
 

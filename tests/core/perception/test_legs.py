@@ -133,6 +133,11 @@ def test_annotated_legs_lie_inside_a_detected_footprint(bag: Path) -> None:
     assert hit_off == off
     assert hit / total >= 0.98
     assert 0 < lab["on_background"] <= 6
+    # and each of them on the bare wall: nothing 3 cm in front of it within 7 cm (a 70 mm leg
+    # against the wall would show 35 mm): the wall, not a person at it
+    assert lab["on_bare_background"] == lab["on_background"]
+    assert lab["share_inside_off_bare_background"] == 1.0
+    assert out.doc["summary"]["held_people"] == 0  # nobody walked into the static band
     # static structure: no place holds a detected person in more than 30 % of the scans
     # (the door casing did in 66 % of positive_3's before a receding edge kept its reference)
     cells: dict[tuple[int, int], int] = {}

@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from svcctl.core.bags.reader import CloudFrame
-from svcctl.core.perception.background import BackgroundReference, learn_reference
+from svcctl.core.perception.background import (
+    BackgroundReference,
+    learn_reference,
+    on_background,
+    on_bare_background,
+)
 from svcctl.core.perception.ellipse import Ellipse
 from svcctl.core.perception.legs import LegSettings
 from svcctl.core.perception.persistence import (
@@ -135,6 +140,16 @@ def test_a_person_leaving_through_free_space_is_not_held(
     frames = run(reference, scans)
     assert [len(p) for p, _ in frames] == [1, 1, 1, 1, 0]
     assert all(held == [] for _, held in frames)
+
+
+def test_a_leg_against_the_wall_is_on_the_background_but_not_on_the_bare_background(
+    reference: BackgroundReference,
+) -> None:
+    at = np.array([[AT_WALL, -0.15], [WALL_M, 0.4]])  # a leg's centre; a bare part of the wall
+    r = ranges(person(AT_WALL)[:1], 0.005, seed=1)
+    check = reference.check(frame(r))
+    assert on_background(reference, at, check).tolist() == [True, True]
+    assert on_bare_background(reference, at, check, r).tolist() == [False, True]
 
 
 def test_held_people_set_the_separation(reference: BackgroundReference) -> None:
