@@ -11,8 +11,11 @@ Each period, from the robot's measured state (q, qd, qdd) and the assumed separa
 4. Time scaling (the rule this implementation adds): Eq. 10's unconstrained minimiser is
    linear in :math:`v_{des}`, so it splits into a feedback part and the joint velocity
    :math:`u_{ff}` the trajectory's feed-forward twist needs. Then
-   :math:`s = \min(1, \min_i |\dot q_{brake,i}| / |u_{ff,i}|)`: the share of the
-   trajectory's speed that Eq. 5's band allows. :math:`s` may fall at once and rises at most
+   :math:`s = \min(1, \min_i b_i / |u_{ff,i}|)`: the share of the trajectory's speed that
+   the bounds allow, with :math:`b_i` the smaller of Eq. 5's band and the steady speed from
+   which the discrete joint still rests within the executable box's deadline (issue 14: with a
+   long a/j the box sits about a^2/j below the band, and a reference scaled by the band alone
+   ran ahead of a robot held in the box). :math:`s` may fall at once and rises at most
    :math:`\Delta t / 0.2` per period. The trajectory clock advances by :math:`s \Delta t`.
 5. Eq. 10: if the minimiser with the scaled :math:`v_{des}` is inside the box it is the QP's
    solution; otherwise the box QP is solved (piqp by default). An infeasible box, a failed

@@ -600,8 +600,16 @@ def control_kernel(
             any_pinned = True
         if not lo[i] <= hi[i] + 1e-12:
             feasible = False
+    # The time scaling follows the bound the box enforces: the steady speed from which the
+    # discrete joint still rests within the deadline (below Eq. 5's band when a/j is long).
+    qd_scale = qd_brake.copy()
+    if safe and band_from_box and math.isfinite(t_avail):
+        for i in range(n):
+            periods = deadline_periods_1(max(t_avail, 0.0), A[i], Jk[i], dt)
+            steady = -dt * stop_sum_1(0.0, periods, A[i], Jk[i] * dt)
+            qd_scale[i] = min(qd_scale[i], max(steady, 0.0))
     s, inside, binds = qp_kernel(
-        J, v_fb, v_traj, qd_reg, w_reg, qd_brake, s_override, s_prev, s_rise,
+        J, v_fb, v_traj, qd_reg, w_reg, qd_scale, s_override, s_prev, s_rise,
         lo, hi, safe_lo, safe_hi, H, g, u,
     )  # fmt: skip
     return s, inside and feasible, binds, any_pinned, t_left, feasible

@@ -92,4 +92,23 @@ def test_without_the_cap_the_same_run_leaves_the_workspace(
     assert "feedback_gains_capped" not in [e.kind for e in run.events]
     assert run.monitor.breaches > 0
     assert run.monitor.violations >= run.monitor.breaches
-    assert float(np.nanmax(run.columns["tracking_error_m"])) > 0.05
+    assert float(np.nanmax(run.columns["tracking_error_m"])) > 0.02
+
+
+def test_the_time_scaling_follows_the_box_the_robot_is_held_in(tmp_path: Path) -> None:
+    """A person standing 0.23 m from the circle: with jerk_max = 500 the discrete braking box
+    holds the joints well below Eq. 5's band (about a^2/j lower). Time scaling by the band
+    alone let the reference run ahead at full speed (tracking error 0.19 m, the hand 7 cm
+    outside the circle); scaled by the box's steady speed the robot tracks its reference."""
+    r = resolve_pipeline(
+        None,
+        {
+            "robot": str(_jerk_sheet(tmp_path, 500.0)),
+            "sensor": "ideal",
+            "scenario": "fault-outside-fov",
+        },
+    )
+    run = run_pipeline(r).run
+    assert run.monitor.violations == 0
+    assert run.monitor.breaches == 0
+    assert float(np.nanmax(run.columns["tracking_error_m"])) < 0.005
