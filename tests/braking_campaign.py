@@ -47,6 +47,9 @@ class CaseResult:
     band_excess: float = -math.inf  # max(|qd| - Eq. 5 band) [rad/s]
     clipped: int = 0
     pinned: int = 0
+    #: max |qd| [rad/s] where Eq. 5's band is 0 (the joint must be at rest): an undershoot
+    #: through zero shows here (0 when the joint rests, or when the band never reached 0)
+    undershoot: float = 0.0
 
 
 def random_sheet(rng: np.random.Generator) -> JointArrays:
@@ -105,7 +108,11 @@ def run_case(seed: int, refused_too: bool = False) -> CaseResult:
     )
     mon = check_run(np.arange(periods) * DT, qd_log, qdd_log, d_true, lim, V_H, DT)
     excess = float((np.abs(qd_log) - band_log).max())
-    return CaseResult(seed, is_refused, kind, periods, mon.violations, excess, clipped, n_pinned)
+    at_zero = band_log <= 0.0
+    undershoot = float(np.abs(qd_log)[at_zero].max()) if at_zero.any() else 0.0
+    return CaseResult(
+        seed, is_refused, kind, periods, mon.violations, excess, clipped, n_pinned, undershoot
+    )
 
 
 @numba.njit(cache=True)
@@ -167,9 +174,25 @@ def main(argv: list[str]) -> int:
     print(
         f"violations {sum(r.violations for r in ran)}, "
         f"max band excess {max(r.band_excess for r in ran):.3g} rad/s, "
+        f"worst undershoot {max(r.undershoot for r in ran):.3g} rad/s, "
         f"clipped {sum(r.clipped for r in ran)}, pinned periods {sum(r.pinned for r in ran)}"
     )
-    bad = [r for r in ran if r.violations or r.band_excess > 1e-9 or r.clipped or r.pinned]
+    bad = [
+        r
+        for r in ran
+        if r.violations or r.band_excess > 1e-9 or r.undershoot > 1e-9 or r.clipped or r.pinned
+    ]
+    for label, part in (
+        ("accepted", [r for r in ran if not r.refused]),
+        ("refused", [r for r in ran if r.refused]),
+    ):
+        if part:
+            print(
+                f"  {label} sheets {len(part)}: violations {sum(r.violations for r in part)}, "
+                f"max band excess {max(r.band_excess for r in part):.3g} rad/s, worst undershoot "
+                f"{max(r.undershoot for r in part):.3g} rad/s, clipped "
+                f"{sum(r.clipped for r in part)}, pinned periods {sum(r.pinned for r in part)}"
+            )
     for r in bad[:20]:
         print("  ", r)
     return 1 if bad else 0

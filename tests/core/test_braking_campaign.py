@@ -11,6 +11,7 @@ def test_random_sheets_and_approaches_never_violate_nor_leave_the_band() -> None
     assert {r.kind for r in results} == {"straight-in", "sprint"}
     for r in results:
         assert r.violations == 0, r
-        assert r.band_excess <= 1e-9, r  # incl. no undershoot through zero once the band is 0
+        assert r.band_excess <= 1e-9, r
+        assert r.undershoot <= 1e-9, r  # at rest wherever the band is 0: no undershoot
         assert r.clipped == 0, r
         assert r.pinned == 0, r

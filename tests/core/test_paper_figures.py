@@ -2,7 +2,8 @@
 
 - Fig. 5: Eq. 5's band shrinks as the person nears (monotone in t_col) and braking begins where
   the measured time to collision reaches :math:`t_{stop} + \\Delta t + t_{acq}`.
-- Fig. 6: the tracking error grows while the bounds slow the task and recovers after.
+- Fig. 6: the bounds slow the task to a stop and let go after; the tracking error, which grows
+  in the paper's figure, stays at the nominal level here (the time scaling follows the box).
 """
 
 from __future__ import annotations
@@ -63,12 +64,24 @@ def test_braking_starts_where_t_col_reaches_the_stop_time(outcome: SimulationOut
     assert t[rest] > t[onset]
 
 
-def test_tracking_error_grows_while_bounded_and_recovers(outcome: SimulationOutcome) -> None:
+def test_tracking_error_stays_bounded_while_slowed_and_recovers(outcome: SimulationOutcome) -> None:
+    """Fig. 6, section 2: the paper's tracking error grows while joint 3's bound is active,
+    a side effect the paper blames on a trajectory modulation that ignores what the robot can
+    do ("the proposed approach to modulating the trajectory can be improved"; Sec. V: "adapt
+    the desired trajectory as a function of the actual robot capabilities"). Here the time
+    scaling follows the executable braking box (svcctl.core.controller, step 4), so the
+    reference slows as the joints must and the error stays at the nominal run's level while
+    the task is slowed to a stop. Measured on the default run: 0.066 mm while slowed, nominal
+    0.059 mm; with the scaling by Eq. 5's band alone (main before issue 14's box-following
+    scaling) 0.24 mm while slowed, which this test rejects."""
     c = outcome.run.columns
     t, s, err = c["t_s"], c["time_scale"], c["tracking_error_m"]
     slowed = s < 1.0
     assert slowed.any()
-    assert err[slowed].max() > 2.0 * np.median(err[~slowed])
+    assert s.min() == 0.0  # the person brings the task to a stop
+    nominal_err = outcome.nominal.columns["tracking_error_m"]
+    bound = 1.5 * float(np.nanmax(nominal_err)) + 1e-5
+    assert err[slowed].max() <= bound
     # After the person has left (true separation beyond 2 m for good) and the bounds let go,
     # the error is back at the nominal run's level.
     sep = c["separation_true_m"]
@@ -77,6 +90,4 @@ def test_tracking_error_grows_while_bounded_and_recovers(outcome: SimulationOutc
     assert task_end is not None
     assert task_end > left + 1.0
     after = (t > left + 1.0) & (t < task_end)
-    nominal_err = outcome.nominal.columns["tracking_error_m"]
-    assert err[after].max() <= 1.5 * nominal_err.max() + 1e-5
-    assert err[after].max() < 0.5 * err[slowed].max()
+    assert err[after].max() <= bound
