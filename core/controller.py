@@ -51,7 +51,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from svcctl.core.errors import SolverError
-from svcctl.core.fast import braking_command_kernel, control_kernel
+from svcctl.core.fast import (
+    braking_command_kernel,
+    control_kernel,
+    controller_period_kernel,
+    trajectory_sample_kernel,
+)
 from svcctl.core.kinematics import Kinematics
 from svcctl.core.links import LinkBounds, PersonRegions, links_control_kernel
 from svcctl.core.pipeline import ControllerConfig
@@ -134,12 +139,21 @@ class Controller:
         self._qp = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
         self._v_traj = np.zeros(6)
         self._p_traj, self._v_lin = np.zeros(3), self._v_traj[:3]  # the task at tau (views)
-        self._lo, self._hi = np.zeros(n), np.zeros(n)
-        self._safe_lo, self._safe_hi = np.zeros(n), np.zeros(n)
+        # The per-joint outputs, packed for controller_period_kernel (rows are the views).
+        self._ws = np.zeros((8, n))
+        self._qd_reg, self._qd_brake, self._lo, self._hi = self._ws[:4]
+        self._safe_lo, self._safe_hi, self._u = self._ws[4:7]
+        self._qp.g = self._ws[7]
         self._pinned = np.zeros(n, dtype=np.bool_)
-        self._u = np.zeros(n)
         self._e, self._v_fb = np.zeros(6), np.zeros(6)
-        self._qd_reg, self._qd_brake = np.zeros(n), np.zeros(n)
+        lim = self.lim
+        self._lim = np.vstack([lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max])
+        self._gains = np.array(
+            [self.k_p_reg, config.w_reg, self.dt, config.position_margin_rad,
+             self.dt / TIME_SCALE_RISE_S]
+        )  # fmt: skip
+        #: the compiled period (controller_period_kernel) needs the compiled kinematics
+        self._chain = kinematics._fast
         self._safe = (
             config.mode == "adaptive" and config.safe_bounds and config.sabotage != "ignore-bounds"
         )
@@ -162,10 +176,9 @@ class Controller:
         at time ``t_s`` instead of ``separation_m``.
         """
         cfg, lim, dt = self.cfg, self.lim, self.dt
-        R, p, J = self.kin.update_pose_jacobian(q)
-        p_traj = self._p_traj
-        self.traj.sample_into(self.tau, p_traj, self._v_lin)
         if self.links is not None:
+            R, p, J = self.kin.update_pose_jacobian(q)
+            self._sample_task()
             return self._step_links(R, p, J, q, qd, qdd, person, t_s)
         # Eq. 4 (t_acq is already in the aged separation); NaN fails closed to 0.
         t_col = separation_m / cfg.v_h_m_s if separation_m == separation_m else 0.0
@@ -180,8 +193,20 @@ class Controller:
             if s_override <= 0.0:  # protective stop: brake to rest at once and hold there
                 safe, t_box = True, 0.0
         qp = self._qp
+        if self._chain is not None:  # the same period in one compiled call
+            s, inside, binds, any_pinned, time_left, feasible = controller_period_kernel(
+                q, qd, qdd, self.tau, t_box, safe, not misprinted, s_override, self.time_scale,
+                *self._chain, self.traj.table, self.traj.duration_s, self.traj.R, self._lim,
+                self.k_p, self._gains, self._p_traj, self._v_traj, self._e, self._v_fb,
+                self._ws, self._pinned, qp.H,
+            )  # fmt: skip
+            return self._finish(
+                qd, qdd, s, inside, binds, any_pinned, time_left, feasible, t_col, t_avail
+            )
+        R, p, J = self.kin.update_pose_jacobian(q)
+        self._sample_task()
         s, inside, binds, any_pinned, time_left, feasible = control_kernel(
-            R, p, self.traj.R, p_traj, self._v_traj, J, q, qd, qdd, t_box,
+            R, p, self.traj.R, self._p_traj, self._v_traj, J, q, qd, qdd, t_box,
             lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
             self.k_p, self.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, safe,
             not misprinted, s_override, self.time_scale, dt / TIME_SCALE_RISE_S,
@@ -191,6 +216,13 @@ class Controller:
         )  # fmt: skip
         return self._finish(
             qd, qdd, s, inside, binds, any_pinned, time_left, feasible, t_col, t_avail
+        )
+
+    def _sample_task(self) -> None:
+        """The task at the clock ``tau``: position and velocity into ``_p_traj``, ``_v_lin``
+        (:meth:`Trajectory.sample_into`, compiled: svcctl.core.fast.trajectory_sample_kernel)."""
+        trajectory_sample_kernel(
+            self.traj.table, self.tau, self.traj.duration_s, self._p_traj, self._v_lin
         )
 
     def _finish(
@@ -224,7 +256,8 @@ class Controller:
                 command = self._braking_command(qd, qdd)
         self.time_scale = s
         self.tau = min(self.tau + s * dt, self.traj.duration_s)
-        e, v_fb, vt = self._e, self._v_fb, self._v_traj
+        e, f, v = self._e, self._v_fb, self._v_lin
+        e0, e1, e2, f0, f1, f2, t0, t1, t2 = e[0], e[1], e[2], f[0], f[1], f[2], v[0], v[1], v[2]
         return StepResult(
             command=command,
             qd_brake=self._qd_brake,
@@ -233,8 +266,8 @@ class Controller:
             t_col_s=t_col,
             t_stop_available_s=t_avail,
             time_scale=s,
-            tracking_error_m=math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]),
-            v_des_m_s=math.hypot(v_fb[0] + s * vt[0], v_fb[1] + s * vt[1], v_fb[2] + s * vt[2]),
+            tracking_error_m=math.sqrt(e0 * e0 + e1 * e1 + e2 * e2),
+            v_des_m_s=math.hypot(f0 + s * t0, f1 + s * t1, f2 + s * t2),
             safe_bound_binds=bool(binds),
             fallback=fallback,
         )

@@ -534,6 +534,178 @@ def pose_error_kernel(
 
 
 @_jit
+def _rot_mul(A: FloatArray, B: FloatArray, out: FloatArray) -> None:
+    """``out = A B`` for 3 x 3 rotations, summed in the order pinocchio's Eigen build does
+    (rows 0 and 1 as two-lane packets, left to right; row 2 as a reduction, x0 + (x1 + x2)):
+    the same bits as ``SE3 * SE3``."""
+    for i in range(3):
+        for j in range(3):
+            x0, x1, x2 = A[i, 0] * B[0, j], A[i, 1] * B[1, j], A[i, 2] * B[2, j]
+            out[i, j] = (x0 + x1) + x2 if i < 2 else x0 + (x1 + x2)
+
+
+@_jit
+def _rot_apply(A: FloatArray, v: FloatArray, t: FloatArray, out: FloatArray) -> None:
+    """``out = t + A v`` (3,), in the order of :func:`_rot_mul`."""
+    for i in range(3):
+        x0, x1, x2 = A[i, 0] * v[0], A[i, 1] * v[1], A[i, 2] * v[2]
+        out[i] = t[i] + ((x0 + x1) + x2 if i < 2 else x0 + (x1 + x2))
+
+
+@_jit
+def _cross_into(a: Any, b: Any, out: Any) -> None:
+    """``out = a x b`` (3,) (Eigen's ``cross``)."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@_jit
+def forward_kinematics_kernel(
+    q: FloatArray, R_joint: FloatArray, p_joint: FloatArray, axis: Any, R_i: FloatArray,
+    p_i: FloatArray, J_world: FloatArray,
+) -> None:  # fmt: skip
+    """pinocchio's ``computeJointJacobians`` for a serial chain of revolute joints about their
+    local x, y or z axis (:class:`svcctl.core.kinematics.Kinematics` checks that the model is
+    one): joint i's placement in its parent (``R_joint[i]`` (3, 3), ``p_joint[i]`` (3,) [m]),
+    its ``axis[i]`` (0, 1, 2) and angle ``q[i]`` [rad] give its pose in the base frame
+    ``R_i[i]``, ``p_i[i]`` and the world-frame Jacobian column ``J_world[:, i]`` =
+    ``[p_i x z_i; z_i]``, with pinocchio's arithmetic (``TransformRevolute``: the rotated
+    columns, the third as a cross product), so the same bits."""
+    c0, c1, c2, w = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    L = np.empty((3, 3))
+    for i in range(q.shape[0]):
+        s, c = math.sin(q[i]), math.cos(q[i])
+        P = R_joint[i]
+        if axis[i] == 2:
+            for r in range(3):
+                c0[r] = c * P[r, 0] + s * P[r, 1]
+                c2[r] = P[r, 2]
+            _cross_into(c2, c0, c1)
+        elif axis[i] == 0:
+            for r in range(3):
+                c0[r] = P[r, 0]
+                c1[r] = c * P[r, 1] + s * P[r, 2]
+            _cross_into(c0, c1, c2)
+        else:
+            for r in range(3):
+                c1[r] = P[r, 1]
+                c2[r] = c * P[r, 2] + s * P[r, 0]
+            _cross_into(c1, c2, c0)
+        for r in range(3):
+            L[r, 0], L[r, 1], L[r, 2] = c0[r], c1[r], c2[r]
+        if i == 0:
+            R_i[0] = L
+            p_i[0] = p_joint[0]
+        else:
+            _rot_mul(R_i[i - 1], L, R_i[i])
+            _rot_apply(R_i[i - 1], p_joint[i], p_i[i - 1], p_i[i])
+        for r in range(3):
+            w[r] = R_i[i, r, axis[i]]
+            J_world[3 + r, i] = w[r]
+        _cross_into(p_i[i], w, c0)
+        for r in range(3):
+            J_world[r, i] = c0[r]
+
+
+@_jit
+def frame_pose_jacobian_kernel(
+    q: FloatArray, R_joint: FloatArray, p_joint: FloatArray, axis: Any, R_frame: FloatArray,
+    p_frame: FloatArray, R_i: FloatArray, p_i: FloatArray, J_world: FloatArray, R: FloatArray,
+    p: FloatArray, J: FloatArray,
+) -> None:  # fmt: skip
+    """:meth:`svcctl.core.kinematics.Kinematics.update_pose_jacobian` compiled: the joints
+    (:func:`forward_kinematics_kernel`), then the frame fixed in the last joint at
+    (``R_frame``, ``p_frame``): its pose ``R`` (3, 3), ``p`` (3,) [m] (``updateFramePlacement``)
+    and its Jacobian ``J`` (6, n) in ``LOCAL_WORLD_ALIGNED`` (``getFrameJacobian``:
+    ``J = J_world`` with ``p x omega`` taken off the linear rows), the same bits."""
+    n = q.shape[0]
+    forward_kinematics_kernel(q, R_joint, p_joint, axis, R_i, p_i, J_world)
+    _rot_mul(R_i[n - 1], R_frame, R)
+    _rot_apply(R_i[n - 1], p_frame, p_i[n - 1], p)
+    pw = np.empty(3)
+    for i in range(n):
+        _cross_into(p, J_world[3:, i], pw)
+        for r in range(3):
+            J[r, i] = J_world[r, i] - pw[r]
+            J[3 + r, i] = J_world[3 + r, i]
+
+
+@_jit
+def workspace_excess_kernel(
+    q: FloatArray, speed: FloatArray, R_joint: FloatArray, p_joint: FloatArray, axis: Any,
+    parent: Any, a_local: FloatArray, b_local: FloatArray, radius: FloatArray, cx: float,
+    cy: float, r_circle: float, dt: float, out: FloatArray,
+) -> int:  # fmt: skip
+    """:func:`svcctl.core.monitor.workspace_excess_m` compiled, for a body whose model
+    :func:`forward_kinematics_kernel` handles: per row of q (T, n) the robot's reach beyond the
+    circle (centre (cx, cy), radius r_circle [m]) into ``out`` (T,), exact
+    (:func:`svcctl.core.monitor.body_excess_m`: capsule k's ends ``R_j a_k + p_j`` in its
+    parent joint j's frame, 0 the base) at the rows it evaluates, the lever-arm bound
+    ``speed`` (T,) [m/s] at the rows it skips. Returns the rows evaluated exactly."""
+    rows, n = q.shape
+    R_i, p_i, J_w = np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)), np.empty((6, n))
+    R_i[0] = np.eye(3)  # the base (pinocchio's universe joint)
+    p_i[0] = 0.0
+    K = a_local.shape[0]
+    evaluated = 0
+    k = 0
+    while k < rows:
+        forward_kinematics_kernel(q[k], R_joint, p_joint, axis, R_i[1:], p_i[1:], J_w)
+        worst = -math.inf
+        for c in range(K):
+            R, t = R_i[parent[c]], p_i[parent[c]]
+            ends = 0.0
+            for e in range(2):
+                x = a_local[c] if e == 0 else b_local[c]
+                # numpy's einsum sums R[i, 0] x0, R[i, 1] x1, R[i, 2] x2 left to right
+                ex = ((R[0, 0] * x[0] + R[0, 1] * x[1]) + R[0, 2] * x[2]) + t[0]
+                ey = ((R[1, 0] * x[0] + R[1, 1] * x[1]) + R[1, 2] * x[2]) + t[1]
+                d = math.hypot(ex - cx, ey - cy)
+                ends = d if e == 0 else max(ends, d)
+            worst = max(worst, ends + radius[c])
+        out[k] = worst - r_circle
+        evaluated += 1
+        margin = -out[k]
+        k += 1
+        while k < rows:
+            margin -= dt * max(speed[k - 1], speed[k])
+            if margin <= 1e-6:  # close enough to the circle: evaluate this row exactly
+                break
+            out[k] = -margin
+            k += 1
+    return evaluated
+
+
+@_jit
+def trajectory_sample_kernel(
+    table: FloatArray, tau: float, duration_s: float, p_out: FloatArray, v_out: FloatArray
+) -> float:
+    """:meth:`svcctl.core.trajectory.Trajectory.sample_into` on its ``table`` (S, 12): the
+    position [m] and velocity [m/s] at clock ``tau`` [s] into ``p_out``, ``v_out`` (3,) and the
+    path covered [m] (:meth:`svcctl.core.trajectory.TrapezoidSegment.arc`, the same arithmetic)."""
+    tau = min(max(tau, 0.0), duration_s)
+    k = 0
+    for i in range(table.shape[0]):  # the last segment that started by tau (bisect_right)
+        if table[i, 0] <= tau:
+            k = i
+    T, a, v, L = table[k, 1], table[k, 2], table[k, 3], table[k, 4]
+    t = min(max(tau - table[k, 0], 0.0), T)
+    t_acc = v / a
+    if t < t_acc:
+        s, speed = 0.5 * a * t * t, a * t
+    elif t > T - t_acc:
+        r = T - t
+        s, speed = L - 0.5 * a * r * r, a * r
+    else:
+        s, speed = 0.5 * a * t_acc * t_acc + v * (t - t_acc), v
+    for i in range(3):  # p = start + s u, v = speed u
+        p_out[i] = table[k, 6 + i] + s * table[k, 9 + i]
+        v_out[i] = speed * table[k, 9 + i]
+    return float(table[k, 5] + s)
+
+
+@_jit
 def control_kernel(
     R: FloatArray,
     p: FloatArray,
@@ -613,6 +785,35 @@ def control_kernel(
         lo, hi, safe_lo, safe_hi, H, g, u,
     )  # fmt: skip
     return s, inside and feasible, binds, any_pinned, t_left, feasible
+
+
+@_jit
+def controller_period_kernel(
+    q: FloatArray, qd: FloatArray, qdd: FloatArray, tau: float, t_avail: float, safe: bool,
+    band_from_box: bool, s_override: float, s_prev: float, R_joint: FloatArray,
+    p_joint: FloatArray, axis: Any, R_frame: FloatArray, p_frame: FloatArray,
+    table: FloatArray, duration_s: float, R_t: FloatArray, lim: FloatArray, k_p: FloatArray,
+    gains: FloatArray, p_t: FloatArray, v_traj: FloatArray, e: FloatArray, v_fb: FloatArray,
+    ws: FloatArray, pinned: BoolArray, H: FloatArray,
+) -> tuple[float, bool, bool, bool, float, bool]:  # fmt: skip
+    """:meth:`svcctl.core.controller.Controller.step`'s compiled period in one call: the
+    kinematics (:func:`frame_pose_jacobian_kernel`), the task at clock ``tau``
+    (:func:`trajectory_sample_kernel` into ``p_t`` and ``v_traj[:3]``) and
+    :func:`control_kernel`. The arrays are packed: ``lim`` (5, n) = q_min, q_max, qd_max,
+    qdd_max, qddd_max; ``gains`` = k_p_reg, w_reg, dt, position margin, time-scale rise per
+    period; ``ws`` (8, n) = qd_reg, qd_brake, lo, hi, safe_lo, safe_hi, u, g (the outputs).
+    Returns what :func:`control_kernel` returns."""
+    n = q.shape[0]
+    R, p, J = np.empty((3, 3)), np.empty(3), np.empty((6, n))
+    R_i, p_i, J_w = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((6, n))
+    frame_pose_jacobian_kernel(q, R_joint, p_joint, axis, R_frame, p_frame, R_i, p_i, J_w, R, p, J)
+    trajectory_sample_kernel(table, tau, duration_s, p_t, v_traj[:3])
+    return control_kernel(
+        R, p, R_t, p_t, v_traj, J, q, qd, qdd, t_avail,
+        lim[0], lim[1], lim[2], lim[3], lim[4], k_p, gains[0], gains[1], gains[2], gains[3],
+        safe, band_from_box, s_override, s_prev, gains[4],
+        e, v_fb, ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], pinned, H, ws[7], ws[6],
+    )  # fmt: skip
 
 
 @_jit

@@ -16,6 +16,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from svcctl.core.errors import InputError
+from svcctl.core.fast import frame_pose_jacobian_kernel
 from svcctl.core.robot_model import build_model
 from svcctl.core.robot_profile import RobotProfile
 
@@ -107,6 +108,11 @@ class Kinematics:
         self.frame_id = fid
         self.data = self.model.createData()
         self.n = len(names)
+        self._fast = _fast_tables(self.model, fid)
+        n = self.n
+        self._R_i, self._p_i = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        self._J_world, self._J = np.zeros((6, n)), np.zeros((6, n))
+        self._R, self._p = np.zeros((3, 3)), np.zeros(3)
 
     def update(self, q: FloatArray) -> None:
         """Forward kinematics and joint Jacobians at ``q``; read them with pose()/jacobian()."""
@@ -114,8 +120,18 @@ class Kinematics:
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
 
     def update_pose_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The fast path's one call: R (3, 3), p (3,) and J (6, n) at ``q`` (views, valid until
-        the next update)."""
+        """The fast path's one call: R (3, 3), p (3,) and J (6, n) at ``q`` (arrays reused by
+        the next call). A serial chain of axis-aligned revolute joints (every bundled robot)
+        runs compiled (:func:`svcctl.core.fast.frame_pose_jacobian_kernel`, pinocchio's
+        arithmetic, the same bits as :meth:`update`, :meth:`pose` and :meth:`jacobian`); other
+        models call pinocchio. ``data`` is not updated on the compiled path."""
+        if self._fast is not None:
+            R_joint, p_joint, axis, R_frame, p_frame = self._fast
+            frame_pose_jacobian_kernel(
+                np.ascontiguousarray(q, dtype=np.float64), R_joint, p_joint, axis, R_frame,
+                p_frame, self._R_i, self._p_i, self._J_world, self._R, self._p, self._J,
+            )  # fmt: skip
+            return self._R, self._p, self._J
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
         M = self.data.oMf[self.frame_id]
@@ -167,3 +183,46 @@ class Kinematics:
                 field="trajectory",
             )
         return q
+
+
+#: pinocchio's revolute joints about a local axis, and the axis (x, y, z) of each.
+_REVOLUTE_AXIS = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+
+
+def revolute_chain_tables(
+    model: pin.Model,
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]] | None:
+    """The joint tables of :func:`svcctl.core.fast.forward_kinematics_kernel`: each joint's
+    placement in its parent (R (n, 3, 3), p (n, 3) [m]) and its axis (n,) (0, 1, 2: x, y, z);
+    None unless the model is a serial chain of revolute joints about a local axis (then
+    pinocchio is called)."""
+    n = model.njoints - 1
+    kinds = [model.joints[i].shortname() for i in range(1, model.njoints)]
+    serial = all(int(model.parents[i]) == i - 1 for i in range(1, model.njoints))
+    if n == 0 or not serial or model.nq != n or model.nv != n:
+        return None
+    if any(k not in _REVOLUTE_AXIS for k in kinds):
+        return None
+    placements = [model.jointPlacements[i] for i in range(1, model.njoints)]
+    return (
+        np.array([np.array(m.rotation) for m in placements]),
+        np.array([np.array(m.translation) for m in placements]),
+        np.array([_REVOLUTE_AXIS[k] for k in kinds], dtype=np.int64),
+    )
+
+
+def _fast_tables(
+    model: pin.Model, frame_id: int
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray, FloatArray] | None:
+    """The tables of :func:`svcctl.core.fast.frame_pose_jacobian_kernel`: the joints'
+    (:func:`revolute_chain_tables`) and the frame's placement in the last joint; None unless
+    the chain ends at the frame's joint."""
+    chain = revolute_chain_tables(model)
+    frame = model.frames[frame_id]
+    if chain is None or int(frame.parentJoint) != model.njoints - 1:
+        return None
+    return (
+        *chain,
+        np.ascontiguousarray(frame.placement.rotation, dtype=np.float64),
+        np.array(frame.placement.translation, dtype=np.float64),
+    )

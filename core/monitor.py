@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.fast import monitor_periods_1, monitor_periods_kernel
+from svcctl.core.fast import monitor_periods_1, monitor_periods_kernel, workspace_excess_kernel
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.robot_profile import JointArrays
 
@@ -189,6 +189,16 @@ def workspace_excess_m(
     if rows == 0:
         return out
     speed = np.abs(qd) @ lever_arms_m(body)  # [m/s] bound per row
+    if body.chain is not None:  # the loop below, compiled (the same bits)
+        R_joint, p_joint, axis = body.chain
+        workspace_excess_kernel(
+            np.ascontiguousarray(np.asarray(q, dtype=np.float64)[:, body.model_order]),
+            np.ascontiguousarray(speed, dtype=np.float64), R_joint, p_joint, axis,
+            body._parent, body._a_local, body._b_local, body._radius,
+            float(circle.center_xy[0]), float(circle.center_xy[1]), float(circle.radius_m),
+            dt_s, out,
+        )  # fmt: skip
+        return out
     k = 0
     while k < rows:
         out[k] = body_excess_m(body, q[k], circle)

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from svcctl.core.capsule_fit import fit_capsule
 from svcctl.core.errors import InputError
 from svcctl.core.fast import points_inside_kernel
+from svcctl.core.kinematics import revolute_chain_tables
 from svcctl.core.robot_model import build_collision, build_model
 from svcctl.core.robot_profile import RobotProfile
 
@@ -143,6 +144,10 @@ class RobotBody:
         self._slot = np.searchsorted(self._joints, self._parent)
         self.radius = self._radius
         self.names = self._names
+        #: :func:`svcctl.core.kinematics.revolute_chain_tables` of the model (None: pinocchio
+        #: only) and, per model joint, the profile joint whose q it takes (for compiled users)
+        self.chain = revolute_chain_tables(self.model)
+        self.model_order = np.argsort(self._idx_q)
 
     @property
     def n(self) -> int:

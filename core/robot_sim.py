@@ -39,9 +39,11 @@ class KinematicRobot:
         ``q' = q + (qd + qd') dt / 2`` (:func:`svcctl.core.fast.rate_limit_kernel`).
         """
         lim = self.limits
+        if not (isinstance(command, np.ndarray) and command.dtype == np.float64):
+            command = np.ascontiguousarray(command, dtype=np.float64)
         clipped = rate_limit_kernel(
-            np.ascontiguousarray(command, dtype=np.float64), self.q, self.qd, self.qdd,
-            lim.qd_max, lim.qdd_max, lim.qddd_max, self.dt, CLIP_TOLERANCE,
+            command, self.q, self.qd, self.qdd, lim.qd_max, lim.qdd_max, lim.qddd_max, self.dt,
+            CLIP_TOLERANCE,
         )  # fmt: skip
         if clipped:
             self.clipped_cycles += 1

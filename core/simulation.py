@@ -142,17 +142,26 @@ class ScheduledSensor:
     ) -> None:
         self.source, self.period, self.t_acq, self.script = source, period_s, t_acq_s, script
         self._j = 0
+        self._next_s = self._j * period_s - t_acq_s  # the next capture [s]
+        # the script's schedule faults, in script order (most scripts have none)
+        self._dropouts = [f for f in script.faults if f.kind == "dropout"]
+        self._latencies = [f for f in script.faults if f.kind == "latency"]
 
     def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
         out = []
-        while self._j * self.period - self.t_acq <= t_s + 1e-12:
-            t_cap = self._j * self.period - self.t_acq
+        while self._next_s <= t_s + 1e-12:
+            t_cap = self._next_s
             self._j += 1
+            self._next_s = self._j * self.period - self.t_acq
             t_fault = max(t_cap, 0.0)
-            if self.script.faults_at(t_fault, "dropout"):
+            if self._dropouts and any(f.active(t_fault) for f in self._dropouts):
                 continue
             reading = self.source.read(t_cap, q)
-            latency = sum(f.latency_s for f in self.script.faults_at(t_fault, "latency"))
+            latency = (
+                sum(f.latency_s for f in self._latencies if f.active(t_fault))
+                if self._latencies
+                else 0
+            )
             out.append(
                 Measurement(
                     reading.separation_m,
@@ -328,6 +337,7 @@ def simulate(
         col["q_1"],
     )
     i_err = col["tracking_error_m"]  # TAIL_COLUMNS follow it in order
+    assert (i_qdd, i_brake, i_cmd, i_q) == (i_qd + n, i_qd + 2 * n, i_qd + 3 * n, i_qd + 4 * n)
 
     period = sensor.period_s if sensor_period_s is None else sensor_period_s
     t_acq = sensor.t_acq_s
@@ -365,8 +375,7 @@ def simulate(
             interrupted = True
             break
         # 1. sensor: captures due by now, used once delivered (t_acq, or latency, later).
-        for m in stream.due(t, robot.q):
-            pending.append(m)
+        pending.extend(stream.due(t, robot.q))
         if len(pending) > 1 and pending[-1].delivered_s < pending[-2].delivered_s:
             pending = deque(sorted(pending, key=lambda m: m.delivered_s))
         while pending and pending[0].delivered_s <= t + 1e-12:
@@ -435,11 +444,8 @@ def simulate(
         row[1] = sep if not links_mode else out.t_col_s * ccfg.v_h_m_s
         row[3] = out.t_col_s
         row[4] = out.t_stop_available_s
-        row[i_qd : i_qd + n] = qd
-        row[i_qdd : i_qdd + n] = qdd
-        row[i_brake : i_brake + n] = out.qd_brake
-        row[i_cmd : i_cmd + n] = out.command
-        row[i_q : i_q + n] = q
+        # qd, qdd, qd_brake, qd_cmd and q are adjacent columns: one copy
+        np.concatenate((qd, qdd, out.qd_brake, out.command, q), out=row[i_qd : i_q + n])
         row[i_err] = out.tracking_error_m
         row[i_err + 1] = out.time_scale
         row[i_err + 2] = out.v_des_m_s

@@ -92,6 +92,10 @@ class GroundTruth:
         self.samples = (
             self.per_person.min(axis=0) if self.people else np.full(self.t_s.shape, math.inf)
         )
+        # at()'s per-capture lookup on Python floats (a numpy scalar costs ~10x more to index)
+        self._t_list: list[float] = self.t_s.tolist()
+        self._sample_list: list[float] = self.samples.tolist()
+        self._dt = float(self.t_s[1] - self.t_s[0]) if self.t_s.size > 1 else math.nan
 
     def _eval_each(self, t: FloatArray) -> FloatArray:
         """(P, T) each person's clearance [m]."""
@@ -107,11 +111,11 @@ class GroundTruth:
 
     def at(self, t_s: float) -> float:
         """True separation at time ``t_s`` [m] (a control period's sample when it is one)."""
-        if self.t_s.size > 1:
-            dt = self.t_s[1] - self.t_s[0]
-            k = round((t_s - self.t_s[0]) / dt)
-            if 0 <= k < self.t_s.size and abs(self.t_s[k] - t_s) < 1e-9:
-                return float(self.samples[k])
+        times = self._t_list
+        if len(times) > 1:
+            k = round((t_s - times[0]) / self._dt)
+            if 0 <= k < len(times) and abs(times[k] - t_s) < 1e-9:
+                return self._sample_list[k]
         return float(self._eval(np.array([t_s]))[0])
 
     def torso_each_at(self, t_s: FloatArray) -> FloatArray:

@@ -82,6 +82,20 @@ class Trajectory:
             [(float(a), float(u)) for a, u in zip(s.start, s.direction, strict=True)]
             for s in segments
         ]
+        #: The same segments for :func:`svcctl.core.fast.trajectory_sample_kernel` (the
+        #: controller's compiled call), one row per segment, (S, 12): start time [s], duration
+        #: [s], acceleration [m/s^2], peak speed [m/s], length [m], path before it [m], start
+        #: point (3,) [m], unit direction (3,).
+        self.table = np.array(
+            [
+                [t0, s.duration_s, s.accel_m_s2, s.peak_vel_m_s, s.length_m, l0]
+                + [a for a, _ in line]
+                + [u for _, u in line]
+                for s, t0, l0, line in zip(
+                    segments, self._start_list, self._len_list, self._lines, strict=False
+                )
+            ]
+        ).reshape(len(segments), 12)
 
     def sample(self, tau: float) -> tuple[FloatArray, FloatArray, float]:
         """Position (3,) [m], linear velocity (3,) [m/s] and path covered [m] at clock ``tau``."""

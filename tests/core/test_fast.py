@@ -24,11 +24,13 @@ from svcctl.core.fast import (
     stop_duration_1,
     stop_periods_1,
     stop_sum_1,
+    trajectory_sample_kernel,
 )
-from svcctl.core.kinematics import Pose, pose_error
+from svcctl.core.kinematics import Pose, pose_error, revolute_chain_tables
 from svcctl.core.qp import build_qp
 from svcctl.core.robot_profile import load_robot_profile
 from svcctl.core.safe_bounds import braking_command, command_bounds, stop_duration
+from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
 
 LIM = load_robot_profile("franka-panda").arrays()
 DT = 1e-3
@@ -170,6 +172,30 @@ def test_pose_error_kernel_matches_pinocchio() -> None:
     np.testing.assert_allclose(np.abs(e[3:]), [0, 0, np.pi], atol=1e-9)
 
 
+def test_trajectory_kernel_is_sample_into_bit_for_bit() -> None:
+    """Every clock value, the segment boundaries, zero-length and triangle segments, before
+    the start and after the end: the compiled sample equals :meth:`Trajectory.sample_into`."""
+    a, b, c = np.array([0.4, -0.3, 0.4]), np.array([0.4, 0.3, 0.4]), np.array([0.5, 0.31, 0.2])
+    segs = [
+        *back_and_forth(a, b, 0.8, 0.6, 2),
+        TrapezoidSegment(a, a, 0.8, 0.6),  # zero length
+        TrapezoidSegment(a, c, 2.0, 5.0),  # never reaches its cruise speed
+    ]
+    traj = Trajectory(segs, np.eye(3))
+    rng = np.random.default_rng(3)
+    edges = np.concatenate([[0.0], np.cumsum([s.duration_s for s in segs])])
+    taus = np.concatenate(
+        [rng.uniform(-1.0, traj.duration_s + 1.0, 3000), edges, np.nextafter(edges, -1.0),
+         np.nextafter(edges, 99.0), np.arange(0.0, traj.duration_s, 1e-3)]
+    )  # fmt: skip
+    p, v, p_ref, v_ref = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    for tau in taus:
+        covered = trajectory_sample_kernel(traj.table, float(tau), traj.duration_s, p, v)
+        assert covered == traj.sample_into(float(tau), p_ref, v_ref)
+        np.testing.assert_array_equal(p, p_ref)
+        np.testing.assert_array_equal(v, v_ref)
+
+
 def test_rate_limit_kernel_enforces_jerk_acceleration_velocity() -> None:
     q, qd, qdd = np.zeros(7), np.zeros(7), np.zeros(7)
     assert rate_limit_kernel(
@@ -291,3 +317,28 @@ def test_decode_bytes_kernel_reads_any_alignment(shift: int, point_step: int) ->
     want = np.empty_like(out)
     decode_xyz_kernel(np.ascontiguousarray(pts[::k, ::k]), want)
     np.testing.assert_array_equal(out, want)
+
+
+@pytest.mark.parametrize("robot", ["franka-panda", "ur5"])
+def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
+    """svcctl.core.monitor.workspace_excess_m compiled (the robot's own forward kinematics)
+    against its Python loop over body_excess_m (pinocchio): rows near, across and far from the
+    circle, so both the exact rows and the skipped ones are compared."""
+    from svcctl.core.monitor import workspace_excess_m
+    from svcctl.core.perception.workspace import Circle
+    from svcctl.core.robot_body import RobotBody
+
+    profile = load_robot_profile(robot)
+    lim, body = profile.arrays(), RobotBody(profile)
+    assert body.chain is not None
+    rng = np.random.default_rng(0)
+    q = np.cumsum(rng.normal(scale=2e-3, size=(1500, lim.n)), axis=0) + 0.5 * (
+        lim.q_min + lim.q_max
+    )
+    qd = np.gradient(q, axis=0) / DT
+    for circle in (Circle((0.1, 0.0), 0.6), Circle((0.3, 0.1), 1.5), Circle((0.0, 0.0), 0.2)):
+        fast = workspace_excess_m(q, qd, body, circle, DT)
+        body.chain = None  # the reference: the same loop in Python, pinocchio's kinematics
+        ref = workspace_excess_m(q, qd, body, circle, DT)
+        body.chain = revolute_chain_tables(body.model)
+        np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12)

@@ -62,3 +62,23 @@ def test_unreachable_start_pose_is_an_input_error(kin: Kinematics) -> None:
     target = Pose(np.eye(3), np.array([3.0, 0.0, 0.4]))
     with pytest.raises(InputError, match="out of reach"):
         kin.inverse(target, 0.5 * (lim.q_min + lim.q_max), lim.q_min, lim.q_max)
+
+
+@pytest.mark.parametrize("robot", ["franka-panda", "ur5", "xarm7", "z1"])
+def test_the_compiled_pose_and_jacobian_are_pinocchios(robot: str) -> None:
+    """The controller's compiled path (svcctl.core.fast.frame_pose_jacobian_kernel) against
+    pinocchio's update / pose / jacobian, far outside the joint limits too (with pinocchio 4.1's
+    wheels the bits are the same; the tolerance is round-off only)."""
+    profile = load_robot_profile(robot)
+    kin = Kinematics(profile)
+    assert kin._fast is not None  # every bundled robot is a serial chain of revolute joints
+    lim = profile.arrays()
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        q = rng.uniform(lim.q_min - 2.0, lim.q_max + 2.0)
+        R, p, J = (x.copy() for x in kin.update_pose_jacobian(q))
+        kin.update(q)
+        pose = kin.pose()
+        np.testing.assert_allclose(R, pose.R, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(p, pose.p, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(J, kin.jacobian(), rtol=0, atol=1e-14)
