@@ -392,6 +392,27 @@ class _ScriptedPerson:
 
     #: Indices of the capsules that are the body proper (trunk and head), not limbs; None: all.
     torso_capsules: tuple[int, ...] | None = None
+    #: Radius [m] of the body: the vertical cylinder about the scripted position that holds
+    #: the trunk and head in every pose (they are rigid in the model's root frame, which only
+    #: translates along the script and turns with the heading).
+    body_radius_m: float = 0.0
+
+    def body_disc_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
+        """Distance (T,) [m] on the floor from the body (the disc of ``body_radius_m`` about
+        the scripted position) to a disc, 0 if they overlap.
+
+        This is the body of the person model's approach-speed assumption (issue 13): turning
+        on the spot moves no part of it, so it closes in on any disc no faster than the script
+        walks, ``|d/dt| <= |xy'(t)|``, whatever the heading, gait and gestures do (a script at
+        <= v_h never breaks the assumption). It contains the trunk and head
+        (:meth:`torso_clearance` >= this), so a limb within C of the trunk is within C of it.
+        """
+        t = np.asarray(ts, dtype=np.float64).reshape(-1)
+        xy = self._path.positions(t)
+        c = np.asarray(center_xy, dtype=np.float64).reshape(2)
+        d = np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) - self.body_radius_m - radius
+        out: FloatArray = np.maximum(d, 0.0)
+        return out
 
     def torso_clearance(self, ts: ArrayLike, center_xy: ArrayLike, radius: float) -> FloatArray:
         """:meth:`body_clearance` of the trunk and head alone (the person model's body, issue
@@ -413,6 +434,7 @@ class CylinderHuman(_ScriptedPerson):
     def __init__(self, spec: HumanSpec) -> None:
         self.spec = spec
         self.radius = math.sqrt(spec.shoulder_width_m / 2.0 * spec.body_depth_m / 2.0)
+        self.body_radius_m = min(self.radius, spec.height_m / 2.0)  # the capsule itself
         self._path = _Path(spec)
 
     def capsules(self, t_s: float) -> CapsuleSet:
@@ -534,6 +556,11 @@ class UrdfHuman(_ScriptedPerson):
         self.model_height = z_hi - z_lo
         self.scale = spec.height_m / self.model_height
         self._root_height = -z_lo * self.scale  # the URDF root above the floor, standing [m]
+        # The trunk and head never move in the root frame (the pose moves legs and arms only):
+        # their farthest reach from the root's vertical axis (body x forward, z right) [m].
+        k = list(self.torso_capsules)
+        horiz = np.hypot(np.stack([a[k], b[k]])[..., 0], np.stack([a[k], b[k]])[..., 2])
+        self.body_radius_m = float(np.max(horiz + r[k][None, :])) * self.scale
         self._path = _Path(spec)
         self._shoulder = {
             side: self._joint_origin(self._q0, f"{side}_shoulder_Z") for side in ("left", "right")

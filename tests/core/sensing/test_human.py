@@ -228,3 +228,81 @@ def test_vectorised_footprints_match_the_scalar_rule_and_contain_the_body() -> N
         assert track[k].angle_rad == pytest.approx(one.angle_rad)
         assert track[k].center_xy == pytest.approx(one.center_xy)
         assert track[k].contains(exact_outline(h.capsules(float(t))))
+
+
+def _walk_and_turn(speed: float) -> HumanSpec:
+    """Walk in at ``speed`` [m/s], stop, back off the way they came (a 180 deg turn at the
+    walk's end), with a reach gesture while standing."""
+    d = 2.0
+    t1 = 1.0 + d / speed
+    return HumanSpec(
+        waypoints=[
+            Waypoint(t=0.0, xy=(2.8, 0.3)),
+            Waypoint(t=1.0, xy=(2.8, 0.3)),
+            Waypoint(t=t1, xy=(0.8, 0.3)),
+            Waypoint(t=t1 + 1.5, xy=(0.8, 0.3)),
+            Waypoint(t=t1 + 1.5 + d / speed, xy=(2.8, 0.3)),
+        ],
+        gestures=[
+            Gesture(start_s=t1 + 0.1, end_s=t1 + 1.4, toward_xyz=(0.3, 0.3, 1.0), arm="right")
+        ],
+    )
+
+
+def _closing(d: np.ndarray, dt: float, window_s: float = 0.05) -> float:
+    k = round(window_s / dt)
+    return float(np.max((d[:-k] - d[k:]) / (k * dt)))
+
+
+def test_the_trunk_swings_at_a_walks_end_but_the_body_disc_closes_at_the_walking_speed() -> None:
+    """Issue 13: at a walk's end the URDF human turns to its next heading within one period,
+    so its trunk's capsules close in on the circle faster than it walked (measured 1.75-1.92
+    m/s after walks at 1.41-1.55 m/s, above v_h). The person model's body is the disc about
+    the scripted position holding trunk and head: it contains the trunk in every pose and
+    closes in at the script's speed."""
+    h = UrdfHuman(_walk_and_turn(1.55))
+    dt = 1e-3
+    ts = np.arange(0.0, 6.0, dt)
+    center, radius = (0.0, 0.3), 0.46
+    trunk = h.torso_clearance(ts, center, radius)
+    body = h.body_disc_clearance(ts, center, radius)
+    assert _closing(trunk, dt) > 1.6  # what the model did and still does to its trunk
+    assert _closing(body, dt) <= 1.55 + 1e-9
+    assert np.all(body <= trunk + 1e-12)  # the disc holds the trunk
+    assert 0.1 < h.body_radius_m < 0.35
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(0.0, 1.6),  # speed [m/s]
+            st.floats(-math.pi, math.pi),  # direction [rad]
+            st.floats(0.05, 1.0),  # duration [s]
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    st.floats(-math.pi, math.pi),
+)
+def test_a_script_at_or_below_v_h_never_makes_the_body_close_in_faster(
+    legs: list[tuple[float, float, float]], bearing: float
+) -> None:
+    """Any script, any turns, stops and speeds up to v_h: the body disc closes in on a disc
+    no faster than the fastest leg, and holds the trunk and head at every time."""
+    t, xy = 0.0, np.array([2.0, 0.0])
+    wps = [Waypoint(t=0.0, xy=(2.0, 0.0))]
+    for v, a, dur in legs:
+        xy = xy + v * dur * np.array([math.cos(a), math.sin(a)])
+        t += dur
+        wps.append(Waypoint(t=t, xy=(float(xy[0]), float(xy[1]))))
+    spec = HumanSpec(waypoints=wps)
+    dt = 2e-3
+    ts = np.arange(0.0, t + 0.2, dt)
+    center = 2.0 * np.array([math.cos(bearing), math.sin(bearing)])
+    vmax = max(v for v, _, _ in legs)
+    for h in (UrdfHuman(spec), CylinderHuman(spec)):
+        body = h.body_disc_clearance(ts, center, 0.4)
+        if ts.size > 25:
+            assert _closing(body, dt) <= vmax + 1e-6
+        assert np.all(body <= h.torso_clearance(ts, center, 0.4) + 1e-9)
