@@ -288,7 +288,7 @@ def audit_bags(
                         circle,
                         resolved.sensor.position_uncertainty_m,
                     )
-                r = perception.process(f.points, body.capsules(at.q))
+                r = perception.process(f.points, body.capsules(at.q), captured_s=t_cap)
                 result.captures.append(
                     ReplayedCapture(t_cap, r.separation_m, f.frame_id, r.n_input, len(r.people))
                 )

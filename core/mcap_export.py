@@ -178,9 +178,13 @@ class _PerceptionTap(Perception):
         self.frames = FrameCollector()
 
     def process(
-        self, cloud: Any, robot_capsules: Capsules | None, candidates: Any = None
+        self,
+        cloud: Any,
+        robot_capsules: Capsules | None,
+        candidates: Any = None,
+        captured_s: float | None = None,
     ) -> PerceptionResult:
-        result = super().process(cloud, robot_capsules, candidates)
+        result = super().process(cloud, robot_capsules, candidates, captured_s)
         self.frames(math.nan, self.last_points, result)
         return result
 

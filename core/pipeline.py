@@ -97,6 +97,7 @@ class ControllerConfig(_Strict):
         "no-t-acq",
         "ignore-unobserved",
         "no-body-depth",
+        "forget-inside",
         "ignore-link-travel",
     ] = Field("none", description="deliberately broken controllers, for mutation tests only")
 

@@ -102,9 +102,10 @@ class _CloudTap(Perception):
         cloud: NDArray[np.floating],
         robot_capsules: Capsules | None,
         candidates: NDArray[np.bool_] | None = None,
+        captured_s: float | None = None,
     ) -> PerceptionResult:
         self.clouds.append(cloud)
-        return super().process(cloud, robot_capsules, candidates)
+        return super().process(cloud, robot_capsules, candidates, captured_s)
 
 
 @dataclass(frozen=True)

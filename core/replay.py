@@ -394,7 +394,7 @@ class BagStream:
                 candidates = check.candidates
             perception = self._perception_for(T, f)
             result = perception.process(
-                f.points, self.body.capsules(self._q_seen(value, q)), candidates
+                f.points, self.body.capsules(self._q_seen(value, q)), candidates, t_cap
             )
             if self._hold is not None and check is not None and planar(T):
                 result = self._with_held(result, perception, f, check, T, value)

@@ -358,6 +358,7 @@ def simulate(
     fallbacks = 0
     stale = False
     invalid = False
+    inside = False  # the last measurement: a person may be hidden inside the circle
     braking = False
     last_bind_t = -math.inf
     stopped = False
@@ -390,6 +391,13 @@ def simulate(
                 events.append(Event(t, "sensor_valid"))
             estimate.update(m.separation_m, m.captured_s)
             last_extra = m.extra
+            cells = int(m.extra.get("inside_cells", 0))
+            if (cells > 0) != inside:  # issue 13: someone may be hidden inside the circle
+                inside = cells > 0
+                detail = {"captured_s": round(m.captured_s, 6), "cells": cells}
+                events.append(
+                    Event(t, "person_may_be_inside" if inside else "inside_clear", detail)
+                )
             detected.append(
                 float(m.extra.get("person_separation_m", m.extra.get("raw_separation_m", math.nan)))
             )
@@ -623,11 +631,12 @@ def run_assumptions(
                     "m/s",
                 )
             )
-    # The person model (ISO 13855 / ISO/TS 15066, issue 13): the body (trunk and head) at
-    # <= v_h, judged over BODY_SPEED_WINDOW_S; a limb up to C beyond it at any speed.
+    # The person model (ISO 13855 / ISO/TS 15066, issue 13): the body (the disc about the
+    # person's position that holds trunk and head: turning on the spot is no approach) at
+    # <= v_h, judged over BODY_SPEED_WINDOW_S; a limb up to C beyond the trunk at any speed.
     t = truth.t_s[:done]
     k = max(1, round(BODY_SPEED_WINDOW_S / ccfg.dt_s))
-    for d_all in truth.torso_per_person:
+    for d_all in truth.body_per_person:
         d = d_all[:done]
         if d.size <= k or not np.isfinite(d).any():
             continue
@@ -640,7 +649,7 @@ def run_assumptions(
             out.append(
                 Assumption(
                     "closing_speed",
-                    f"the person's body (trunk) closes in at up to {vmax:.2f} m/s, "
+                    f"the person's body closes in at up to {vmax:.2f} m/s, "
                     f"faster than v_h = {v_h:.2f} m/s (by {vmax - v_h:.2f} m/s, "
                     f"{a:.3f}-{b:.3f} s)",
                     a,

@@ -35,9 +35,10 @@ from svcctl.core.sensor_profile import SensorProfile
 
 FloatArray = NDArray[np.float64]
 
-#: The body's speed is judged over this window [s]: the URDF human's pose blends from walking
-#: to standing within one period when a walk ends (a 2 cm step of the trunk in 1 ms, no motion
-#: a person or a sensor could make); over 50 ms that step counts at 0.4 m/s.
+#: The body's speed is judged over this window [s]. The body is the disc about the person's
+#: scripted position that holds trunk and head (``body_disc_clearance``): the URDF human turns
+#: to its next heading within one period when a walk ends, which swings its trunk (1.75-1.92
+#: m/s closing after walks at 1.41-1.55 m/s, measured on the trunk's capsules) but not that disc.
 BODY_SPEED_WINDOW_S = 0.05
 
 
@@ -89,6 +90,11 @@ class GroundTruth:
         self.torso_per_person = np.array(
             [h.torso_clearance(tt, self.center, self.radius) for h in self.people]
         ).reshape(len(self.people), self.t_s.size)
+        #: (P, T) each person's body disc (the approach-speed assumption's body: it moves with
+        #: the script, :meth:`~svcctl.core.sensing.human.UrdfHuman.body_disc_clearance`)
+        self.body_per_person = np.array(
+            [h.body_disc_clearance(tt, self.center, self.radius) for h in self.people]
+        ).reshape(len(self.people), self.t_s.size)
         self.samples = (
             self.per_person.min(axis=0) if self.people else np.full(self.t_s.shape, math.inf)
         )
@@ -135,14 +141,15 @@ class GroundTruth:
         return float(gap.max()) if gap.size else 0.0
 
     def closing_speed_max(self, window_s: float = BODY_SPEED_WINDOW_S) -> float:
-        """The fastest any body (trunk and head: the limbs are the reach C) ever closes in on
-        the circle [m/s] (the v_h assumption), as the distance closed over ``window_s``."""
+        """The fastest any body (the disc about the person's position holding trunk and head:
+        the limbs are the reach C) ever closes in on the circle [m/s] (the v_h assumption), as
+        the distance closed over ``window_s``."""
         best = 0.0
         if self.t_s.size < 2:
             return best
         dt = float(self.t_s[1] - self.t_s[0])
         k = max(1, round(window_s / dt))
-        for d in self.torso_per_person:
+        for d in self.body_per_person:
             if d.size <= k or not np.isfinite(d).any():
                 continue
             v = (d[:-k] - d[k:]) / (k * dt)
@@ -283,6 +290,8 @@ def visibility_settings(
         free_margin_m=p.free_margin_m,
         ray_stride=p.ray_stride if sensor.camera is not None else 1,
         fences=resolved.cell.fences,
+        v_h_m_s=cfg.controller.v_h_m_s,
+        inside_memory=cfg.controller.sabotage != "forget-inside",
     )
 
 
@@ -399,11 +408,12 @@ class RenderedSource:
             cloud = drop_points(cloud, f.fraction, self.rng)
         for f in self.script.faults_at(t, "clutter"):
             cloud = add_clutter(cloud, f.points, self.rng, (-0.5, -0.5, 0.5), (0.5, 0.5, 3.0))
-        result = self.perception.process(cloud, robot)
+        result = self.perception.process(cloud, robot, captured_s=t_capture_s)
         extra: dict[str, Any] = {
             "people": len(result.people),
             "raw_separation_m": result.raw_separation_m,
             "unobserved_separation_m": result.unobserved_separation_m,
+            "inside_cells": result.inside_cells,
             "valid_fraction": result.valid_fraction,
             # the nearest person actually detected, before Z_d (inf: none): coverage statistics
             "person_separation_m": min((p.distance_m for p in result.people), default=math.inf),

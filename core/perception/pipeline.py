@@ -140,7 +140,9 @@ class PerceptionConfig(BaseModel):
         0.0, le=2.0, description="depth of a body beyond its visible surface along the ray [m]"
     )
     extend_footprints: bool = Field(
-        True, description="false only for a sabotaged pipeline: footprints without body depth"
+        True,
+        description="false only for a sabotaged pipeline (no-body-depth): footprints without "
+        "body depth, and the floor behind detected people counted seen",
     )
     visibility: VisibilityConfig | None = Field(
         None, description="the unobserved-region rule; None: the cloud is the whole truth"
@@ -200,6 +202,8 @@ class PerceptionResult:
     valid: bool = True
     valid_fraction: float = 1.0
     unobserved_separation_m: float = math.inf
+    #: cells inside the workspace circle a person may occupy unseen (0: none; then d_u = 0)
+    inside_cells: int = 0
 
 
 def _check_transform(T: FloatArray) -> FloatArray:
@@ -380,6 +384,7 @@ class Perception:
         cloud: NDArray[np.floating],
         robot_capsules: Capsules | None,
         candidates: NDArray[np.bool_] | None = None,
+        captured_s: float | None = None,
     ) -> PerceptionResult:
         """One frame: cloud (N, 3) or (H, W, 3) in the sensor frame [m] -> separation [m].
 
@@ -387,6 +392,10 @@ class Perception:
         (N,) or (H, W): which points may be people (a background reference's check,
         :mod:`svcctl.core.perception.background`); the others still count as observations
         (validity, free space) but are never clustered. None: every point may be.
+        ``captured_s`` [s]: when the frame was taken, for the unobserved-region rule's memory
+        inside the workspace circle (:meth:`.visibility.FreeSpaceGrid.carry_inside`); None:
+        unknown, any time may have passed since the frame before (fail closed). A frame that
+        is no measurement leaves that memory as it was.
         """
         c, n_input = self._grid(cloud)
         n_rays, n_info = self._validity(c)
@@ -428,7 +437,10 @@ class Perception:
             )
             dist = ellipse_circle_distance(ell, self.workspace)
             if self._free is not None:
-                self._free.claim(member, self._t64, cfg.body_depth_m)
+                if cfg.extend_footprints:
+                    self._free.claim(member, self._t64, cfg.body_depth_m)
+                else:  # sabotage no-body-depth: a naive pipeline sees through people
+                    self._free.see_through(member, self._t64)
             people.append(
                 Person(
                     ellipse=ell,
@@ -440,6 +452,14 @@ class Perception:
                 )
             )
         people.sort(key=lambda p: -p.n_points)  # stable: clusters already come by size
+        inside = 0
+        if self._free is not None:
+            inside = self._free.carry_inside(
+                captured_s,
+                [(p.ellipse.center, p.ellipse.shape) for p in people],
+                self.position_uncertainty_m,
+                robot_capsules,
+            )
         d_u = self._free.nearest_unobserved_m() if self._free is not None else math.inf
         if people:
             k_near = int(np.argmin([p.distance_m for p in people]))
@@ -461,4 +481,5 @@ class Perception:
             valid=True,
             valid_fraction=fraction,
             unobserved_separation_m=d_u,
+            inside_cells=inside,
         )

@@ -32,15 +32,28 @@ Separation to the unobserved region:
 
 with ``h_c`` twice the half-diagonal of a cell (a ray that touches part of a cell marks all of
 it, and the person may stand anywhere in an unobserved cell: one diagonal covers both). A cell
-whose four corners each lie inside the workspace circle or inside a fence polygon (a wall, a
-guard: ``[[cell.fences]]``) is not searched: a person reaches the robot only by crossing the
-circle, whose ring of cells is searched, and cannot stand in a fence. Beyond ``extent_m`` nothing is searched (the
-controller's clear distance caps the separation there anyway).
+whose four corners each lie inside a fence polygon (a wall, a guard: ``[[cell.fences]]``) is no
+hiding place. Beyond ``extent_m`` nothing is searched (the controller's clear distance caps the
+separation there anyway).
+
+Inside the workspace circle (cells whose corners each lie in the disc or a fence) a frame alone
+says nothing: a person reaches them only by crossing the ring, so they are searched with the
+frames before (:meth:`FreeSpaceGrid.carry_inside`, a reachable set). With ``M`` the places a
+person could be at the previous valid frame, captured ``dt`` earlier (its detected footprints
+grown by Z_d, its unobserved cells near the circle, and its possible inside cells), an inside
+cell is *possible* now when it is not observed free in this frame, the robot's body does not
+fill its column, and it lies within ``v_h dt + h_c`` of ``M``. Any possible inside cell makes ``d_u = 0``: someone who crossed the
+ring while seen and is then hidden inside (by the robot, by dark clothes, by anything) is not
+"nobody". A possible cell stays possible while it stays unobserved (no automatic restart while
+someone may be inside, as ISO 13849's restart interlock demands); an unknown ``dt`` reaches
+every cell. The first frame assumes nobody inside the circle (a run starts with the workspace
+clear).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Annotated
 
 import numba
@@ -49,6 +62,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from svcctl.core.perception.workspace import Circle
+from svcctl.core.robot_body import Capsules
 
 FloatArray = NDArray[np.float64]
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -57,6 +71,13 @@ Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 #: A ray is sampled every this many cells along the floor (a cell it only grazes between two
 #: samples stays unobserved: fail closed).
 _STEP_CELLS = 0.5
+
+#: The unobserved floor kept for the next frame's inside memory reaches this far beyond the
+#: circle [m]; a longer gap between valid frames (v_h dt + h_c beyond it) reaches every cell.
+_MEMORY_BAND_M = 1.0
+
+#: Spheres per robot capsule when testing which columns the robot fills.
+_ROBOT_SAMPLES = 9
 
 #: Cell states of the grid.
 UNOBSERVED, FREE, BODY = 0, 1, 2
@@ -101,6 +122,12 @@ class VisibilityConfig(BaseModel):
         1, ge=1, le=16, description="organized clouds: every k-th row and column is a ray"
     )
     fences: tuple[Fence, ...] = Field((), description="regions no person can come from")
+    v_h_m_s: Positive = Field(
+        1.6, description="a person's body moves no faster (inside the circle's memory) [m/s]"
+    )
+    inside_memory: bool = Field(
+        True, description="false only for a sabotaged pipeline: the circle's inside unsearched"
+    )
 
     @model_validator(mode="after")
     def _band(self) -> VisibilityConfig:
@@ -298,6 +325,15 @@ class FreeSpaceGrid:
         order = np.argsort(dist[idx], kind="stable")
         self._order = idx[order].astype(np.int64)
         self._dist = dist[idx][order].astype(np.float64)
+        #: searched cells' centre distance beyond the circle [m], in ``_order``'s order
+        self._gap = (rho[idx] - workspace.radius_m)[order]
+        self._centers = centers
+        self.h_c = 2.0 * half_diag
+        #: cells inside the circle (not searched frame by frame) that are not fenced
+        self._inside = np.flatnonzero(covered & ~self.fenced).astype(np.int64)
+        #: inside cells a person may occupy in the last frame (flat indices)
+        self.inside_possible = np.zeros(0, dtype=np.int64)
+        self._memory: _Memory | None = None
 
     def reset(self) -> None:
         self.grid.fill(UNOBSERVED)
@@ -334,13 +370,132 @@ class FreeSpaceGrid:
             depth_m, cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m, self.grid,
         )  # fmt: skip
 
+    def see_through(self, points_base: FloatArray, origin: FloatArray) -> None:
+        """Sabotage ``no-body-depth`` only (a naive pipeline): the floor behind detected
+        people's points (N, 3) [m] along their rays, out to the grid's reach, counted free."""
+        if points_base.shape[0] == 0:
+            return
+        cfg = self.config
+        far = 2.0 * (self.workspace.radius_m + cfg.extent_m) + 10.0
+        pts = np.ascontiguousarray(points_base, dtype=np.float64)
+        o = np.asarray(origin, np.float64)
+        for k in range(pts.shape[0]):
+            d = pts[k] - o
+            r = float(np.linalg.norm(d))
+            if r < 1e-9:
+                continue
+            _march(
+                self.grid, o[0], o[1], o[2], d[0] / r, d[1] / r, d[2] / r, r, r + far,
+                cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m, np.uint8(FREE),
+            )  # fmt: skip
+
+    def robot_columns(self, cells: NDArray[np.int64], robot: Capsules | None) -> NDArray[np.bool_]:
+        """Which cells (flat indices) have their centre's column, within the person band,
+        inside the robot's body: no standing person fits there. Each capsule is sampled as
+        spheres along its axis (inside the capsule, so fewer cells are excluded: fail closed)."""
+        out = np.zeros(cells.size, dtype=bool)
+        if robot is None or len(robot.radius) == 0 or cells.size == 0:
+            return out
+        cfg = self.config
+        xy = self._centers[cells]  # (C, 2)
+        s = np.linspace(0.0, 1.0, _ROBOT_SAMPLES)[:, None, None]
+        p = (robot.a[None] + s * (robot.b - robot.a)[None]).reshape(-1, 3)  # (S K, 3)
+        r = np.broadcast_to(robot.radius[None], (_ROBOT_SAMPLES, len(robot.radius))).reshape(-1)
+        h2 = np.sum((xy[:, None, :] - p[None, :, :2]) ** 2, axis=2)  # (C, S K)
+        half = np.sqrt(np.maximum(r[None] ** 2 - h2, 0.0))  # the chord's half height
+        hit = (h2 < r[None] ** 2) & (p[None, :, 2] + half >= cfg.band_min_z_m)
+        hit &= p[None, :, 2] - half <= cfg.band_max_z_m
+        out |= hit.any(axis=1)
+        return out
+
+    def carry_inside(
+        self,
+        captured_s: float | None,
+        footprints: list[tuple[FloatArray, FloatArray]],
+        z_d_m: float,
+        robot: Capsules | None = None,
+    ) -> int:
+        """The possible inside cells of this frame (module docstring), then this frame kept
+        for the next. ``captured_s`` [s] (None: unknown, so any time may have passed);
+        ``footprints``: each detected person's ellipse as (center (2,), shape (2, 2) [m^-2]);
+        ``z_d_m`` [m]; ``robot`` the robot's capsules (base frame): a cell whose column the
+        robot fills holds nobody. Call after :meth:`observe` and :meth:`claim`. -> how many possible
+        cells are unobserved (:attr:`inside_possible`; a possible cell a detected person's body
+        claims is kept for the next frame but left to that person's ellipse)."""
+        flat = self.grid.reshape(-1)
+        cand = self._inside[flat[self._inside] != FREE]
+        cand = cand[~self.robot_columns(cand, robot)]
+        mem = self._memory if self.config.inside_memory else None
+        possible = np.zeros(0, dtype=np.int64)
+        if mem is not None and cand.size:
+            if captured_s is None or not math.isfinite(mem.t_s):
+                dt = math.inf
+            else:
+                dt = max(0.0, captured_s - mem.t_s)
+            reach = self.config.v_h_m_s * dt + self.h_c
+            if reach >= mem.band_m:  # beyond what was kept: anyone could be anywhere
+                possible = cand
+            else:
+                xy = self._centers[cand]
+                near = np.zeros(cand.size, dtype=bool)
+                if mem.cells.size:
+                    d = xy[:, None, :] - self._centers[mem.cells][None, :, :]
+                    near |= np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= reach * reach
+                for center, semi, R in mem.ellipses:
+                    # the ellipse grown by m lies inside itself scaled by 1 + m / (minor
+                    # semi-axis): support functions, h(u) >= minor semi-axis in every u
+                    g = semi * (1.0 + (reach + mem.z_d_m) / float(semi.min()))
+                    e = (xy - center) @ R
+                    near |= (e[:, 0] / g[0]) ** 2 + (e[:, 1] / g[1]) ** 2 <= 1.0
+                possible = cand[near]
+        # a possible cell some detected person's points claim is theirs: their ellipse says it
+        self.inside_possible = possible[flat[possible] == UNOBSERVED]
+        # this frame, for the next: its unobserved cells near the circle, its people, `possible`
+        k = int(np.searchsorted(self._gap, _MEMORY_BAND_M, side="right"))
+        ring = self._order[:k]
+        ring = ring[flat[ring] == UNOBSERVED]
+        ellipses = []
+        for center, shape in footprints:
+            w, V = np.linalg.eigh(np.asarray(shape, dtype=np.float64))
+            ellipses.append((np.asarray(center, np.float64), 1.0 / np.sqrt(w), V))
+        self._memory = _Memory(
+            math.nan if captured_s is None else float(captured_s),
+            np.concatenate([ring, possible]), _MEMORY_BAND_M, tuple(ellipses), z_d_m,
+        )  # fmt: skip
+        return int(self.inside_possible.size)
+
+    def forget(self) -> None:
+        """Drop the frames before (a new run starts, the workspace clear)."""
+        self._memory = None
+        self.inside_possible = np.zeros(0, dtype=np.int64)
+
     def nearest_unobserved_m(self) -> float:
-        """``d_u`` [m] (module docstring): +inf when every searched cell was observed."""
+        """``d_u`` [m] (module docstring): 0 when a person may be inside the circle, +inf when
+        every searched cell was observed."""
+        if self.inside_possible.size:
+            return 0.0
         return float(_nearest_kernel(self.grid.reshape(-1), self._order, self._dist))
 
     def unobserved_mask(self) -> NDArray[np.bool_]:
-        """(ny, nx) cells searched and unobserved in the last frame (for plots and tests)."""
+        """(ny, nx) cells searched and unobserved in the last frame, and the inside cells a
+        person may occupy (for ``adaptive-links``, plots and tests)."""
         m = np.zeros(self.shape[0] * self.shape[1], dtype=bool)
         m[self._order] = True
-        out: NDArray[np.bool_] = m.reshape(self.shape) & (self.grid == UNOBSERVED)
+        m &= self.grid.reshape(-1) == UNOBSERVED
+        m[self.inside_possible] = True
+        out: NDArray[np.bool_] = m.reshape(self.shape)
         return out
+
+
+@dataclass(frozen=True)
+class _Memory:
+    """What :meth:`FreeSpaceGrid.carry_inside` keeps of a frame: capture time [s] (NaN:
+    unknown), the cells a person may occupy near the circle (flat indices: unobserved ones
+    within ``band_m`` of it, and possible inside ones), the detected people's ellipses
+    (center, semi-axes, axes (2, 2)) and Z_d [m]."""
+
+    t_s: float
+    cells: NDArray[np.int64]
+    band_m: float
+    ellipses: tuple[tuple[FloatArray, FloatArray, FloatArray], ...]
+    z_d_m: float

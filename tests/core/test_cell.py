@@ -13,11 +13,13 @@ from svcctl.core.pipeline import resolve_pipeline
 
 def test_the_bundled_cells() -> None:
     assert load_cell("open-floor").fences == ()
-    wall = load_cell("paper-cell").fences
-    assert len(wall) == 1
-    assert (
-        min(x for x, _ in wall[0].polygon_xy_m) < -0.15 <= max(x for x, _ in wall[0].polygon_xy_m)
-    )
+    wall, plate = load_cell("paper-cell").fences
+    assert min(x for x, _ in wall.polygon_xy_m) < -0.15 <= max(x for x, _ in wall.polygon_xy_m)
+    # the robot's base plate, around the base axis, against the wall
+    assert plate.name == "robot base plate"
+    xs, ys = zip(*plate.polygon_xy_m, strict=True)
+    assert min(xs) == -0.15 < 0.0 < max(xs) < 0.2
+    assert min(ys) < 0.0 < max(ys)
     assert resolve_pipeline(None).cell.name == "paper-cell"
 
 

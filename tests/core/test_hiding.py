@@ -199,3 +199,55 @@ def test_a_reach_beyond_c_is_a_broken_assumption() -> None:
     """With C = 0.1 m the same run's limbs (reach about 0.44 m) break the person model."""
     _, run = _run_shipped("paper-walk-in-urdf", sensor="ideal", controller={"limb_reach_m": 0.1})
     assert any("beyond the person's body" in a for a in run.assumption_violations)
+
+
+@pytest.mark.parametrize("mode", ["adaptive", "adaptive-links"])
+def test_a_person_hidden_inside_the_circle_is_remembered_until_seen_gone(mode: str) -> None:
+    """fault-hidden-inside: a person the camera gets no return from crosses the ring (its
+    unobserved cells stop the robot) and stands wholly inside the workspace circle, where a
+    frame alone searches nothing. The frames before say they may be there: the robot stays at
+    rest until the cells they could occupy are seen free. Without that memory (sabotage
+    forget-inside) the robot resumes beside them."""
+    r, run = _run_shipped("fault-hidden-inside", controller={"mode": mode})
+    c = run.columns
+    inside = c["separation_true_m"] == 0.0
+    assert inside.sum() > 2000
+    assert np.nanmax(c["people"]) == 0  # never detected
+    kinds = [e.kind for e in run.events]
+    assert "person_may_be_inside" in kinds
+    assert "inside_clear" in kinds
+    qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
+    if mode == "adaptive":  # the circle rule: at rest (the links mode moves links far from them)
+        assert np.abs(qd[inside]).max() < 0.05
+    assert run.monitor.violations == 0
+    summary = build_report(r, run, None)["summary"]
+    assert {a["kind"] for a in summary["assumptions"]} == {"coverage"}  # never detected
+    back = c["t_s"] > 10.0  # they left the circle at 6.6 s and the camera's view by 9 s
+    assert np.abs(qd[back]).max() > 0.2  # working again once they were seen gone
+    r2, blind = _run_shipped(
+        "fault-hidden-inside", controller={"mode": mode, "sabotage": "forget-inside"}
+    )
+    assert blind.monitor.violations > 100
+    assert not build_report(r2, blind, None)["summary"]["compliant"]
+
+
+def test_ignoring_what_lies_behind_a_detected_person_is_caught_on_fault_behind_person() -> None:
+    """fault-behind-person, laser: A stands between the scanner and the robot; B stands 0.04 m
+    from the circle right behind A, unseen. Intact: A's body depth and the unobserved floor
+    behind it keep the robot at rest (B unseen in view is a broken coverage assumption, no
+    violation). A naive pipeline (sabotage no-body-depth: no body depth, the floor behind a
+    detected person counted seen) takes A for all there is and works on beside B."""
+    r, run = _run_shipped("fault-behind-person", sensor="laser-scanner")
+    c = run.columns
+    near = c["separation_true_m"] < 0.1
+    assert near.sum() > 3000
+    qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
+    assert np.abs(qd[near]).max() < 1e-3
+    assert run.monitor.violations == 0
+    summary = build_report(r, run, None)["summary"]
+    assert {a["kind"] for a in summary["assumptions"]} == {"coverage"}  # B, hidden by A
+    r2, naive = _run_shipped(
+        "fault-behind-person", sensor="laser-scanner", controller={"sabotage": "no-body-depth"}
+    )
+    assert naive.monitor.violations > 1000
+    assert not build_report(r2, naive, None)["summary"]["compliant"]

@@ -194,8 +194,8 @@ def test_a_person_inside_a_fenced_region_is_a_broken_assumption() -> None:
     assert r.cell.fences
     inside = HumanSpec(
         model="cylinder",
-        waypoints=[{"t": 0.0, "xy": (1.5, 0.0)}, {"t": 1.0, "xy": (-1.0, 0.0)}],  # type: ignore[list-item]
-    )
+        waypoints=[{"t": 0.0, "xy": (1.5, 0.4)}, {"t": 1.0, "xy": (-1.0, 0.4)}],  # type: ignore[list-item]
+    )  # beside the robot's base plate (the cell's other fence), into the wall
     found = fence_assumptions(r, inside, np.linspace(0.0, 1.0, 101))
     assert [a.kind for a in found] == ["fence"]
     assert found[0].start_s == pytest.approx(0.66, abs=0.011)  # x crosses -0.15 m at 0.66 s
