@@ -5,9 +5,9 @@ The scan plane is the sensor's XY plane; beam k points along
 meets a capsule exactly where the 3D ray does, so each beam is intersected with the capsules
 that cross the plane (``|z|`` of the segment within the radius somewhere) by the exact
 ray-capsule test of :mod:`svcctl.core.sensing.capsules`; the floor ``z = 0`` of the base
-frame is hit only by a tilted scanner. Ranges outside ``[range_min_m, range_max_m]`` are
-"no return" (``inf``, as in ``sensor_msgs/LaserScan``); the others get Gaussian noise of
-``noise_std_m``.
+frame is hit only by a tilted scanner. Ranges beyond ``range_max_m`` are "no return"
+(``+inf``), nearer than ``range_min_m`` "too close" (``-inf``), as REP 117 has them in
+``sensor_msgs/LaserScan``; the others get Gaussian noise of ``noise_std_m``.
 """
 
 from __future__ import annotations
@@ -58,7 +58,8 @@ class LaserScanner:
         floor: bool = True,
         noise: bool = True,
     ) -> FloatArray:
-        """Ranges (n_beams,) [m] to the nearest surface, ``inf`` for no return.
+        """Ranges (n_beams,) [m] to the nearest surface, ``+inf`` for no return within range,
+        ``-inf`` for a surface nearer than ``range_min_m``.
 
         Capsules ``a``, ``b`` (K, 3), ``radius`` (K,) in the base frame [m].
         """
@@ -78,7 +79,10 @@ class LaserScanner:
         valid = (ranges >= sp.range_min_m) & (ranges <= sp.range_max_m)
         if noise and sp.noise_std_m > 0.0:
             ranges = ranges + sp.noise_std_m * self._rng.standard_normal(self.n_beams)
-        out: FloatArray = np.where(valid, ranges, np.inf)
+        # REP 117: nothing within range is +inf, a surface nearer than range_min is -inf (too
+        # close to measure: it observes nothing; +inf would read as free floor behind it)
+        too_close = ranges < sp.range_min_m
+        out: FloatArray = np.where(valid, ranges, np.where(too_close, -np.inf, np.inf))
         return out
 
     def _candidates(
@@ -177,10 +181,12 @@ class LaserScanner:
 def rays_from_ranges(ranges: ArrayLike, scanner: LaserScanner) -> NDArray[np.float32]:
     """Ranges (n_beams,) -> rays (1, n_beams, 3) [m], float32: finite ranges as points, ``+inf`` ("no
     return within range", REP 117) as the point at ``range_max_m`` (perception drops it from
-    the people and counts the beam as free to its range), NaN (invalid) as NaN."""
+    the people and counts the beam as free to its range), ``-inf`` (too close) as NaN like an
+    invalid beam (either observes nothing)."""
     r = np.asarray(ranges, dtype=np.float64).reshape(-1)
     far = np.isposinf(r)
     r = np.where(far, scanner.spec.range_max_m * (1.0 + 1e-6), r)
+    r = np.where(np.isneginf(r), np.nan, r)  # too close: no point, it observes nothing
     out = (scanner.directions * r[:, None])[None]
     return out.astype(np.float32)  # what a PointCloud2 of the scan carries (record, replay)
 

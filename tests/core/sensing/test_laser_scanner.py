@@ -48,7 +48,8 @@ def test_scan_matches_the_reference_intersection(scanner_profile: SensorProfile)
     a, b = sc.to_base(a_s), sc.to_base(b_s)
     ranges = sc.scan(a, b, r, noise=False, floor=False)
     ref = ray_capsule_distance(np.zeros(3), sc.directions, a_s, b_s, r).min(axis=1)
-    ref = np.where((ref >= 0.05) & (ref <= 9.0), ref, np.inf)
+    # REP 117: beyond the range +inf (nothing within range), nearer than range_min -inf
+    ref = np.where(ref < 0.05, -np.inf, np.where(ref <= 9.0, ref, np.inf))
     assert np.isfinite(ref).sum() > 100
     np.testing.assert_allclose(ranges, ref, atol=1e-9)
 
@@ -97,3 +98,16 @@ def test_a_profile_without_scanner_is_refused(kinect: SensorProfile) -> None:
     )
     with pytest.raises(ValueError, match="expected 21 ranges"):
         sc.to_points(np.zeros(3))
+
+
+def test_a_surface_nearer_than_range_min_is_too_close_not_free(
+    scanner_profile: SensorProfile,
+) -> None:
+    """Someone standing against the scanner (REP 117): -inf, which observes nothing; +inf would
+    say "nothing within range" and the floor behind them would read as seen free."""
+    sc = LaserScanner(scanner_profile, seed=0)
+    ranges = sc.scan(*vertical_cylinder(sc, (0.2, 0.0), 0.18), noise=False, floor=False)
+    assert np.isneginf(ranges).sum() > 100
+    rays = sc.scan_rays(*vertical_cylinder(sc, (0.2, 0.0), 0.18), noise=False, floor=False)
+    blocked = ~np.all(np.isfinite(rays[0]), axis=1)
+    assert blocked.sum() == np.isneginf(ranges).sum()
