@@ -247,7 +247,7 @@ def audit_bags(
         clouds = bags.iter_clouds(span.topic)
         next_cloud = next(clouds, None)
         last_capture = -math.inf
-        pending: deque[tuple[float, float]] = deque()  # (captured_s, separation_m)
+        pending: deque[tuple[float, float, bool]] = deque()  # (captured_s, sep_m, from_person)
         estimate = SeparationEstimate(
             ccfg.v_h_m_s, ccfg.clear_distance_m, z_d_m=resolved.sensor.position_uncertainty_m
         )
@@ -290,12 +290,19 @@ def audit_bags(
                     )
                 r = perception.process(f.points, body.capsules(at.q), captured_s=t_cap)
                 result.captures.append(
-                    ReplayedCapture(t_cap, r.separation_m, f.frame_id, r.n_input, len(r.people))
+                    ReplayedCapture(
+                        t_cap,
+                        r.separation_m,
+                        f.frame_id,
+                        r.n_input,
+                        len(r.people),
+                        r.from_person,
+                    )
                 )
-                pending.append((t_cap, r.separation_m))
+                pending.append((t_cap, r.separation_m, r.from_person))
             while pending and pending[0][0] + t_acq <= cur.t_s + 1e-12:
-                captured, sep_m = pending.popleft()
-                estimate.update(sep_m, captured)
+                captured, sep_m, from_person = pending.popleft()
+                estimate.update(sep_m, captured, bounded=from_person)
             _check(cur, prev, nxt, estimate, lim, names, ccfg.dt_s, ccfg.v_h_m_s, result)
             if progress is not None and result.joint_states % 1000 == 0:
                 progress(result.joint_states, js_count)

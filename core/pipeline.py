@@ -99,6 +99,7 @@ class ControllerConfig(_Strict):
         "no-body-depth",
         "forget-inside",
         "ignore-link-travel",
+        "half-v-h",
     ] = Field("none", description="deliberately broken controllers, for mutation tests only")
 
 

@@ -252,6 +252,9 @@ class ReplayedCapture:
     frame_id: str
     n_points: int
     people: int
+    #: the separation is a detected person's, not the unobserved floor's (see
+    #: :attr:`svcctl.core.perception.pipeline.PerceptionResult.from_person`)
+    from_person: bool = True
 
 
 @dataclass
@@ -403,7 +406,12 @@ class BagStream:
             self.stats.used += 1
             self.stats.captures.append(
                 ReplayedCapture(
-                    t_cap, result.separation_m, f.frame_id, f.n_recorded, len(result.people)
+                    t_cap,
+                    result.separation_m,
+                    f.frame_id,
+                    f.n_recorded,
+                    len(result.people),
+                    result.from_person,
                 )
             )
             out.append(
@@ -468,7 +476,11 @@ class BagStream:
         self, result: PerceptionResult, perception: Perception, t_cap: float, frame_id: str
     ) -> dict[str, Any]:
         """The measurement's details; ``adaptive-links`` also gets the people's ellipses."""
-        extra: dict[str, Any] = {"people": len(result.people), "frame_id": frame_id}
+        extra: dict[str, Any] = {
+            "people": len(result.people),
+            "frame_id": frame_id,
+            "from_person": result.from_person,
+        }
         ctrl = self.resolved.config.controller
         if ctrl.mode == "adaptive-links":
             near = unobserved_near_m(self.resolved, self.resolved.sensor)
@@ -841,6 +853,8 @@ def judge_measured(
     worst: tuple[float, float, float] | None = None  # (excess [m], t0, t1)
     for a, b in itertools.pairwise(captures):
         if not (math.isfinite(a.separation_m) and math.isfinite(b.separation_m)):
+            continue
+        if not b.from_person:  # the unobserved floor grew (a shadow): no one was seen closing in
             continue
         dt = b.captured_s - a.captured_s
         excess = (a.separation_m - b.separation_m) - (v_h * dt + z_d)

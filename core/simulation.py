@@ -38,11 +38,18 @@ from svcctl.core.coverage import (
 from svcctl.core.kinematics import Kinematics, Pose
 from svcctl.core.links import LinkBounds, PersonRegions
 from svcctl.core.links_monitor import check_links_run
-from svcctl.core.monitor import MonitorResult, check_run, with_containment, workspace_excess_m
+from svcctl.core.monitor import (
+    MonitorResult,
+    body_excess_m,
+    check_run,
+    lever_arms_m,
+    with_containment,
+    workspace_excess_m,
+)
 from svcctl.core.perception.workspace import Circle, workspace_circle_auto
 from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
 from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_sim import KinematicRobot
+from svcctl.core.robot_sim import KinematicRobot, braking_paths
 from svcctl.core.scenario import ApproachScript, HumanSpec
 from svcctl.core.separation import SeparationEstimate
 from svcctl.core.synthetic import (
@@ -302,13 +309,20 @@ def simulate(
             source = RenderedSource(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
 
+    # The controller's v_h: the configured one, except for the sabotage that halves it (the
+    # monitor and the run's assumptions keep the configured v_h).
+    ctrl_cfg = (
+        ccfg.model_copy(update={"v_h_m_s": 0.5 * ccfg.v_h_m_s})
+        if ccfg.sabotage == "half-v-h"
+        else ccfg
+    )
     controller = Controller(
-        robot_profile, kin, traj, ccfg, speed_override=speed_override_for(resolved, circle),
+        robot_profile, kin, traj, ctrl_cfg, speed_override=speed_override_for(resolved, circle),
         links=links,
     )  # fmt: skip
     robot = KinematicRobot(lim, q0, dt)
     estimate = SeparationEstimate(
-        ccfg.v_h_m_s,
+        ctrl_cfg.v_h_m_s,
         ccfg.clear_distance_m,
         age_measurements=ccfg.sabotage != "no-t-acq",
         z_d_m=sensor.position_uncertainty_m,
@@ -389,7 +403,7 @@ def simulate(
             if invalid:
                 invalid = False
                 events.append(Event(t, "sensor_valid"))
-            estimate.update(m.separation_m, m.captured_s)
+            estimate.update(m.separation_m, m.captured_s, bounded=m.extra.get("from_person", True))
             last_extra = m.extra
             cells = int(m.extra.get("inside_cells", 0))
             if (cells > 0) != inside:  # issue 13: someone may be hidden inside the circle
@@ -727,30 +741,74 @@ def workspace_circle(resolved: ResolvedPipeline, q_samples: FloatArray) -> Circl
     return workspace_circle_auto(body, q_samples[::step])
 
 
-def nominal_workspace_circle(resolved: ResolvedPipeline, nominal: RunResult) -> Circle:
+#: The circle holds the robot's hardest stop from every this many periods of the nominal run.
+BRAKING_PATH_EVERY = 50
+#: Each such stop is judged at this many configurations along it (its end included).
+BRAKING_PATH_POINTS = 4
+#: The circle's radius also grows by this many times the nominal run's largest tracking error.
+TRACKING_MARGIN_FACTOR = 2.0
+
+
+def nominal_workspace_circle(
+    resolved: ResolvedPipeline, nominal: RunResult, *, containment: bool = True
+) -> Circle:
     """:func:`workspace_circle` over the nominal run's samples, grown until it contains the
     robot at *every* period of that run (the samples are 50 ms apart; the periods between them
     are judged by :func:`svcctl.core.monitor.workspace_excess_m` and the configurations that
-    stick out join the samples). ``fixed`` circles are returned as given."""
+    stick out join the samples), braking included: also along the robot's hardest stop
+    (:func:`svcctl.core.robot_sim.braking_paths`, every joint's time-optimal stop, as in the
+    controller's fallback) from every :data:`BRAKING_PATH_EVERY`-th period, judged at
+    :data:`BRAKING_PATH_POINTS` configurations of each stop. A robot slowed or stopped by a
+    person leaves the task's path by about that much (joints that brake at their own rates
+    do not keep the hand on its line), so a circle fitted to the unhindered task alone is left
+    by microns to millimetres (issue 14). Last, the radius grows by
+    :data:`TRACKING_MARGIN_FACTOR` times the nominal run's largest tracking error: a run
+    with a person follows the same reference with its own error (after a stop, the arm's
+    redundant joint has drifted and the hand reaches the task's ends with another lag), so
+    the hand can be that much farther out than it ever was in the nominal run.
+    ``containment`` False leaves out the stops and the tracking margin (the circle before
+    issue 14, for tests). ``fixed`` circles are returned as given."""
     circle = workspace_circle(resolved, nominal.q_samples)
     if resolved.config.workspace.mode == "fixed" or nominal.cycles == 0:
         return circle
-    n = resolved.robot.arrays().n
+    lim = resolved.robot.arrays()
+    n, dt = lim.n, resolved.config.controller.dt_s
     c = nominal.columns
-    q = np.column_stack([c[f"q_{i + 1}"] for i in range(n)])
-    qd = np.column_stack([c[f"qd_{i + 1}"] for i in range(n)])
+    q, qd, qdd = (
+        np.column_stack([c[f"{k}_{i + 1}"] for i in range(n)]) for k in ("q", "qd", "qdd")
+    )
     body = RobotBody(resolved.robot)
     step = max(1, len(nominal.q_samples) // resolved.config.workspace.samples)
     samples = nominal.q_samples[::step]
+    every = BRAKING_PATH_EVERY if containment else q.shape[0] + 1  # (one stop, never judged)
+    starts = np.arange(0, q.shape[0], every)
+    stops, joint_travel = braking_paths(
+        q[starts], qd[starts], qdd[starts], lim, dt, BRAKING_PATH_POINTS
+    )  # (P, M, n), (M, n)
+    travel = joint_travel @ lever_arms_m(body)  # how far any body point moves in each stop [m]
     for _ in range(10):
-        excess = workspace_excess_m(q, qd, body, circle, resolved.config.controller.dt_s)
+        excess = workspace_excess_m(q, qd, body, circle, dt)
         out = np.flatnonzero(excess > 0.0)
-        if out.size == 0:
+        grow = [q[out[:: max(1, out.size // 32)]]] if out.size else []
+        if out.size:
+            worst = int(np.argmax(excess))
+            grow.append(q[worst : worst + 1])
+        # the stops that could reach the circle (closer to it than they travel)
+        for m in np.flatnonzero(-excess[starts] <= travel + 1e-9) if containment else ():
+            stop_q = stops[:, m]
+            stop_ex = np.array([body_excess_m(body, x, circle) for x in stop_q])
+            if stop_ex.max() > 0.0:
+                grow.append(stop_q[stop_ex > 0.0])
+        if not grow:
             break
-        worst = int(np.argmax(excess))
-        samples = np.vstack([samples, q[out[:: max(1, out.size // 32)]], q[worst : worst + 1]])
+        samples = np.vstack([samples, *grow])
         circle = workspace_circle_auto(body, samples)
-    return circle
+    if not containment:
+        return circle
+    # the hand within its own tracking error of the reference, the reference within the
+    # nominal run's of a nominal configuration
+    margin = TRACKING_MARGIN_FACTOR * float(np.nanmax(c["tracking_error_m"]))
+    return Circle(circle.center_xy, circle.radius_m + margin)
 
 
 def nominal_reference(resolved: ResolvedPipeline) -> tuple[RunResult, Circle]:

@@ -417,6 +417,7 @@ class RenderedSource:
             "valid_fraction": result.valid_fraction,
             # the nearest person actually detected, before Z_d (inf: none): coverage statistics
             "person_separation_m": min((p.distance_m for p in result.people), default=math.inf),
+            "from_person": result.from_person,
         }
         if not result.valid:
             return Reading(math.nan, extra, valid=False)

@@ -205,6 +205,16 @@ class PerceptionResult:
     #: cells inside the workspace circle a person may occupy unseen (0: none; then d_u = 0)
     inside_cells: int = 0
 
+    @property
+    def from_person(self) -> bool:
+        """Whether the separation is a person's seen in this frame: bounded above as well
+        (their true distance lies within Z_d of what was measured), not the nearest unobserved
+        floor's, which only bounds it below (anyone there could be farther)."""
+        if self.nearest is None:
+            return False
+        p = self.people[self.nearest]  # a held person (0 points) is an aged disc: a lower bound
+        return p.n_points > 0 and p.distance_m <= self.unobserved_separation_m
+
 
 def _check_transform(T: FloatArray) -> FloatArray:
     M = np.asarray(T, dtype=np.float64)

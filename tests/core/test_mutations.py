@@ -11,28 +11,39 @@ Where each sabotage is caught, and why not elsewhere (measured with seed 0):
   keep it moving. A person who stops 0.06 m short (``fault-dropout``, ``fault-latency``) does
   not expose it.
 - ``misprinted-eq5`` (the seed's ``2.5 / j``, clipped naively): the band is 4 ms of
-  deceleration too wide and the joints overshoot it while building up deceleration. The
-  Kinect's Z_d = 0.10 m (62 ms at v_h) covers that on every scenario, so it is caught only with
-  the ideal sensor and a person reaching the circle at exactly v_h
-  (``fault-vh-straight-in``, written for this). With the Kinect it still shows in the
-  timeseries: the actual velocity leaves Eq. 5's band by far more than one period's shrink.
-- ``no-t-acq`` (separation not aged): the ideal sensor measures every 1 ms with t_acq = 0, so
-  ageing changes nothing there, except when the sensor goes silent: ``fault-dropout`` catches
-  it with either sensor (the stale value is believed while the person walks in).
+  deceleration too wide and the joints overshoot it while building up deceleration. With the
+  bundled robots (a/j = 2 ms) the Kinect's Z_d = 0.05 m (31 ms at v_h) covers that on every
+  approach within the assumptions, so there it is caught only with the ideal sensor and a
+  person reaching the circle at exactly v_h (``fault-vh-straight-in``, written for this); with
+  the Kinect it still shows in the timeseries (the actual velocity leaves Eq. 5's band by far
+  more than one period's shrink). On a sheet with a long a/j (jerk_max = 500, the misprint's
+  lost margin 70 ms) the Kinect catches it on ``fault-vh-straight-in`` too.
+- ``no-t-acq`` (separation not aged, neither by t_acq nor between frames): the ideal sensor
+  measures every 1 ms with t_acq = 0, so ageing changes nothing there, except when the sensor
+  goes silent: ``fault-dropout`` catches it with either sensor (the stale value is believed
+  while the person walks in). With the Kinect a person walking in at v_h
+  (``fault-vh-straight-in``) catches it without any sensor fault: a frame is 30-63 ms old when
+  used, 48-101 mm at v_h, more than Z_d = 0.05 m covers.
+- ``half-v-h`` (the controller assumes people walk at 0.8 m/s; the monitor keeps 1.6 m/s): its
+  time to collision is twice the real one, so it brakes too late for anyone walking in faster
+  than 0.8 m/s: caught with the Kinect on ``fault-vh-straight-in`` and ``paper-walk-in``.
 """
 
 from __future__ import annotations
 
 import functools
+import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from support import BUNDLED_PANDA
 
 from svcctl.core.perception.workspace import Circle
 from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.report import build_report
-from svcctl.core.simulation import RunResult, nominal_reference, simulate
+from svcctl.core.simulation import RunResult, nominal_reference, run_pipeline, simulate
 
 N = 7
 
@@ -64,6 +75,8 @@ CAUGHT = [
     ("misprinted-eq5", "fault-vh-straight-in", "ideal"),
     ("no-t-acq", "fault-dropout", "ideal"),
     ("no-t-acq", "fault-dropout", "kinect-v2"),
+    ("no-t-acq", "fault-vh-straight-in", "kinect-v2"),
+    ("half-v-h", "fault-vh-straight-in", "kinect-v2"),
 ]
 
 
@@ -83,7 +96,7 @@ def test_each_sabotage_is_caught_where_the_intact_controller_passes(
 
 
 def test_every_sabotage_mode_is_covered() -> None:
-    modes = {"ignore-bounds", "misprinted-eq5", "no-t-acq"}
+    modes = {"ignore-bounds", "misprinted-eq5", "no-t-acq", "half-v-h"}
     assert {c[0] for c in CAUGHT} == modes
 
 
@@ -103,3 +116,33 @@ def test_the_kinect_margin_hides_the_misprint_from_the_monitor_but_not_from_eq5(
     assert broken.monitor.violations == 0  # Z_d = 0.10 m covers the misprint's 4 ms
     assert _band_excess(r0, intact) <= 1e-9
     assert _band_excess(r, broken) > 0.05
+
+
+def test_the_kinect_catches_the_misprint_on_a_sheet_where_it_matters(tmp_path: Path) -> None:
+    """The misprint drops 2.5 (a_i - 1) / j_i of Eq. 5's margin: under 5 ms for every bundled
+    robot (a/j = 2 ms), which the Kinect's Z_d (0.05 m, 31 ms at v_h) covers on any approach
+    within the assumptions (fault-vh-straight-in: 0 violations). With jerk_max = 500 rad/s^3 on
+    every joint (the issue's sheet, accepted by verify-limits) it is 70 ms: the person walking in
+    at v_h catches it under the Kinect (measured: 7 violation periods, 67 braking fallbacks),
+    while the intact controller passes the same run."""
+    text = re.sub(r"(?m)^jerk_max = .*$", "jerk_max = 500.0", BUNDLED_PANDA.read_text())
+    robot = tmp_path / "panda-jerk500.toml"
+    robot.write_text(text)
+    verdicts = {}
+    for sabotage in ("none", "misprinted-eq5"):
+        r = resolve_pipeline(
+            None,
+            {
+                "robot": str(robot),
+                "sensor": "kinect-v2",
+                "scenario": "fault-vh-straight-in",
+                "controller": {"sabotage": sabotage},
+            },
+        )
+        run = run_pipeline(r).run
+        verdicts[sabotage] = (run.monitor.violations, _compliant(r, run), run.assumption_violations)
+    assert verdicts["none"] == (0, True, [])
+    violations, compliant, assumptions = verdicts["misprinted-eq5"]
+    assert violations > 0
+    assert not compliant
+    assert assumptions == []

@@ -457,3 +457,36 @@ def test_without_recorded_joint_states_the_replay_filters_its_own_robot(
     assert out.report["replay"]["self_filter"] == (
         "the replay's simulated robot (none: no JointState topic)"
     )
+
+
+def test_a_walk_in_at_v_h_past_the_laser_scanner_replays_compliant(tmp_path: Path) -> None:
+    """Sensor noise and shadows (issue 14): a person walks in at v_h on the line through the
+    circle's centre, 0.25 m beside the laser scanner. As they pass in front of it their shadow
+    covers the floor up to the circle (the frame's separation falls from 0.62 m to 0 in 80 ms),
+    which is no person seen closing in: the bounds keep shrinking at v_h. The simulation is
+    compliant, and so is the replay of its recording, judged against the measured separation.
+    Measured before the shadow stopped counting as a contradiction: 23 braking fallbacks in
+    the simulation, 61 violation periods in the replay."""
+    script = cylinder_script(
+        "vh-past-the-scanner",
+        8.0,
+        [(0.0, (3.5, 0.0)), (1.0, (3.5, 0.0)), (2.625, (0.9, 0.0)), (5.0, (0.9, 0.0)),
+         (7.0, (3.5, 0.0))],
+    )  # fmt: skip
+    (tmp_path / "walk.toml").write_text(script)
+    (tmp_path / "pipe.toml").write_text(
+        'name = "vh"\nsensor = "laser-scanner"\nscenario = "walk.toml"\ncell = "paper-cell"\n'
+        "[trajectory]\nrepeat = 2\n[report]\nplots = false\n[controller]\nlimb_reach_m = 0.0\n"
+    )
+    bag = tmp_path / "walk.bag"
+    rec = record_script(tmp_path / "walk.toml", bag, "ros1", pipeline=tmp_path / "pipe.toml")
+    assert rec.run.monitor.violations == 0
+    assert rec.run.fallbacks == 0
+    rep = replay_bags([bag], pipeline=tmp_path / "pipe.toml")
+    shadow = [c for c in rep.stats.captures if not c.from_person and c.separation_m == 0.0]
+    assert shadow  # the shadow did reach the circle
+    assert any(c.from_person and c.separation_m < 0.3 for c in rep.stats.captures)
+    assert rep.report["summary"]["verdict"] == "compliant"
+    assert rep.run.monitor.violations == 0
+    assert rep.run.fallbacks == 0
+    assert "measurements_contradicted" not in [e.kind for e in rep.run.events]

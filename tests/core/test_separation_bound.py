@@ -47,3 +47,18 @@ def test_no_data_and_stale_data_still_brake() -> None:
     assert est.at(0.0) == 0.0
     est.update(2.0, 0.1)
     assert est.at(0.1 + 2.0 / V_H) == 0.0
+
+
+def test_the_unobserved_floor_bounds_below_only_and_never_contradicts() -> None:
+    """A shadow that suddenly covers the floor up to the circle (someone passing in front of a
+    laser scanner) is no person seen closing in: the anchor stays the tighter bound."""
+    est = SeparationEstimate(V_H, 3.0, z_d_m=0.15)
+    est.update(0.62, 0.0)
+    est.update(0.0, 0.08, bounded=False)
+    assert est.at(0.08) == pytest.approx(0.62 - V_H * 0.08)
+    assert est.contradictions == 0
+    person = SeparationEstimate(V_H, 3.0, z_d_m=0.15)  # the same values from a detected person
+    person.update(0.62, 0.0)
+    person.update(0.0, 0.08)
+    assert person.at(0.08) == 0.0
+    assert person.contradictions == 1

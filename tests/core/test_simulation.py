@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
+from support import BUNDLED_PANDA
 
 from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.simulation import SimulationOutcome, run_pipeline, simulate
+from svcctl.core.simulation import (
+    SimulationOutcome,
+    nominal_reference,
+    nominal_workspace_circle,
+    run_pipeline,
+    simulate,
+)
 
 N = 7
 
@@ -120,3 +130,33 @@ def test_kinect_never_overstates_the_separation_beyond_its_tolerance(
     near = c["separation_true_m"] < 1.0
     assert np.nanmax(c["people"][near]) >= 1
     assert np.isfinite(c["closest_x_m"][near]).any()
+
+
+def test_the_workspace_circle_holds_the_robot_after_a_hard_stop(tmp_path: Path) -> None:
+    """jerk_max = 500 on every joint (a/j 30-40 ms), and a person seen suddenly 0.1 m from the
+    circle by the laser scanner (fault-occlusion): the robot stops hard and resumes with its
+    redundant joints drifted (q1, q3 about 0.01 rad from the nominal run's) and reaches the
+    task's end with another lag, 0.1 mm farther out than the nominal run ever was. A circle
+    fitted to the nominal run alone is left (measured: 19 periods, up to 26 um); with the
+    hardest stops from the nominal states and the tracking margin the circle holds the robot
+    at every period, and is only a fraction of a millimetre larger."""
+    text = re.sub(r"(?m)^jerk_max = .*$", "jerk_max = 500.0", BUNDLED_PANDA.read_text())
+    (tmp_path / "panda-jerk500.toml").write_text(text)
+    r = resolve_pipeline(
+        None,
+        {
+            "robot": str(tmp_path / "panda-jerk500.toml"),
+            "sensor": "laser-scanner",
+            "scenario": "fault-occlusion",
+        },
+    )
+    nominal, circle = nominal_reference(r)
+    bare = nominal_workspace_circle(r, nominal, containment=False)
+    assert circle.center_xy == pytest.approx(bare.center_xy, abs=1e-3)
+    assert bare.radius_m < circle.radius_m < bare.radius_m + 1e-3
+    run = simulate(r, circle=circle)
+    assert run.monitor.workspace_excess_m.size == run.cycles
+    assert run.monitor.breaches == 0
+    assert float(run.monitor.workspace_excess_m.max()) <= 0.0
+    before = simulate(r, circle=bare)
+    assert before.monitor.breaches > 0  # the test can fail: the bare circle is left
