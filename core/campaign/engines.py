@@ -20,8 +20,16 @@ a thread of its own, whose per-thread arena (with the nanny's ``MALLOC_TRIM_THRE
 gives each of the sensor's per-frame arrays back to the kernel and faults it in again: measured
 on 20 cases with 2 workers, 57-63 s against 47 s on the local pool, and 48 s with
 ``MALLOC_ARENA_MAX=1``. These are set before a worker process starts (glibc and the BLAS read
-them at start-up); workers of an existing cluster (``--scheduler``) keep the environment their
-operator gave them (the README says what to set).
+them at start-up).
+
+The nanny's own ``MALLOC_TRIM_THRESHOLD_=65536`` is not given to a LocalCluster's workers
+(:data:`WORKER_UNSET`): setting any glibc trim or mmap threshold switches off glibc's dynamic
+mmap threshold, so every array above 128 KiB (a depth frame is 1.7 MB) is mmap-ed, faulted in
+page by page and unmapped again, each frame. Measured on 30 cases with 2 workers (machine
+shared, load 2-4): LocalCluster with it 67 s / 101 s, without it 56 s / 64 s, the local pool
+57 s. Both engines' workers then run with the same allocator settings. Workers of an existing
+cluster (``--scheduler``) keep the environment their operator gave them (the README says what
+to set and what to unset).
 
 A chunk whose task itself fails (a worker process that died, a lost connection) becomes one
 error row per case of the chunk; an exception inside a case is already a row of its own
@@ -112,6 +120,10 @@ WORKER_ENVIRON: dict[str, str] = {
     "MALLOC_ARENA_MAX": "1",
 }
 
+#: Variables Dask's nanny sets by default (``distributed.nanny.pre-spawn-environ``) that a
+#: LocalCluster's workers do not get, so that they run as the local pool's do (module docstring).
+WORKER_UNSET: tuple[str, ...] = ("MALLOC_TRIM_THRESHOLD_",)
+
 
 class _WorkerEnviron:
     """``os.environ`` with :data:`WORKER_ENVIRON` while the local pool is open: the pool
@@ -200,7 +212,11 @@ class Session:
         if self.cfg.scheduler is None:
             import dask
 
-            environ = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENVIRON}
+            environ: dict[str, str | None] = {
+                **dask.config.get("distributed.nanny.pre-spawn-environ"),
+                **WORKER_ENVIRON,
+                **dict.fromkeys(WORKER_UNSET),  # None: the nanny does not set it
+            }
             saved = dict(os.environ)  # the nannies live here and export their workers' variables
             try:
                 with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):

@@ -11,12 +11,14 @@ import time
 from functools import partial
 from pathlib import Path
 
+import dask
+import distributed  # noqa: F401  (loads its configuration into dask.config)
 import pyarrow.parquet as pq
 import pytest
 
 from svcctl.core.campaign.aggregate import write_case, write_report
 from svcctl.core.campaign.cases import campaign_job, run_case
-from svcctl.core.campaign.engines import WORKER_ENVIRON, EngineConfig, Session
+from svcctl.core.campaign.engines import WORKER_ENVIRON, WORKER_UNSET, EngineConfig, Session
 from svcctl.core.campaign.runner import run_campaign
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.campaign.store import COLUMNS, ResultStore
@@ -175,21 +177,25 @@ def test_a_campaign_of_two_people_per_case_runs_them_both() -> None:
 
 @pytest.mark.parametrize("engine", ["local", "dask"])
 def test_workers_start_single_threaded_with_one_malloc_arena(engine: str) -> None:
-    """Every worker process starts with WORKER_ENVIRON (one BLAS thread, one malloc arena),
-    and the campaign's own process gets its environment back when the engine closes."""
-    before = {k: os.environ.get(k) for k in WORKER_ENVIRON}
+    """Every worker process starts with WORKER_ENVIRON (one BLAS thread, one malloc arena) and
+    without the Dask nanny's malloc trim threshold (as this process has it, normally unset), and
+    the campaign's own process gets its environment back when the engine closes."""
+    assert "MALLOC_TRIM_THRESHOLD_" in dask.config.get("distributed.nanny.pre-spawn-environ")
+    keys = [*WORKER_ENVIRON, *WORKER_UNSET]
+    before = {k: os.environ.get(k) for k in keys}
     with Session(EngineConfig(engine, 2)) as session:  # type: ignore[arg-type]
         if engine == "local":
             pool = session._local()
-            seen = [{k: pool.submit(os.getenv, k).result() for k in WORKER_ENVIRON}]
+            seen = [{k: pool.submit(os.getenv, k).result() for k in keys}]
         else:
             client = session._dask()
-            per_key = {k: client.run(partial(os.getenv, k)) for k in WORKER_ENVIRON}
+            per_key = {k: client.run(partial(os.getenv, k)) for k in keys}
             workers = list(per_key["MALLOC_ARENA_MAX"])
             assert len(workers) == 2
-            seen = [{k: per_key[k][w] for k in WORKER_ENVIRON} for w in workers]
-    assert all(s == WORKER_ENVIRON for s in seen)
-    assert {k: os.environ.get(k) for k in WORKER_ENVIRON} == before
+            seen = [{k: per_key[k][w] for k in keys} for w in workers]
+    expected = {**WORKER_ENVIRON, **{k: before[k] for k in WORKER_UNSET}}
+    assert all(s == expected for s in seen)
+    assert {k: os.environ.get(k) for k in keys} == before
 
 
 def test_local_workers_exit_when_the_campaign_process_is_killed(tmp_path: Path) -> None:
