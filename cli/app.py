@@ -33,7 +33,7 @@ app = typer.Typer(
 
 def _print_version(value: bool) -> None:
     if value:
-        from svcctl import __version__
+        from .. import __version__
 
         typer.echo(f"svcctl {__version__}")
         raise typer.Exit(0)

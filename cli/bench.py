@@ -7,8 +7,8 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.output import console, print_json
+from .app import app
+from .output import console, print_json
 
 
 def bench_table(doc: dict[str, Any]) -> Table:
@@ -53,7 +53,7 @@ def bench(
     quick: Annotated[bool, typer.Option("--quick", help="a short run (few cycles)")] = False,
 ) -> None:
     """Time the 1 kHz controller, perception, simulate and replay on this machine."""
-    from svcctl.core.bench import run_bench
+    from ..core.commands.bench import run_bench
 
     with console.status("benchmarking") as status:
         doc = run_bench(solvers=solver, quick=quick, progress=lambda s: status.update(s))

@@ -8,13 +8,13 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import NoPlots
-from svcctl.cli.output import console, print_json, progress_bar
+from .app import app
+from .options import NoPlots
+from .output import console, print_json, progress_bar
 
 
 def verdict_table(doc: dict[str, Any]) -> Table:
-    from svcctl.core.campaign.cases import VERDICTS
+    from ..core.campaign.cases import VERDICTS
 
     t = Table(title=f"campaign {doc['campaign']}: {doc['cases']} cases")
     t.add_column("")
@@ -47,12 +47,12 @@ def campaign(
     no_plots: NoPlots = False,
 ) -> None:
     """Run a campaign of generated approaches on a process pool or a Dask cluster."""
-    from svcctl.core.campaign.aggregate import write_report
-    from svcctl.core.campaign.engines import EngineConfig, check_engine
-    from svcctl.core.campaign.runner import run_campaign
-    from svcctl.core.campaign.search import run_search
-    from svcctl.core.campaign.spec import load_campaign_spec
-    from svcctl.core.errors import InputError
+    from ..core.campaign.aggregate import write_report
+    from ..core.campaign.engines import EngineConfig, check_engine
+    from ..core.campaign.runner import run_campaign
+    from ..core.campaign.search import run_search
+    from ..core.campaign.spec import load_campaign_spec
+    from ..core.errors import InputError
 
     loaded, _ = load_campaign_spec(spec)
     if cases is not None:

@@ -8,8 +8,9 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import (
+from ..core.config.pipeline import CONTROLLER_MODES
+from .app import app
+from .options import (
     JsonOut,
     McapRate,
     NoPlots,
@@ -21,8 +22,7 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import console, finish, print_json, print_verdict, progress_bar, write_mcap
-from svcctl.core.pipeline import CONTROLLER_MODES
+from .output import console, finish, print_json, print_verdict, progress_bar, write_mcap
 
 _ROWS: tuple[tuple[str, str, str], ...] = (
     ("verdict", "verdict", ""),
@@ -91,8 +91,8 @@ def compare(
     mcap_rate: McapRate = 100.0,
 ) -> None:
     """Run the same scenario under several controller modes and report them side by side."""
-    from svcctl.core.compare import compare_modes, parse_modes, write_comparison
-    from svcctl.core.pipeline import resolve_pipeline
+    from ..core.commands.compare import compare_modes, parse_modes, write_comparison
+    from ..core.config.pipeline import resolve_pipeline
 
     mode_list = parse_modes(modes)
     overrides = pipeline_overrides(
@@ -100,12 +100,12 @@ def compare(
         no_plots=no_plots,
     )  # fmt: skip
     if mcap is not None:
-        from svcctl.core.mcap_export import check_mcap_target
+        from ..core.report.mcap import check_mcap_target
 
         check_mcap_target(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
     if mcap is not None:
-        from svcctl.core.mcap_export import mcap_period_s
+        from ..core.report.mcap import mcap_period_s
 
         mcap_period_s(mcap_rate, resolved.config.controller.dt_s)
     with progress_bar("compare") as bar:

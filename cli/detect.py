@@ -1,5 +1,5 @@
 """``svcctl detect BAG...``: perception alone, frame by frame (thin wrapper of
-svcctl.core.detect)."""
+svcctl.core.commands.detect)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import JsonOut, PipelineOption, Robot, Sensor, Sets, pipeline_overrides
-from svcctl.cli.output import console, print_json
-from svcctl.core.errors import InputError
+from ..core.errors import InputError
+from .app import app
+from .options import JsonOut, PipelineOption, Robot, Sensor, Sets, pipeline_overrides
+from .output import console, print_json
 
 
 @app.command("detect")
@@ -61,7 +61,7 @@ def detect(
 
     Exit 0 on success, 2 on bad input (one line naming the file).
     """
-    from svcctl.core.detect import detect_bags, plot_detections
+    from ..core.commands.detect import detect_bags, plot_detections
 
     stop = start if end is None else end
     if not (math.isfinite(start) and math.isfinite(stop) and stop >= start):

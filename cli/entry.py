@@ -8,7 +8,7 @@ import sys
 def run() -> None:
     """Import the CLI (numpy, pinocchio...) under the same Ctrl-C handling as the commands."""
     try:
-        from svcctl.cli.main import main
+        from .main import main
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")
         raise SystemExit(130) from None

@@ -10,10 +10,10 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import JsonOut
-from svcctl.cli.output import console, print_json
-from svcctl.core.bags.inspect import BagReport, InspectReport, inspect_bags
+from ..core.bags.inspect import BagReport, InspectReport, inspect_bags
+from .app import app
+from .options import JsonOut
+from .output import console, print_json
 
 
 def _span(lo: int, hi: int) -> str:

@@ -13,20 +13,20 @@ import traceback
 
 import typer
 
-from svcctl.cli import bench as _bench  # noqa: F401
-from svcctl.cli import campaign as _campaign  # noqa: F401
-from svcctl.cli import compare as _compare  # noqa: F401
-from svcctl.cli import detect as _detect  # noqa: F401
-from svcctl.cli import inspect as _inspect  # noqa: F401
-from svcctl.cli import profiles as _profiles  # noqa: F401
-from svcctl.cli import record as _record  # noqa: F401
-from svcctl.cli import reference as _reference  # noqa: F401
-from svcctl.cli import replay as _replay  # noqa: F401
-from svcctl.cli import schema as _schema  # noqa: F401
-from svcctl.cli import simulate as _simulate  # noqa: F401
-from svcctl.cli import verify_limits  # noqa: F401
-from svcctl.cli.app import app
-from svcctl.core.errors import SvcctlError
+from ..core.errors import SvcctlError
+from . import bench as _bench  # noqa: F401
+from . import campaign as _campaign  # noqa: F401
+from . import compare as _compare  # noqa: F401
+from . import detect as _detect  # noqa: F401
+from . import inspect as _inspect  # noqa: F401
+from . import profiles as _profiles  # noqa: F401
+from . import record as _record  # noqa: F401
+from . import reference as _reference  # noqa: F401
+from . import replay as _replay  # noqa: F401
+from . import schema as _schema  # noqa: F401
+from . import simulate as _simulate  # noqa: F401
+from . import verify_limits  # noqa: F401
+from .app import app
 
 
 def _json_errors(argv: list[str] | None, problems: list[dict[str, str | None]]) -> None:

@@ -16,8 +16,8 @@ from typing import Annotated, Any
 import qpsolvers
 import typer
 
-from svcctl.core.bags.messages import BAG_FORMATS
-from svcctl.core.pipeline import CONTROLLER_MODES, PipelineOverrides, build_overrides
+from ..core.bags.messages import BAG_FORMATS
+from ..core.config.pipeline import CONTROLLER_MODES, PipelineOverrides, build_overrides
 
 #: The QP backends ``--solver`` accepts: piqp (the fast path) and every installed qpsolvers one.
 SOLVERS: tuple[str, ...] = tuple(sorted({"piqp", *qpsolvers.available_solvers}))

@@ -12,7 +12,7 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from svcctl.core.serialize import to_jsonable
+from ..core.files.serialize import to_jsonable
 
 #: Tables, progress bars and messages: stderr, so ``--json`` stdout stays one clean document.
 console = Console(stderr=True, highlight=False)
@@ -25,8 +25,8 @@ def print_json(doc: Any) -> None:
 
 
 def print_verdict(summary: Any) -> None:
-    """The verdict headline: the first line a person reads (svcctl.core.verdict)."""
-    from svcctl.core.verdict import headline
+    """The verdict headline: the first line a person reads (svcctl.core.run.verdict)."""
+    from ..core.run.verdict import headline
 
     style = "bold green" if summary.get("verdict") == "compliant" else "bold red"
     console.print(headline(summary), style=style, markup=False)
@@ -36,7 +36,7 @@ def finish(summary: Any, complete: bool) -> None:
     """Exit as the contract says: 130 when interrupted, else 0 only for ``compliant``."""
     import typer
 
-    from svcctl.core.verdict import exit_code
+    from ..core.run.verdict import exit_code
 
     if not complete:
         console.print("interrupted: the report covers the run so far (complete: false)")
@@ -86,7 +86,7 @@ def write_mcap(
     frames: Any = None,
 ) -> None:
     """``--mcap``: the run as an MCAP file, and one line saying what was written."""
-    from svcctl.core.mcap_export import mcap_period_s, write_run_mcap
+    from ..core.report.mcap import mcap_period_s, write_run_mcap
 
     period_s = mcap_period_s(rate_hz, resolved.config.controller.dt_s)
     counts = write_run_mcap(path, resolved, run, report, period_s=period_s, frames=frames)

@@ -5,9 +5,9 @@ from __future__ import annotations
 from rich import box
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import JsonOut
-from svcctl.cli.output import console, print_json
+from .app import app
+from .options import JsonOut
+from .output import console, print_json
 
 
 @app.command("profiles")
@@ -17,7 +17,7 @@ def profiles(json_out: JsonOut = False) -> None:
     A bare name always means a bundled profile; a value ending in .toml or containing a path
     separator is read as a file.
     """
-    from svcctl.core.catalog import bundled_profiles
+    from ..core.config.catalog import bundled_profiles
 
     kinds = bundled_profiles()
     if json_out:

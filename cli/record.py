@@ -1,5 +1,5 @@
 """`svcctl record SCRIPT --out PATH`: render an approach script into a rosbag (thin wrapper of
-svcctl.core.record)."""
+svcctl.core.commands.record)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from typing import Annotated, Any
 
 import typer
 
-from svcctl.cli.app import app
-from svcctl.cli.options import (
+from .app import app
+from .options import (
     NO_COMPRESSION,
     BagFormatOption,
     Compression,
@@ -20,7 +20,7 @@ from svcctl.cli.options import (
     choice,
     pipeline_overrides,
 )
-from svcctl.cli.output import Interrupt, console, print_json, progress_bar
+from .output import Interrupt, console, print_json, progress_bar
 
 
 @app.command("record")
@@ -63,8 +63,8 @@ def record(
     json_out: JsonOut = False,
 ) -> None:
     """Render a scripted approach with a synthetic sensor into a rosbag (atomically)."""
-    from svcctl.core.bags.reader import bag_size_bytes
-    from svcctl.core.record import RecordingInterrupted, record_script
+    from ..core.bags.reader import bag_size_bytes
+    from ..core.commands.record import RecordingInterrupted, record_script
 
     chosen: Any = choice(fmt) or ("ros1" if out.suffix == ".bag" else "ros2-mcap")
     compression_name = choice(compression) or "none"

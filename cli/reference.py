@@ -1,5 +1,5 @@
 """``svcctl learn-reference BAG... --out FILE``: the background reference of a cell (thin
-wrapper of svcctl.core.reference)."""
+wrapper of svcctl.core.commands.reference)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from typing import Annotated, Literal
 
 import typer
 
-from svcctl.cli.app import app
-from svcctl.cli.options import PipelineOption, Robot, Sensor, Sets, pipeline_overrides
-from svcctl.cli.output import console
-from svcctl.core.errors import InputError
+from ..core.errors import InputError
+from .app import app
+from .options import PipelineOption, Robot, Sensor, Sets, pipeline_overrides
+from .output import console
 
 
 @app.command("learn-reference")
@@ -44,8 +44,8 @@ def learn_reference(
 
     Use it with `replay --reference` and `detect --reference`. Exit 2 on bad input.
     """
-    from svcctl.core.perception.background import save_reference
-    from svcctl.core.reference import learn_from_bags
+    from ..core.commands.reference import learn_from_bags
+    from ..core.perception.background import save_reference
 
     if out.exists() and not force:
         raise InputError("exists; pass --force to overwrite it", file=str(out))

@@ -1,5 +1,5 @@
 """`svcctl replay BAG...`: recorded clouds through the pipeline (or, with --audit, the recorded
-robot checked against them). Thin: parses options and calls svcctl.core.replay / audit."""
+robot checked against them). Thin: parses options and calls svcctl.core.commands.replay / audit."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import (
+from ..core.errors import InputError
+from .app import app
+from .options import (
     Mcap,
     McapRate,
     Mode,
@@ -24,7 +25,7 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import (
+from .output import (
     Interrupt,
     console,
     finish,
@@ -33,8 +34,7 @@ from svcctl.cli.output import (
     progress_bar,
     write_mcap,
 )
-from svcctl.cli.simulate import summary_table
-from svcctl.core.errors import InputError
+from .simulate import summary_table
 
 #: The audit table lists at most this many violations (report.json has them all).
 SHOWN_VIOLATIONS = 20
@@ -114,15 +114,15 @@ def replay(
     ] = None,
 ) -> None:
     """Replay recorded clouds through the pipeline; exit 1 when the run is not compliant."""
-    from svcctl.core.atomic import atomic_write_text
+    from ..core.files.atomic import atomic_write_text
 
     overrides = pipeline_overrides(
         robot=robot, sensor=sensor, solver=solver, mode=mode, sets=sets, no_plots=no_plots
     )
     frames: Any = None  # --mcap: the frames the replay measured
     if mcap is not None and not audit:
-        from svcctl.core.mcap_export import FrameCollector, check_mcap_target, mcap_period_s
-        from svcctl.core.pipeline import resolve_pipeline
+        from ..core.config.pipeline import resolve_pipeline
+        from ..core.report.mcap import FrameCollector, check_mcap_target, mcap_period_s
 
         check_mcap_target(mcap)
         mcap_period_s(mcap_rate, resolve_pipeline(pipeline, overrides).config.controller.dt_s)
@@ -141,7 +141,7 @@ def replay(
 
         stop = lambda: interrupt.requested  # noqa: E731
         if audit:
-            from svcctl.core.audit import audit_bags
+            from ..core.commands.audit import audit_bags
 
             outcome = audit_bags(
                 bags, topic, joint_states_topic, pipeline, overrides=overrides,
@@ -150,7 +150,7 @@ def replay(
             report = outcome.report
             complete = outcome.result.complete
         else:
-            from svcctl.core.replay import replay_bags
+            from ..core.commands.replay import replay_bags
 
             result = replay_bags(
                 bags, topic, pipeline, reference=reference, progress=progress,
@@ -165,7 +165,7 @@ def replay(
         console.print(f"sensor profile: {report['audit']['sensor_choice']}", markup=False)
         console.print(_audit_table(report))
     else:
-        from svcctl.core.report import write_report
+        from ..core.report.writer import write_report
 
         write_report(out, result.resolved, result.run, report)
         if mcap is not None:

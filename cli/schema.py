@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from svcctl.cli.app import app
-from svcctl.cli.output import print_json
+from .app import app
+from .output import print_json
 
 
 @app.command("schema")
 def schema() -> None:
     """Print the JSON Schema of report.json (simulate, replay); every report carries its
     schema_version."""
-    from svcctl.core.report_schema import report_json_schema
+    from ..core.report.schema import report_json_schema
 
     print_json(report_json_schema())

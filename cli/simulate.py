@@ -7,8 +7,8 @@ from typing import Any
 
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.options import (
+from .app import app
+from .options import (
     Mcap,
     McapRate,
     Mode,
@@ -23,7 +23,7 @@ from svcctl.cli.options import (
     Solver,
     pipeline_overrides,
 )
-from svcctl.cli.output import (
+from .output import (
     Interrupt,
     console,
     finish,
@@ -101,21 +101,21 @@ def simulate(
     mcap_rate: McapRate = 100.0,
 ) -> None:
     """Simulate a kinematic robot tracking its task while a scripted person approaches."""
-    from svcctl.core.pipeline import resolve_pipeline
-    from svcctl.core.report import build_report, write_report
-    from svcctl.core.simulation import run_pipeline
+    from ..core.config.pipeline import resolve_pipeline
+    from ..core.report.writer import build_report, write_report
+    from ..core.run.simulation import run_pipeline
 
     overrides = pipeline_overrides(
         robot=robot, sensor=sensor, scenario=scenario, solver=solver, mode=mode, sets=sets,
         no_plots=no_plots,
     )  # fmt: skip
     if mcap is not None:
-        from svcctl.core.mcap_export import check_mcap_target
+        from ..core.report.mcap import check_mcap_target
 
         check_mcap_target(mcap)
     resolved = resolve_pipeline(pipeline, overrides)
     if mcap is not None:
-        from svcctl.core.mcap_export import mcap_period_s
+        from ..core.report.mcap import mcap_period_s
 
         mcap_period_s(mcap_rate, resolved.config.controller.dt_s)
 

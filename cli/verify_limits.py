@@ -1,4 +1,4 @@
-"""``svcctl verify-limits``: audit a robot limit sheet (thin wrapper of svcctl.core.limit_check)."""
+"""``svcctl verify-limits``: audit a robot limit sheet (thin wrapper of svcctl.core.commands.verify_limits)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from rich.console import Console
 from rich.measure import Measurement
 from rich.table import Table
 
-from svcctl.cli.app import app
-from svcctl.cli.output import console, print_json
-from svcctl.core.limit_check import LimitReport, check_robot_sheet
-from svcctl.core.unit_checks import exact
+from ..core.commands.unit_checks import exact
+from ..core.commands.verify_limits import LimitReport, check_robot_sheet
+from .app import app
+from .output import console, print_json
 
 #: The bundled sensors the braking start distance is given for when no --sensor is passed.
 DEFAULT_SENSORS = ("kinect-v2", "laser-scanner", "ideal")
@@ -23,7 +23,7 @@ DEFAULT_SENSORS = ("kinect-v2", "laser-scanner", "ideal")
 
 def _num(v: float) -> str:
     """Text that reads back as the same float: every printed limit can be copied into a sheet
-    as it is (:func:`svcctl.core.unit_checks.exact`)."""
+    as it is (:func:`svcctl.core.commands.unit_checks.exact`)."""
     return exact(float(v))
 
 

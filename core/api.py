@@ -19,13 +19,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, build_overrides
+from .config.pipeline import PipelineOverrides, ResolvedPipeline, build_overrides
 
 if TYPE_CHECKING:
     import pandas
 
-    from svcctl.core.limit_check import LimitReport
-    from svcctl.core.simulation import RunResult
+    from .commands.verify_limits import LimitReport
+    from .run.simulation import RunResult
 
 #: ``set=``: a mapping of dotted pipeline fields to values, or ``"KEY=VALUE"`` strings.
 Settings = Mapping[str, Any] | Sequence[str] | None
@@ -108,7 +108,7 @@ class CompareReport:
 def _check_mcap(mcap: str | Path | None, rate_hz: float, resolved: ResolvedPipeline) -> None:
     """Fail before a run when ``mcap`` or ``mcap_rate_hz`` cannot be written."""
     if mcap is not None:
-        from svcctl.core.mcap_export import check_mcap_target, mcap_period_s
+        from .report.mcap import check_mcap_target, mcap_period_s
 
         check_mcap_target(Path(mcap))
         mcap_period_s(rate_hz, resolved.config.controller.dt_s, field="mcap_rate_hz")
@@ -123,7 +123,7 @@ def _write_mcap(
     frames: Any = None,
 ) -> None:
     if mcap is not None:
-        from svcctl.core.mcap_export import mcap_period_s, write_run_mcap
+        from .report.mcap import mcap_period_s, write_run_mcap
 
         period_s = mcap_period_s(rate_hz, resolved.config.controller.dt_s, field="mcap_rate_hz")
         write_run_mcap(Path(mcap), resolved, run, report, period_s=period_s, frames=frames)
@@ -164,9 +164,9 @@ def simulate(
     Raises:
         InputError: a bad pipeline, profile, option or override (exit 2 on the CLI).
     """
-    from svcctl.core.pipeline import resolve_pipeline
-    from svcctl.core.report import build_report, write_report
-    from svcctl.core.simulation import run_pipeline
+    from .config.pipeline import resolve_pipeline
+    from .report.writer import build_report, write_report
+    from .run.simulation import run_pipeline
 
     overrides = _overrides(
         set, plots, robot=robot, sensor=sensor, scenario=scenario, solver=solver, mode=mode
@@ -207,15 +207,15 @@ def replay(
     Raises:
         InputError: a bag that cannot be read, a bad pipeline, profile or override.
     """
-    from svcctl.core.replay import replay_bags
-    from svcctl.core.report import write_report
+    from .commands.replay import replay_bags
+    from .report.writer import write_report
 
     paths = [Path(bags)] if isinstance(bags, str | Path) else [Path(b) for b in bags]
     overrides = _overrides(set, plots, robot=robot, sensor=sensor, solver=solver, mode=mode)
     frames = None
     if mcap is not None:
-        from svcctl.core.mcap_export import FrameCollector
-        from svcctl.core.pipeline import resolve_pipeline
+        from .config.pipeline import resolve_pipeline
+        from .report.mcap import FrameCollector
 
         _check_mcap(mcap, mcap_rate_hz, resolve_pipeline(pipeline, overrides))
         frames = FrameCollector()
@@ -254,8 +254,8 @@ def compare(
     Raises:
         InputError: an unknown mode, a bad pipeline, profile or override.
     """
-    from svcctl.core.compare import compare_modes, parse_modes, write_comparison
-    from svcctl.core.pipeline import resolve_pipeline
+    from .commands.compare import compare_modes, parse_modes, write_comparison
+    from .config.pipeline import resolve_pipeline
 
     mode_list = parse_modes(modes)
     overrides = _overrides(set, plots, robot=robot, sensor=sensor, scenario=scenario, solver=solver)
@@ -289,6 +289,6 @@ def verify_limits(
     The result's ``valid`` is False when the sheet has problems (``problems``, one per field
     and joint); a sheet that cannot be read at all raises :class:`InputError`.
     """
-    from svcctl.core.limit_check import check_robot_sheet
+    from .commands.verify_limits import check_robot_sheet
 
     return check_robot_sheet(profile, list(sensors), v_h=v_h, dt=dt)

@@ -20,7 +20,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 F = TypeVar("F", bound=Callable[..., Any])
 
-#: Slack on D <= T [s] (floating-point round-off), as in :mod:`svcctl.core.safe_bounds`.
+#: Slack on D <= T [s] (floating-point round-off), as in :mod:`svcctl.core.braking.safe_bounds`.
 T_TOLERANCE_S = 1e-9
 
 
@@ -31,7 +31,7 @@ def _jit(fn: F) -> F:
 
 @_jit
 def stop_duration_1(v: float, a: float, A: float, J: float) -> float:
-    """:func:`svcctl.core.safe_bounds.stop_duration` for one joint [s]."""
+    """:func:`svcctl.core.braking.safe_bounds.stop_duration` for one joint [s]."""
     a = min(max(a, -A), A)
     if v + a * abs(a) / (2.0 * J) < 0.0:
         v, a = -v, -a
@@ -42,14 +42,14 @@ def stop_duration_1(v: float, a: float, A: float, J: float) -> float:
 
 
 #: Velocity and acceleration round-off in the discrete stop conditions, as in
-#: :mod:`svcctl.core.braking` (REST_TOLERANCE [rad/s], ACCEL_TOLERANCE [rad/s^2]).
+#: :mod:`svcctl.core.braking.capability` (REST_TOLERANCE [rad/s], ACCEL_TOLERANCE [rad/s^2]).
 REST_TOLERANCE = 1e-12
 ACCEL_TOLERANCE = 1e-9
 
 
 @_jit
 def stop_sum_1(x: float, n: int, A: float, u: float) -> float:
-    """:func:`svcctl.core.braking.discrete_stop_sum` in closed form (arithmetic series)."""
+    """:func:`svcctl.core.braking.capability.discrete_stop_sum` in closed form (arithmetic series)."""
     if n <= 0:
         return 0.0
     nf = float(n)
@@ -74,7 +74,7 @@ def _stop_sum_slope(x: float, n: int, A: float, u: float) -> float:
 
 @_jit
 def release_sum_1(x: float, u: float) -> float:
-    """:func:`svcctl.core.braking.release_sum` in closed form."""
+    """:func:`svcctl.core.braking.capability.release_sum` in closed form."""
     if x >= -u:
         return 0.0
     m = math.ceil(-x / u) - 1.0
@@ -83,7 +83,7 @@ def release_sum_1(x: float, u: float) -> float:
 
 @_jit
 def release_accel_1(v: float, u: float, dt: float) -> float:
-    """:func:`svcctl.core.braking.release_accel` in closed form.
+    """:func:`svcctl.core.braking.capability.release_accel` in closed form.
 
     With p periods of release (p (p+1)/2 >= v / (u dt), the smallest such p >= 1) the lowest
     acceleration is ``-v / (p dt) - u (p - 1) / 2``.
@@ -106,7 +106,7 @@ def _releases_in_time(v: float, a: float, u: float, dt: float) -> bool:
 
 @_jit
 def _stops_within(v: float, a: float, n: int, A: float, u: float, dt: float) -> bool:
-    """:func:`svcctl.core.braking.stops_within`."""
+    """:func:`svcctl.core.braking.capability.stops_within`."""
     return (
         abs(a) <= (n + 1) * u + ACCEL_TOLERANCE
         and v + dt * stop_sum_1(a, n, A, u) <= REST_TOLERANCE
@@ -115,7 +115,7 @@ def _stops_within(v: float, a: float, n: int, A: float, u: float, dt: float) -> 
 
 @_jit
 def stop_periods_1(v: float, a: float, A: float, J: float, dt: float) -> int:
-    """:func:`svcctl.core.braking.discrete_stop_periods`, searched from the continuous stop."""
+    """:func:`svcctl.core.braking.capability.discrete_stop_periods`, searched from the continuous stop."""
     u = J * dt
     if abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE:
         return 0
@@ -151,7 +151,7 @@ def stop_periods_1(v: float, a: float, A: float, J: float, dt: float) -> int:
 
 @_jit
 def braking_accel_1(v: float, a: float, A: float, J: float, dt: float) -> float:
-    """:func:`svcctl.core.braking.discrete_braking_accel` (the time-optimal braking step)."""
+    """:func:`svcctl.core.braking.capability.discrete_braking_accel` (the time-optimal braking step)."""
     u = J * dt
     if abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE:
         return 0.0
@@ -165,7 +165,7 @@ def braking_accel_1(v: float, a: float, A: float, J: float, dt: float) -> float:
 def cap_upper_1(
     v: float, lo: float, hi: float, n: int, A: float, J: float, dt: float
 ) -> tuple[float, float]:
-    """:func:`svcctl.core.braking.cap_interval`: the x in [lo, hi] with
+    """:func:`svcctl.core.braking.capability.cap_interval`: the x in [lo, hi] with
     ``v + x dt + S_n(x) dt <= 0``, an interval [lo, x_max] (lo > hi when empty). The upper end
     by Newton's method on that convex piecewise-linear function (bracketed, from above, each
     step aimed just below the root)."""
@@ -203,7 +203,7 @@ def cap_upper_1(
 def accel_interval_1(
     v: float, a: float, n: int, A: float, J: float, dt: float
 ) -> tuple[float, float, bool]:
-    """:func:`svcctl.core.braking.next_accel_interval`."""
+    """:func:`svcctl.core.braking.capability.next_accel_interval`."""
     s = 1.0 if v > 0.0 or (v == 0.0 and a >= 0.0) else -1.0
     v, a = s * v, s * a
     u = J * dt
@@ -226,7 +226,7 @@ def accel_interval_1(
 
 @_jit
 def deadline_periods_1(t_avail: float, A: float, J: float, dt: float) -> int:
-    """:func:`svcctl.core.braking.discrete_deadline_periods` (finite t_avail)."""
+    """:func:`svcctl.core.braking.capability.discrete_deadline_periods` (finite t_avail)."""
     return max(0, math.floor((t_avail - 2.5 * A / J) / dt + 1e-9) - 1)
 
 
@@ -234,7 +234,7 @@ def deadline_periods_1(t_avail: float, A: float, J: float, dt: float) -> int:
 def braking_command_kernel(
     qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float, out: FloatArray
 ) -> None:
-    """:func:`svcctl.core.safe_bounds.braking_command` into ``out``."""
+    """:func:`svcctl.core.braking.safe_bounds.braking_command` into ``out``."""
     for i in range(qd.shape[0]):
         out[i] = qd[i] + braking_accel_1(qd[i], qdd[i], A[i], J[i], dt) * dt
 
@@ -294,7 +294,7 @@ def rollout_periods_kernel(
 ) -> None:
     """The monitor's roll-out: per row of ``qd``/``qdd`` (T, n), the periods until every joint
     is at rest braking with :func:`braking_accel_1` through the rate limiter's arithmetic
-    (:func:`svcctl.core.braking.discrete_rollout`), into ``out`` (T,)."""
+    (:func:`svcctl.core.braking.capability.discrete_rollout`), into ``out`` (T,)."""
     rows, n = qd.shape
     for r in range(rows):
         worst = 0
@@ -335,7 +335,7 @@ def bounds_kernel(
     safe_hi: FloatArray,
     pinned: BoolArray,
 ) -> float:
-    """:func:`svcctl.core.safe_bounds.command_bounds` without the pinned joints' braking
+    """:func:`svcctl.core.braking.safe_bounds.command_bounds` without the pinned joints' braking
     command (the caller fills those in). Writes the outputs; returns max_i T_i [s]
     (t'_stop - 2.5 a_i / j_i - dt)."""
     n = qd.shape[0]
@@ -401,7 +401,7 @@ def qp_kernel(
     g: FloatArray,
     u: FloatArray,
 ) -> tuple[float, bool, bool]:
-    """Eq. 10 without bounds and the time scaling of :mod:`svcctl.core.controller`.
+    """Eq. 10 without bounds and the time scaling of :mod:`svcctl.core.control.controller`.
 
     Fills ``H = 2 (J^T J + w I)`` and ``g = -2 (J^T v_des + w qd_reg)`` for the box QP (with
     ``v_des = v_fb + s v_traj``) and ``u = -H^{-1} g``, the unconstrained optimum. ``s`` is
@@ -488,7 +488,7 @@ def rate_limit_kernel(
     dt: float,
     tolerance: float,
 ) -> bool:
-    """:meth:`svcctl.core.robot_sim.KinematicRobot.step` in place; True when it clipped."""
+    """:meth:`svcctl.core.robot.kinematic.KinematicRobot.step` in place; True when it clipped."""
     clipped = False
     for i in range(q.shape[0]):
         a = (command[i] - qd[i]) / dt
@@ -508,7 +508,7 @@ def rate_limit_kernel(
 def pose_error_kernel(
     R: FloatArray, p: FloatArray, R_t: FloatArray, p_t: FloatArray, e: FloatArray
 ) -> None:
-    """:func:`svcctl.core.kinematics.pose_error` into ``e`` (6,): ``[p_t - p; log3(R_t R^T)]``."""
+    """:func:`svcctl.core.robot.kinematics.pose_error` into ``e`` (6,): ``[p_t - p; log3(R_t R^T)]``."""
     E = R_t @ R.T
     for i in range(3):
         e[i] = p_t[i] - p[i]
@@ -566,7 +566,7 @@ def forward_kinematics_kernel(
     p_i: FloatArray, J_world: FloatArray,
 ) -> None:  # fmt: skip
     """pinocchio's ``computeJointJacobians`` for a serial chain of revolute joints about their
-    local x, y or z axis (:class:`svcctl.core.kinematics.Kinematics` checks that the model is
+    local x, y or z axis (:class:`svcctl.core.robot.kinematics.Kinematics` checks that the model is
     one): joint i's placement in its parent (``R_joint[i]`` (3, 3), ``p_joint[i]`` (3,) [m]),
     its ``axis[i]`` (0, 1, 2) and angle ``q[i]`` [rad] give its pose in the base frame
     ``R_i[i]``, ``p_i[i]`` and the world-frame Jacobian column ``J_world[:, i]`` =
@@ -614,7 +614,7 @@ def frame_pose_jacobian_kernel(
     p_frame: FloatArray, R_i: FloatArray, p_i: FloatArray, J_world: FloatArray, R: FloatArray,
     p: FloatArray, J: FloatArray,
 ) -> None:  # fmt: skip
-    """:meth:`svcctl.core.kinematics.Kinematics.update_pose_jacobian` compiled: the joints
+    """:meth:`svcctl.core.robot.kinematics.Kinematics.update_pose_jacobian` compiled: the joints
     (:func:`forward_kinematics_kernel`), then the frame fixed in the last joint at
     (``R_frame``, ``p_frame``): its pose ``R`` (3, 3), ``p`` (3,) [m] (``updateFramePlacement``)
     and its Jacobian ``J`` (6, n) in ``LOCAL_WORLD_ALIGNED`` (``getFrameJacobian``:
@@ -637,10 +637,10 @@ def workspace_excess_kernel(
     parent: Any, a_local: FloatArray, b_local: FloatArray, radius: FloatArray, cx: float,
     cy: float, r_circle: float, dt: float, out: FloatArray,
 ) -> int:  # fmt: skip
-    """:func:`svcctl.core.monitor.workspace_excess_m` compiled, for a body whose model
+    """:func:`svcctl.core.run.monitor.workspace_excess_m` compiled, for a body whose model
     :func:`forward_kinematics_kernel` handles: per row of q (T, n) the robot's reach beyond the
     circle (centre (cx, cy), radius r_circle [m]) into ``out`` (T,), exact
-    (:func:`svcctl.core.monitor.body_excess_m`: capsule k's ends ``R_j a_k + p_j`` in its
+    (:func:`svcctl.core.run.monitor.body_excess_m`: capsule k's ends ``R_j a_k + p_j`` in its
     parent joint j's frame, 0 the base) at the rows it evaluates, the lever-arm bound
     ``speed`` (T,) [m/s] at the rows it skips. Returns the rows evaluated exactly."""
     rows, n = q.shape
@@ -681,9 +681,9 @@ def workspace_excess_kernel(
 def trajectory_sample_kernel(
     table: FloatArray, tau: float, duration_s: float, p_out: FloatArray, v_out: FloatArray
 ) -> float:
-    """:meth:`svcctl.core.trajectory.Trajectory.sample_into` on its ``table`` (S, 12): the
+    """:meth:`svcctl.core.control.trajectory.Trajectory.sample_into` on its ``table`` (S, 12): the
     position [m] and velocity [m/s] at clock ``tau`` [s] into ``p_out``, ``v_out`` (3,) and the
-    path covered [m] (:meth:`svcctl.core.trajectory.TrapezoidSegment.arc`, the same arithmetic)."""
+    path covered [m] (:meth:`svcctl.core.control.trajectory.TrapezoidSegment.arc`, the same arithmetic)."""
     tau = min(max(tau, 0.0), duration_s)
     k = 0
     for i in range(table.shape[0]):  # the last segment that started by tau (bisect_right)
@@ -796,7 +796,7 @@ def controller_period_kernel(
     gains: FloatArray, p_t: FloatArray, v_traj: FloatArray, e: FloatArray, v_fb: FloatArray,
     ws: FloatArray, pinned: BoolArray, H: FloatArray,
 ) -> tuple[float, bool, bool, bool, float, bool]:  # fmt: skip
-    """:meth:`svcctl.core.controller.Controller.step`'s compiled period in one call: the
+    """:meth:`svcctl.core.control.controller.Controller.step`'s compiled period in one call: the
     kinematics (:func:`frame_pose_jacobian_kernel`), the task at clock ``tau``
     (:func:`trajectory_sample_kernel` into ``p_t`` and ``v_traj[:3]``) and
     :func:`control_kernel`. The arrays are packed: ``lim`` (5, n) = q_min, q_max, qd_max,
@@ -819,7 +819,7 @@ def controller_period_kernel(
 @_jit
 def polish_kernel(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, x: FloatArray,
                   tol: float) -> bool:  # fmt: skip
-    """:func:`svcctl.core.qp.polish` in place: refine ``x`` on its active set (exact KKT).
+    """:func:`svcctl.core.control.qp.polish` in place: refine ``x`` on its active set (exact KKT).
 
     Returns False (``x`` untouched) when the refined point leaves the box or a multiplier
     has the wrong sign; then the caller keeps the solver's ``x``.
@@ -902,7 +902,7 @@ def polish_kernel(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, 
 @_jit
 def points_inside_kernel(p: FloatArray, a: FloatArray, b: FloatArray, lim: FloatArray,
                          lo: FloatArray, hi: FloatArray, out: BoolArray) -> None:  # fmt: skip
-    """:func:`svcctl.core.robot_body.points_inside`: ``out[n]`` = point n within ``lim[k]`` of
+    """:func:`svcctl.core.robot.body.points_inside`: ``out[n]`` = point n within ``lim[k]`` of
     segment ``[a_k, b_k]`` for some k (``t = clip((p-a).(b-a)/|b-a|^2, 0, 1)``). Points outside
     the box [lo, hi] (which holds every grown capsule) are outside without a distance."""
     K = a.shape[0]

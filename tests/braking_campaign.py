@@ -9,7 +9,7 @@ v_h. The sensor is ideal (exact separation every period, t_acq = 0). Every perio
 controller's executable box (svcctl.core.fast.bounds_kernel, what the QP is constrained to) is
 applied to the wanted speeds, pinned joints brake, and the rate limiter integrates. Afterwards:
 
-- the monitor's verdict (svcctl.core.monitor.check_run, the discrete roll-out): 0 violations;
+- the monitor's verdict (svcctl.core.run.monitor.check_run, the discrete roll-out): 0 violations;
 - the actual speed never leaves Eq. 5's band (no undershoot through zero once it is 0);
 - the rate limiter never clipped a command, and no joint was pinned.
 
@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from svcctl.core.braking import discrete_worst_stop_s
+from svcctl.core.braking.capability import discrete_worst_stop_s
+from svcctl.core.commands.verify_limits import DISCRETE_STOP_TOLERANCE_S
 from svcctl.core.fast import bounds_kernel, braking_command_kernel, rate_limit_kernel
-from svcctl.core.limit_check import DISCRETE_STOP_TOLERANCE_S
-from svcctl.core.monitor import check_run
-from svcctl.core.robot_profile import JointArrays
+from svcctl.core.robot.profile import JointArrays
+from svcctl.core.run.monitor import check_run
 
 DT = 1e-3
 V_H = 1.6

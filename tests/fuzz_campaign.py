@@ -222,27 +222,27 @@ def read_bag(path: Path) -> None:
 
 def read_profile(kind: str, path: Path) -> Any:
     if kind == "robot":
-        from svcctl.core.robot_profile import load_robot_profile
+        from svcctl.core.robot.profile import load_robot_profile
 
         return load_robot_profile(path)
     if kind.startswith("sensor"):
-        from svcctl.core.sensor_profile import load_sensor_profile
+        from svcctl.core.config.sensor_profile import load_sensor_profile
 
         return load_sensor_profile(path)
     if kind.startswith("script"):
-        from svcctl.core.scenario import load_approach_script
+        from svcctl.core.config.scenario import load_approach_script
 
         return load_approach_script(path)
-    from svcctl.core.pipeline import resolve_pipeline
+    from svcctl.core.config.pipeline import resolve_pipeline
 
     return resolve_pipeline(path)
 
 
 def short_simulation(kind: str, path: Path) -> None:
     """0.2 s of the default pipeline with the damaged (but valid) profile in its place."""
-    from svcctl.core.perception.workspace import Circle
-    from svcctl.core.pipeline import resolve_pipeline
-    from svcctl.core.simulation import simulate
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.robot.workspace import Circle
+    from svcctl.core.run.simulation import simulate
 
     over: dict[str, Any] = {"report": {"plots": False}}
     if kind == "pipeline":

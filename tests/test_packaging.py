@@ -167,7 +167,7 @@ def test_wheel_installs_and_runs_from_elsewhere(tmp_path: Path) -> None:
         rel = toml.relative_to(profiles).as_posix()
         assert f"svcctl/profiles/{rel}" in names, f"profile {rel} is not in the wheel"
     assert "svcctl/py.typed" in names
-    assert "svcctl/core/limit_check.py" in names
+    assert "svcctl/core/commands/verify_limits.py" in names
     assert "svcctl/cli/verify_limits.py" in names
     assert not any(n.startswith(("core/", "cli/", "profiles/")) for n in names)
 
@@ -180,10 +180,10 @@ def test_wheel_installs_and_runs_from_elsewhere(tmp_path: Path) -> None:
         [
             str(py),
             "-c",
-            "import json, sys, svcctl, svcctl.cli.main, svcctl.core.limit_check, "
+            "import json, sys, svcctl, svcctl.cli.main, svcctl.core.commands.verify_limits, "
             "svcctl.profiles; from importlib import resources; "
             "print(json.dumps({'files': [svcctl.__file__, svcctl.cli.main.__file__, "
-            "svcctl.core.limit_check.__file__, svcctl.profiles.__file__], "
+            "svcctl.core.commands.verify_limits.__file__, svcctl.profiles.__file__], "
             "'tomls': sorted(p.name for p in resources.files('svcctl.profiles').iterdir() "
             "if p.name.endswith('.toml')), "
             "'finders': [type(f).__name__ if not isinstance(f, type) else f.__name__ "

@@ -15,20 +15,20 @@ efficient human-robot workspace sharing* (IROS 2020). The public API::
 
 from typing import TYPE_CHECKING, Any
 
-from svcctl.core.braking import (
+from .core.braking.capability import (
     available_stop_time,
     braking_rollout,
     braking_velocity_limits,
     stopping_time,
 )
-from svcctl.core.errors import InputError, ProfileInvalid, SvcctlError
-from svcctl.core.robot_profile import RobotProfile, load_robot_profile
-from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
+from .core.config.sensor_profile import SensorProfile, load_sensor_profile
+from .core.errors import InputError, ProfileInvalid, SvcctlError
+from .core.robot.profile import RobotProfile, load_robot_profile
 
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
-    from svcctl.core.api import (
+    from .core.api import (
         CompareReport,
         RunReport,
         compare,
@@ -44,7 +44,7 @@ _LAZY = ("CompareReport", "RunReport", "compare", "replay", "simulate", "verify_
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        from svcctl.core import api
+        from .core import api
 
         return getattr(api, name)
     raise AttributeError(f"module 'svcctl' has no attribute {name!r}")

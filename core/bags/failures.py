@@ -22,7 +22,7 @@ from rosbags.rosbag2 import ReaderError as Rosbag2ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
-from svcctl.core.errors import BagError, Problem
+from ..errors import BagError, Problem
 
 
 def _optional_error(module: str, name: str) -> tuple[type[Exception], ...]:

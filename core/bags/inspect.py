@@ -18,11 +18,11 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.laserscan import scan_valid_mask
-from svcctl.core.bags.messages import CLOUD_TYPES, POINTCLOUD2, TF_TYPES
-from svcctl.core.bags.pointcloud2 import count_valid, decode_xyz
-from svcctl.core.bags.reader import BagMessage, decode_message, open_bags
+from .failures import bag_error
+from .laserscan import scan_valid_mask
+from .messages import CLOUD_TYPES, POINTCLOUD2, TF_TYPES
+from .pointcloud2 import count_valid, decode_xyz
+from .reader import BagMessage, decode_message, open_bags
 
 
 class PointStats(BaseModel):

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from svcctl.core.bags.messages import LASERSCAN, make_header
+from .messages import LASERSCAN, make_header
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore

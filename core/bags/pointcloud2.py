@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from svcctl.core.bags.messages import POINTCLOUD2, make_header
-from svcctl.core.fast import decode_xyz_bytes_kernel, decode_xyz_kernel
+from ..fast import decode_xyz_bytes_kernel, decode_xyz_kernel
+from .messages import POINTCLOUD2, make_header
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore

@@ -31,9 +31,9 @@ import numpy.typing as npt
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from svcctl.core.bags.failures import READ_ERRORS, bag_error, describe
-from svcctl.core.bags.laserscan import scan_ranges, scan_to_rays
-from svcctl.core.bags.messages import (
+from .failures import READ_ERRORS, bag_error, describe
+from .laserscan import scan_ranges, scan_to_rays
+from .messages import (
     CLOUD_TYPES,
     JOINTSTATE,
     LASERSCAN,
@@ -42,8 +42,8 @@ from svcctl.core.bags.messages import (
     normalise_frame,
     stamp_seconds,
 )
-from svcctl.core.bags.pointcloud2 import CloudLayoutError, decode_xyz
-from svcctl.core.bags.tf import TfTree
+from .pointcloud2 import CloudLayoutError, decode_xyz
+from .tf import TfTree
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection
@@ -91,7 +91,7 @@ class CloudFrame:
     ``scan_ranges_m`` float32 ``(n_beams,)``, NaN where the beam has no return,
     ``scan_angles_rad`` = (angle_min, angle_increment) [rad] and the message's ``range_max``
     ``scan_range_max_m`` [m] (perception's range limit for it is at most this:
-    :func:`~svcctl.core.replay.perception_config`).
+    :func:`~svcctl.core.commands.replay.perception_config`).
     """
 
     topic: str

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.messages import normalise_frame, stamp_seconds
+from .failures import bag_error
+from .messages import normalise_frame, stamp_seconds
 
 Matrix4 = npt.NDArray[np.float64]
 

@@ -26,9 +26,9 @@ from rosbags.rosbag2 import Writer as Rosbag2Writer
 from rosbags.rosbag2 import WriterError as Rosbag2WriterError
 from rosbags.serde import SerdeError
 
-from svcctl.core.bags.failures import bag_error, describe
-from svcctl.core.bags.laserscan import encode_laserscan
-from svcctl.core.bags.messages import (
+from .failures import bag_error, describe
+from .laserscan import encode_laserscan
+from .messages import (
     BAG_FORMATS,
     JOINTSTATE,
     POSESTAMPED,
@@ -37,8 +37,8 @@ from svcctl.core.bags.messages import (
     make_header,
     typestore_for,
 )
-from svcctl.core.bags.pointcloud2 import encode_pointcloud2
-from svcctl.core.bags.tf import Matrix4, matrix_to_quaternion
+from .pointcloud2 import encode_pointcloud2
+from .tf import Matrix4, matrix_to_quaternion
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection

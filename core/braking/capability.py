@@ -24,7 +24,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from svcctl.core.robot_profile import JointArrays, RobotProfile
+from ..robot.profile import JointArrays, RobotProfile
 
 FloatArray = NDArray[np.float64]
 
@@ -177,7 +177,7 @@ class ConstantLimitsBraking:
 
 # --- The discrete robot ------------------------------------------------------------------------
 #
-# The rate limiter (svcctl.core.robot_sim) holds the acceleration constant over each period: the
+# The rate limiter (svcctl.core.robot.kinematic) holds the acceleration constant over each period: the
 # robot's state at a period boundary is (v, a) with v the velocity [rad/s] and a the acceleration
 # applied over the last period [rad/s^2]; the next one may be anything in
 # [max(-A, a - u), min(A, a + u)], u = j dt [rad/s^2], and v' = v + a' dt. The robot is at rest
@@ -408,7 +408,7 @@ def discrete_worst_stop_s(qd_max: float, A: float, j: float, dt: float) -> tuple
     Positive when the period is long against :math:`a / j`: Eq. 3 then understates the stop.
     It takes one step per period of that stop.
     """
-    from svcctl.core.fast import stop_sum_1  # the closed form: one period count is O(1)
+    from ..fast import stop_sum_1  # the closed form: one period count is O(1)
 
     u = j * dt
     eq3_margin = 2.5 * A / j

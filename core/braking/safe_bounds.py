@@ -6,21 +6,21 @@ Eq. 5-6 give the safe band :math:`|\dot q_i| \le |\dot q_{brake,i}|`. The band s
 speed needs :math:`a_i / j_i` to build up that deceleration, so a command simply clipped to
 Eq. 5 is one the rate limiter must clip in turn (DESIGN.md, "a known subtlety").
 
-The robot is the rate limiter of :mod:`svcctl.core.robot_sim`: its acceleration is constant over
+The robot is the rate limiter of :mod:`svcctl.core.robot.kinematic`: its acceleration is constant over
 each period and changes by at most :math:`u_i = j_i \Delta t` from one period to the next. Let
 :math:`N^*(\dot q, \ddot q)` be the fewest periods it needs from that state to rest
-(:func:`svcctl.core.braking.discrete_stop_periods`, exact) and
+(:func:`svcctl.core.braking.capability.discrete_stop_periods`, exact) and
 
 .. math:: n_i = \max\big(0, \lfloor (t'_{stop} - 2.5\, a_i / j_i) / \Delta t \rfloor - 1\big)
 
 the periods left after the next one before Eq. 5's band of joint i reaches zero
-(:func:`svcctl.core.braking.discrete_deadline_periods`). The next command :math:`c_i`, reached
+(:func:`svcctl.core.braking.capability.discrete_deadline_periods`). The next command :math:`c_i`, reached
 after one period with acceleration :math:`(c_i - \dot q_i)/\Delta t`, must satisfy
 
 .. math:: N^*\big(c_i, (c_i - \dot q_i)/\Delta t\big) \le n_i
 
 without undershooting through zero, and lie in what the rate limiter accepts in one period. The
-admissible accelerations form an interval (:func:`svcctl.core.braking.next_accel_interval`).
+admissible accelerations form an interval (:func:`svcctl.core.braking.capability.next_accel_interval`).
 
 Why this keeps the velocity inside Eq. 5's band: a stop that ends :math:`(n_i + 1)\Delta t`
 after now with :math:`|\ddot q| \le a_i` has :math:`|\dot q| \le a_i (t'_{stop} - 2.5 a_i/j_i)`
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.braking import (
+from .capability import (
     discrete_braking_accel,
     discrete_deadline_periods,
     next_accel_interval,
@@ -52,7 +52,7 @@ BoolArray = NDArray[np.bool_]
 def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray) -> FloatArray:
     """Duration [s] of the time-optimal stop from (qd [rad/s], qdd [rad/s^2]), per joint.
 
-    Vectorised closed form of :func:`svcctl.core.braking.braking_rollout` (same case split:
+    Vectorised closed form of :func:`svcctl.core.braking.capability.braking_rollout` (same case split:
     mirror when releasing the acceleration at once would cross zero; cruise at -a when the
     deceleration peak ``a_p = sqrt(j qd + qdd^2 / 2)`` would exceed ``a``).
     """
@@ -164,7 +164,7 @@ def braking_command(
     qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float
 ) -> FloatArray:
     """The fastest admissible deceleration of the discrete robot: the next velocity [rad/s] of its
-    time-optimal stop (:func:`svcctl.core.braking.discrete_braking_accel`: full jerk, released in
+    time-optimal stop (:func:`svcctl.core.braking.capability.discrete_braking_accel`: full jerk, released in
     time so that no joint undershoots through zero).
 
     Used when the QP is infeasible or its solution fails the checks (fail closed).

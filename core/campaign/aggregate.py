@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from svcctl.core.atomic import atomic_write_text
-from svcctl.core.campaign import toml_out
-from svcctl.core.campaign.cases import VERDICTS, case_overrides
-from svcctl.core.campaign.spec import CampaignSpec
-from svcctl.core.monitor import TIME_TOLERANCE_S
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.scenario import ApproachScript
-from svcctl.core.serialize import to_jsonable
+from ..config.pipeline import resolve_pipeline
+from ..config.scenario import ApproachScript
+from ..files.atomic import atomic_write_text
+from ..files.serialize import to_jsonable
+from ..run.monitor import TIME_TOLERANCE_S
+from . import toml_out
+from .cases import VERDICTS, case_overrides
+from .spec import CampaignSpec
 
 REPORT_FILE = "campaign-report.json"
 SUMMARY_FILE = "campaign-summary.md"
@@ -163,7 +163,7 @@ def write_plots(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from svcctl.core.atomic import atomic_writer
+    from ..files.atomic import atomic_writer
 
     rows = [r for r in _rows(table) if r.get("error") is None]
     written: list[Path] = []

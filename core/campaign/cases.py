@@ -4,7 +4,7 @@ process, turned into one table row.
 A case is fixed by the spec and its index ``i``: its (robot, sensor, mode) is
 ``spec.combos[i % C]`` and its person the unit-cube draw of person ``i // C``
 (:func:`svcctl.core.campaign.generator.unit_draw`), so the same person meets every robot, sensor
-and mode (paired comparisons). The run is exactly :func:`svcctl.core.simulation.run_pipeline`
+and mode (paired comparisons). The run is exactly :func:`svcctl.core.run.simulation.run_pipeline`
 on the base pipeline with the spec's overrides, the case's robot, sensor and mode, and the
 generated script: the nominal reference (nobody around) first, then the run, judged by the
 independent monitor. A worst case written back as TOML reproduces the same summary under
@@ -15,7 +15,7 @@ The row's safety margin is the monitor's slack, its smallest value over the run:
 .. math:: m = \min_k \left( t_{col,k} - D_k \right), \qquad t_{col,k} = d_{true,k} / v_h,
 
 with :math:`D_k` the duration of the time-optimal jerk-limited stop from the actual state
-(:func:`svcctl.core.safe_bounds.stop_duration`); :math:`m < 0` is a violation. Once the person
+(:func:`svcctl.core.braking.safe_bounds.stop_duration`); :math:`m < 0` is a violation. Once the person
 stands at (or in) the workspace circle the slack of a robot at rest is exactly 0, so the row
 also has ``min_margin_moving_s``, the same minimum over the periods in which the robot still
 needed time to stop (:math:`D_k > 0`).
@@ -34,18 +34,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.campaign.generator import (
+from ..config.pipeline import ResolvedPipeline, _deep_merge, resolve_pipeline
+from ..config.scenario import ApproachScript
+from ..errors import SvcctlError
+from ..report.writer import build_report
+from ..run.simulation import RunResult, nominal_reference, simulate
+from .generator import (
     PersonParams,
     approach_script,
     people_params,
     unit_draw,
 )
-from svcctl.core.campaign.spec import CampaignSpec
-from svcctl.core.errors import SvcctlError
-from svcctl.core.pipeline import ResolvedPipeline, _deep_merge, resolve_pipeline
-from svcctl.core.report import build_report
-from svcctl.core.scenario import ApproachScript
-from svcctl.core.simulation import RunResult, nominal_reference, simulate
+from .spec import CampaignSpec
 
 FloatArray = NDArray[np.float64]
 

@@ -49,10 +49,10 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from svcctl.core.campaign.cases import CaseJob, run_chunk
-from svcctl.core.campaign.spec import CampaignSpec
-from svcctl.core.campaign.store import ENGINE_ERROR
-from svcctl.core.errors import InputError
+from ..errors import InputError
+from .cases import CaseJob, run_chunk
+from .spec import CampaignSpec
+from .store import ENGINE_ERROR
 
 Engine = Literal["local", "dask"]
 ENGINES: tuple[str, ...] = ("local", "dask")

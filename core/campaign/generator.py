@@ -46,8 +46,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.campaign.spec import PATHS, CampaignSpec, FaultSpec, PeopleSpec
-from svcctl.core.scenario import ApproachScript, Fault, Gesture, HumanSpec, Waypoint
+from ..config.scenario import ApproachScript, Fault, Gesture, HumanSpec, Waypoint
+from .spec import PATHS, CampaignSpec, FaultSpec, PeopleSpec
 
 FloatArray = NDArray[np.float64]
 

@@ -16,13 +16,13 @@ from typing import Any
 
 import pyarrow as pa
 
-from svcctl.core.atomic import atomic_write_text
-from svcctl.core.campaign.cases import CaseJob, campaign_job, check_pipelines
-from svcctl.core.campaign.engines import EngineConfig, Session, check_engine, chunk_size, chunked
-from svcctl.core.campaign.spec import CampaignSpec
-from svcctl.core.campaign.store import ResultStore
-from svcctl.core.errors import InputError
-from svcctl.core.serialize import to_jsonable
+from ..errors import InputError
+from ..files.atomic import atomic_write_text
+from ..files.serialize import to_jsonable
+from .cases import CaseJob, campaign_job, check_pipelines
+from .engines import EngineConfig, Session, check_engine, chunk_size, chunked
+from .spec import CampaignSpec
+from .store import ResultStore
 
 STATE_FILE = "campaign.json"
 

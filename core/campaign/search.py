@@ -29,16 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from svcctl.core.atomic import atomic_write_text
-from svcctl.core.campaign.aggregate import margin_key, write_case
-from svcctl.core.campaign.cases import CaseJob, check_pipelines
-from svcctl.core.campaign.engines import EngineConfig, Session, check_engine
-from svcctl.core.campaign.generator import SEARCH_STREAM, cube_dim, within_assumptions
-from svcctl.core.campaign.runner import execute, prepare_out, write_state
-from svcctl.core.campaign.spec import CampaignSpec
-from svcctl.core.campaign.store import ResultStore
-from svcctl.core.errors import InputError
-from svcctl.core.serialize import to_jsonable
+from ..errors import InputError
+from ..files.atomic import atomic_write_text
+from ..files.serialize import to_jsonable
+from .aggregate import margin_key, write_case
+from .cases import CaseJob, check_pipelines
+from .engines import EngineConfig, Session, check_engine
+from .generator import SEARCH_STREAM, cube_dim, within_assumptions
+from .runner import execute, prepare_out, write_state
+from .spec import CampaignSpec
+from .store import ResultStore
 
 SEARCH_PARTS = "search-results"
 SEARCH_TABLE = "search.parquet"

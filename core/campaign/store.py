@@ -16,7 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from svcctl.core.atomic import atomic_writer
+from ..files.atomic import atomic_writer
 
 PARTS_DIR = "results"
 #: How an engine failure (not the case's own) starts its ``error``: such cases run again.

@@ -3,7 +3,7 @@ r"""`svcctl replay --audit`: check a recorded robot against the bounds its recor
 No simulation: the recorded ``sensor_msgs/JointState`` messages (positions, velocities; the
 velocity by forward differences of the positions when the publisher left it out) are checked at
 each message time :math:`t` against the separation the recorded clouds give. With the clouds on
-the replay's clock (:mod:`svcctl.core.replay`: captured at :math:`t_m`, usable from
+the replay's clock (:mod:`svcctl.core.commands.replay`: captured at :math:`t_m`, usable from
 :math:`t_m + t_{acq}`), the last usable measurement :math:`d_m` is aged at :math:`v_h`:
 
 .. math:: d_s = \max(0, d_m - v_h (t - t_m)), \quad t_{col} = d_s / v_h,
@@ -13,7 +13,7 @@ the replay's clock (:mod:`svcctl.core.replay`: captured at :math:`t_m`, usable f
 joint i, each failure listed with its time and joint:
 
 - ``eq5_band``: :math:`|\dot q_i| \le |\dot q_{brake,i}|(t'_{stop})` (Eq. 5-6);
-- ``braking_rollout``: the monitor's criterion (:func:`svcctl.core.monitor.joint_braking_s`):
+- ``braking_rollout``: the monitor's criterion (:func:`svcctl.core.run.monitor.joint_braking_s`):
   the discrete robot (the controller's period, acceleration piecewise constant, the rate
   limiter as it is) braking from :math:`(\dot q_i, \ddot q_i)` is at rest within
   :math:`t_{col}`, with :math:`\ddot q_i` the acceleration over the last interval (the backward
@@ -38,14 +38,20 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.reader import BagSet, JointStateFrame, open_bags
-from svcctl.core.braking import braking_velocity_limits, stopping_times
-from svcctl.core.monitor import joint_braking_s
-from svcctl.core.perception.pipeline import Perception
-from svcctl.core.perception.workspace import Circle, workspace_circle_auto
-from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
-from svcctl.core.replay import (
+from ..bags.failures import bag_error
+from ..bags.reader import BagSet, JointStateFrame, open_bags
+from ..braking.capability import braking_velocity_limits, stopping_times
+from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
+from ..files.serialize import to_jsonable
+from ..perception.pipeline import Perception
+from ..report.schema import SCHEMA_VERSION
+from ..robot.body import RobotBody
+from ..robot.workspace import Circle, workspace_circle_auto
+from ..run.monitor import joint_braking_s
+from ..run.separation import SeparationEstimate
+from ..run.simulation import REST_SPEED, Event
+from ..sensing.synthetic import as_recording, limb_reach_m, limb_reach_source
+from .replay import (
     MAX_ORDER_EVENTS,
     CaptureClock,
     FramePlacer,
@@ -57,12 +63,6 @@ from svcctl.core.replay import (
     perception_config,
     sensor_given,
 )
-from svcctl.core.report_schema import SCHEMA_VERSION
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.separation import SeparationEstimate
-from svcctl.core.serialize import to_jsonable
-from svcctl.core.simulation import REST_SPEED, Event
-from svcctl.core.synthetic import as_recording, limb_reach_m, limb_reach_source
 
 FloatArray = NDArray[np.float64]
 

@@ -41,18 +41,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.braking import braking_velocity_limits
-from svcctl.core.controller import Controller
-from svcctl.core.kinematics import Kinematics, Pose, pose_error
-from svcctl.core.perception.pipeline import Perception
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.sensing.depth_camera import DepthCamera
-from svcctl.core.sensing.faults import drop_points
-from svcctl.core.sensing.human import CylinderHuman
-from svcctl.core.simulation import run_pipeline, simulate
-from svcctl.core.synthetic import perception_settings
+from ..braking.capability import braking_velocity_limits
+from ..config.pipeline import ResolvedPipeline, resolve_pipeline
+from ..control.controller import Controller
+from ..perception.pipeline import Perception
+from ..robot.body import RobotBody
+from ..robot.kinematics import Kinematics, Pose, pose_error
+from ..robot.workspace import Circle
+from ..run.simulation import run_pipeline, simulate
+from ..sensing.depth_camera import DepthCamera
+from ..sensing.faults import drop_points
+from ..sensing.human import CylinderHuman
+from ..sensing.synthetic import perception_settings
 
 FloatArray = NDArray[np.float64]
 
@@ -106,7 +106,7 @@ def recorded_states(resolved: ResolvedPipeline, n: int) -> RecordedStates:
 def controller_timing(
     resolved: ResolvedPipeline, states: RecordedStates, solver: str, always_solve: bool, n: int
 ) -> Timing:
-    from svcctl.core.simulation import build_trajectory
+    from ..run.simulation import build_trajectory
 
     cfg = resolved.config.controller.model_copy(update={"solver": solver})
     kin = Kinematics(resolved.robot)
@@ -139,7 +139,7 @@ class PlainStep:
     def __init__(self, resolved: ResolvedPipeline) -> None:
         import piqp
 
-        from svcctl.core.simulation import build_trajectory
+        from ..run.simulation import build_trajectory
 
         self.cfg = resolved.config.controller
         self.lim = resolved.robot.arrays()
@@ -245,7 +245,7 @@ def case_seconds(resolved: ResolvedPipeline, repeat: int) -> float:
     """Wall time of one default-scenario case with the ideal sensor in a warm process: the
     nominal reference, the run, the report document (no plots, no CSV); the fastest of
     ``repeat`` after one warm-up case."""
-    from svcctl.core.report import build_report
+    from ..report.writer import build_report
 
     r = resolve_pipeline(resolved.source, {"sensor": "ideal"})
 
@@ -299,13 +299,13 @@ def replay_rtf(resolved: ResolvedPipeline, duration_s: float) -> float | None:
     """Replay speed: run length / wall time of ``svcctl replay``'s code on a recording.
 
     The recording is a full-resolution Kinect v2 bag (512 x 424 organized clouds at 30 Hz, as
-    a real driver publishes; :func:`svcctl.core.record.bench_recording`) of ``duration_s``;
-    the wall time is the whole :func:`svcctl.core.replay.replay_bags`, nominal run included,
+    a real driver publishes; :func:`svcctl.core.commands.record.bench_recording`) of ``duration_s``;
+    the wall time is the whole :func:`svcctl.core.commands.replay.replay_bags`, nominal run included,
     after a warm-up replay of a 0.5 s recording (numba compiles or loads its kernels then).
     """
     try:
-        from svcctl.core import record as record_mod
-        from svcctl.core import replay as replay_mod
+        from . import record as record_mod
+        from . import replay as replay_mod
     except ImportError:
         return None
     with tempfile.TemporaryDirectory() as tmp:

@@ -3,7 +3,7 @@
 The nominal run (the task with nobody around) is the same for every mode (every mode runs at
 full speed when no one is near), so it runs once, with the pipeline's controller in
 ``adaptive`` mode; its samples give the workspace circle every mode's run then shares. Each
-mode's run gets the usual report (:func:`svcctl.core.report.build_report`), whose summary gains
+mode's run gets the usual report (:func:`svcctl.core.report.writer.build_report`), whose summary gains
 the comparison's quantities:
 
 - ``time_at_rest_s``: time while the task runs (0 to ``task_time_s``, or the whole run when it
@@ -27,15 +27,15 @@ from typing import Any
 
 import numpy as np
 
-from svcctl.core.atomic import atomic_write_text
-from svcctl.core.errors import InputError
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ControllerConfig, ResolvedPipeline
-from svcctl.core.report import build_report, write_report
-from svcctl.core.report_schema import SCHEMA_VERSION
-from svcctl.core.serialize import to_jsonable
-from svcctl.core.simulation import REST_SPEED, RunResult, nominal_reference, simulate
-from svcctl.core.verdict import combine_verdicts
+from ..config.pipeline import ControllerConfig, ResolvedPipeline
+from ..errors import InputError
+from ..files.atomic import atomic_write_text
+from ..files.serialize import to_jsonable
+from ..report.schema import SCHEMA_VERSION
+from ..report.writer import build_report, write_report
+from ..robot.workspace import Circle
+from ..run.simulation import REST_SPEED, RunResult, nominal_reference, simulate
+from ..run.verdict import combine_verdicts
 
 #: The controller modes, in the order they are compared by default.
 MODES: tuple[str, ...] = ("adaptive", "adaptive-links", "zones", "iso-ssm")
@@ -188,7 +188,7 @@ def write_comparison(out_dir: Path, comparison: Comparison, title: str = "") -> 
     (Fig. 5, Fig. 6, timeseries, summary) in ``out_dir/MODE/``; every file atomically."""
     import json
 
-    from svcctl.core.plots import plot_compare
+    from ..report.plots import plot_compare
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []

@@ -42,11 +42,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
-from svcctl.core.errors import BagError
-from svcctl.core.labels import DEFAULT_STEP_M, assign_labels, read_labels, score
-from svcctl.core.perception.background import (
+from ..bags.failures import bag_error
+from ..bags.reader import BagSet, CloudFrame, open_bags
+from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
+from ..errors import BagError
+from ..perception.background import (
     BackgroundCheck,
     BackgroundReference,
     element_ranges,
@@ -54,12 +54,13 @@ from svcctl.core.perception.background import (
     on_background,
     on_bare_background,
 )
-from svcctl.core.perception.ellipse import Ellipse
-from svcctl.core.perception.persistence import Held, Persistence, move_ellipse, planar
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig, Person
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
-from svcctl.core.replay import (
+from ..perception.ellipse import Ellipse
+from ..perception.persistence import Held, Persistence, move_ellipse, planar
+from ..perception.pipeline import Perception, PerceptionConfig, Person
+from ..robot.body import RobotBody
+from ..robot.workspace import Circle
+from .labels import DEFAULT_STEP_M, assign_labels, read_labels, score
+from .replay import (
     FramePlacer,
     clock_value,
     decode_stride,
@@ -67,7 +68,6 @@ from svcctl.core.replay import (
     perception_config,
     recorded_joint_states,
 )
-from svcctl.core.robot_body import RobotBody
 
 FloatArray = NDArray[np.float64]
 
@@ -147,7 +147,7 @@ def detect_bags(
 
     ``overrides``: pipeline overrides (``sensor`` wins), as for ``replay_bags``.
     ``labels``: a PoseArray topic of annotated positions, scored against the footprints
-    (:mod:`svcctl.core.labels`; the document gets ``labels`` and each frame its positions).
+    (:mod:`svcctl.core.commands.labels`; the document gets ``labels`` and each frame its positions).
     ``keep_points(t_s)`` -> whether to keep the frame's points for the picture (``t_s`` from
     the first frame's stamp).
 
@@ -388,7 +388,7 @@ def plot_detections(
 ) -> int:
     """Draw the frames that kept their points: static returns grey, the others coloured by
     time, and every ellipse; written atomically as PNG. -> the number of frames drawn."""
-    from svcctl.core.plots import _new_figure, _save
+    from ..report.plots import _new_figure, _save
 
     shown = [fr for fr in frames if fr.points_xy is not None]
     fig, (ax,) = _new_figure(1, title)

@@ -33,12 +33,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.messages import normalise_frame, stamp_seconds
-from svcctl.core.bags.reader import BagSet
-from svcctl.core.perception.ellipse import Ellipse
-from svcctl.core.perception.legs import pair_legs
-from svcctl.core.sensor_profile import LegSettings
+from ..bags.failures import bag_error
+from ..bags.messages import normalise_frame, stamp_seconds
+from ..bags.reader import BagSet
+from ..config.sensor_profile import LegSettings
+from ..perception.ellipse import Ellipse
+from ..perception.legs import pair_legs
 
 FloatArray = NDArray[np.float64]
 

@@ -11,7 +11,7 @@ as problems instead of exceptions:
   present, inside the sheet's position limits, and not singular: the end-effector Jacobian's
   smallest singular value at home must be at least :data:`SINGULAR_VALUE_MIN`;
 - the bundled paper experiment's task, placed on the home end effector, reachable
-  (:func:`svcctl.core.task_placement.place_task`).
+  (:func:`svcctl.core.config.task_placement.place_task`).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from svcctl.core.errors import InputError, Problem
-from svcctl.core.robot_profile import RobotProfile
+from ..errors import InputError, Problem
+from ..robot.profile import RobotProfile
 
 #: Smallest singular value of the 6 x n end-effector Jacobian [m/rad, rad/rad] at home below which
 #: the home configuration counts as singular (the task's first moves would need huge speeds).
@@ -49,11 +49,11 @@ def _problems(exc: InputError, file: str, field_name: str) -> list[Problem]:
 
 def check_model(profile: RobotProfile, file: str) -> ModelCheck:
     """Every check of the module doc on a schema-valid profile."""
-    from svcctl.core.kinematics import Kinematics
-    from svcctl.core.pipeline import DEFAULT_PIPELINE, PipelineFile
-    from svcctl.core.robot_body import RobotBody
-    from svcctl.core.robot_model import home_configuration
-    from svcctl.core.task_placement import place_task
+    from ..config.pipeline import DEFAULT_PIPELINE, PipelineFile
+    from ..config.task_placement import place_task
+    from ..robot.body import RobotBody
+    from ..robot.kinematics import Kinematics
+    from ..robot.model import home_configuration
 
     problems: list[Problem] = []
     try:
@@ -104,7 +104,7 @@ def check_model(profile: RobotProfile, file: str) -> ModelCheck:
                 )
             )
         elif inside:
-            from svcctl.core.config_loading import read_toml, resolve_path
+            from ..files.loading import read_toml, resolve_path
 
             path = resolve_path(DEFAULT_PIPELINE, "svcctl.profiles.pipelines", "pipeline")
             cfg = PipelineFile.model_validate(read_toml(path))

@@ -3,9 +3,9 @@
 Two passes over one deterministic run, so the bag holds exactly what ``simulate`` saw:
 
 1. ``simulate`` runs the pipeline with the script (the nominal run first for the workspace
-   circle, as :func:`~svcctl.core.simulation.run_pipeline` does);
+   circle, as :func:`~svcctl.core.run.simulation.run_pipeline` does);
 2. the sensor schedule is played again against the run's joint positions: at each control
-   period ``t_k`` the same :class:`~svcctl.core.simulation.ScheduledSensor` is asked what is due
+   period ``t_k`` the same :class:`~svcctl.core.run.simulation.ScheduledSensor` is asked what is due
    with the robot at ``q(t_k)``, so every capture renders the same person, robot and noise draw
    as in pass 1; the rendered clouds are written as they come (the bag is never held in memory).
 
@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.bags.messages import BAG_FORMATS, BagFormat
-from svcctl.core.bags.writer import (
+from ..bags.messages import BAG_FORMATS, BagFormat
+from ..bags.writer import (
     BagItem,
     FrameTransform,
     WrittenBag,
@@ -49,20 +49,20 @@ from svcctl.core.bags.writer import (
     tf_message,
     write_bag,
 )
-from svcctl.core.errors import InputError
-from svcctl.core.perception.pipeline import Perception, PerceptionResult
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
-from svcctl.core.replay import base_frame
-from svcctl.core.robot_body import Capsules
-from svcctl.core.scenario import human_heading, human_xy
-from svcctl.core.simulation import (
+from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
+from ..config.scenario import human_heading, human_xy
+from ..errors import InputError
+from ..perception.pipeline import Perception, PerceptionResult
+from ..robot.body import Capsules
+from ..robot.workspace import Circle
+from ..run.simulation import (
     RunResult,
     ScheduledSensor,
     nominal_workspace_circle,
     simulate,
 )
-from svcctl.core.synthetic import RenderedSource, make_people
+from ..sensing.synthetic import RenderedSource, make_people
+from .replay import base_frame
 
 FloatArray = NDArray[np.float64]
 

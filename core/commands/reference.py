@@ -1,7 +1,7 @@
 """``svcctl learn-reference``: the background reference of a cell, learned from recordings.
 
 The statistic and the check are :mod:`svcctl.core.perception.background`'s. Organized clouds
-are decoded at the stride the replay decodes them (:func:`svcctl.core.replay.decode_stride`),
+are decoded at the stride the replay decodes them (:func:`svcctl.core.commands.replay.decode_stride`),
 so the reference's pixels are the replay's. At most
 :data:`~svcctl.core.perception.background.MAX_LEARN_FRAMES` frames are used, every k-th one.
 """
@@ -14,16 +14,16 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
-from svcctl.core.bags.reader import CloudFrame, open_bags
-from svcctl.core.perception.background import (
+from ..bags.reader import CloudFrame, open_bags
+from ..config.pipeline import PipelineOverrides, resolve_pipeline
+from ..perception.background import (
     MAX_LEARN_FRAMES,
     BackgroundReference,
     CheckSettings,
     Method,
     learn_reference,
 )
-from svcctl.core.pipeline import PipelineOverrides, resolve_pipeline
-from svcctl.core.replay import decode_stride, overrides_with_sensor, perception_config
+from .replay import decode_stride, overrides_with_sensor, perception_config
 
 
 def learn_from_bags(

@@ -1,6 +1,6 @@
 """`svcctl replay`: the simulated robot runs its task while recorded clouds feed the controller.
 
-A replay is :func:`svcctl.core.simulation.simulate` with a :class:`BagStream` in place of the
+A replay is :func:`svcctl.core.run.simulation.simulate` with a :class:`BagStream` in place of the
 synthetic sensor. Per recorded cloud (``sensor_msgs/PointCloud2`` or ``LaserScan``):
 
 - clock: the capture time is the header stamp (the bag's receive time when the stamp is zero)
@@ -40,33 +40,33 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.bags.failures import bag_error
-from svcctl.core.bags.messages import CLOUD_TYPES, JOINTSTATE, normalise_frame, stamp_seconds
-from svcctl.core.bags.reader import BagSet, CloudFrame, open_bags
-from svcctl.core.bags.tf import TfTree
-from svcctl.core.errors import BagError, InputError
-from svcctl.core.perception.background import (
+from ..bags.failures import bag_error
+from ..bags.messages import CLOUD_TYPES, JOINTSTATE, normalise_frame, stamp_seconds
+from ..bags.reader import BagSet, CloudFrame, open_bags
+from ..bags.tf import TfTree
+from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
+from ..config.scenario import ApproachScript
+from ..config.sensor_profile import SensorProfile
+from ..errors import BagError, InputError
+from ..perception.background import (
     BackgroundCheck,
     BackgroundReference,
     element_ranges,
     load_reference,
 )
-from svcctl.core.perception.persistence import (
+from ..perception.persistence import (
     Persistence,
     invert_planar,
     move_ellipse,
     planar,
     with_held,
 )
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_profile import RobotProfile
-from svcctl.core.scenario import ApproachScript
-from svcctl.core.sensor_profile import SensorProfile
-from svcctl.core.simulation import Event, Measurement, RunResult, nominal_reference, simulate
-from svcctl.core.synthetic import (
+from ..perception.pipeline import Perception, PerceptionConfig, PerceptionResult
+from ..robot.body import RobotBody
+from ..robot.profile import RobotProfile
+from ..robot.workspace import Circle
+from ..run.simulation import Event, Measurement, RunResult, nominal_reference, simulate
+from ..sensing.synthetic import (
     as_recording,
     perception_settings,
     person_regions,
@@ -303,7 +303,7 @@ FrameSink = Callable[[float, FloatArray, PerceptionResult], None]
 
 
 class BagStream:
-    """A :class:`~svcctl.core.simulation.MeasurementStream` over a bag topic's clouds.
+    """A :class:`~svcctl.core.run.simulation.MeasurementStream` over a bag topic's clouds.
 
     ``frames`` is consumed lazily; ``first`` (already read from it) sets the clock's origin.
     Perception runs when a cloud's capture time is reached, with the robot at ``q`` then;
@@ -596,8 +596,8 @@ def replay_bags(
     the last one's; the workspace circle and nominal task time come from a nominal run of the
     pipeline (nobody around), as in ``simulate``. The report is simulate's, with
     ``separation_true_m`` empty, plus a ``replay`` section; write it with
-    :func:`svcctl.core.report.write_report` and the outcome's ``resolved``. ``overrides`` are
-    pipeline overrides as for :func:`~svcctl.core.pipeline.resolve_pipeline` (``sensor`` wins).
+    :func:`svcctl.core.report.writer.write_report` and the outcome's ``resolved``. ``overrides`` are
+    pipeline overrides as for :func:`~svcctl.core.config.pipeline.resolve_pipeline` (``sensor`` wins).
 
     ``reference``: a background reference (:mod:`svcctl.core.perception.background`, or its
     file): static returns are removed before perception, and a frame whose view changed is no
@@ -612,7 +612,7 @@ def replay_bags(
         InputError: a bad pipeline or sensor profile, a bag that cannot be read, no such
             topic, no clouds, or a cloud frame that cannot be placed in the base frame.
     """
-    from svcctl.core.report import build_report
+    from ..report.writer import build_report
 
     resolved = resolve_pipeline(pipeline, overrides_with_sensor(overrides, sensor))
     given = sensor_given(sensor, overrides)
@@ -739,8 +739,8 @@ def sensor_given(
 
 def bundled_sensor_frames() -> dict[str, str]:
     """``{frame_id: profile name}`` of the bundled sensor profiles that produce clouds."""
-    from svcctl.core.config_loading import bundled_names
-    from svcctl.core.sensor_profile import load_sensor_profile
+    from ..config.sensor_profile import load_sensor_profile
+    from ..files.loading import bundled_names
 
     out: dict[str, str] = {}
     for name in bundled_names("svcctl.profiles"):
@@ -818,10 +818,10 @@ def judge_measured(
     approach is the smallest measured separation (None when no person was ever detected:
     ``inconclusive``); a person first detected inside the braking start distance, or two
     measurements closing in faster than v_h allows (beyond Z_d), break an assumption.
-    The verdict is recomputed (:func:`svcctl.core.verdict.apply_verdict`).
+    The verdict is recomputed (:func:`svcctl.core.run.verdict.apply_verdict`).
     """
-    from svcctl.core.coverage import braking_start_distance_m
-    from svcctl.core.verdict import Assumption, add_assumption, apply_verdict
+    from ..run.coverage import braking_start_distance_m
+    from ..run.verdict import Assumption, add_assumption, apply_verdict
 
     v_h = resolved.config.controller.v_h_m_s
     z_d = resolved.sensor.position_uncertainty_m
@@ -888,5 +888,5 @@ def overrides_with_sensor(
 
 
 def bench_replay(resolved: ResolvedPipeline, path: Path) -> RunResult:
-    """Replay a Kinect v2 recording (from :func:`svcctl.core.record.bench_recording`)."""
+    """Replay a Kinect v2 recording (from :func:`svcctl.core.commands.record.bench_recording`)."""
     return replay_bags([path], pipeline=resolved.source, sensor="kinect-v2").run

@@ -28,8 +28,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from svcctl.core.errors import Problem
-from svcctl.core.sensor_profile import SensorProfile
+from ..config.sensor_profile import SensorProfile
+from ..errors import Problem
 
 #: A position limit whose magnitude exceeds this [rad] is probably in degrees.
 POSITION_DEG_SUSPECT = 2.0 * math.pi + 0.1

@@ -8,11 +8,11 @@ r"""Auditing a robot limit sheet before it is used anywhere else (``svcctl verif
 - physics against the URDF (pinocchio): the joint exists (and is not fixed), the position range
   lies inside the URDF's, ``velocity_max`` and ``torque_max`` are not above the URDF's
   ``velocityLimit`` / ``effortLimit``; the end effector frame exists;
-- unit-mistake heuristics (:mod:`svcctl.core.unit_checks`, thresholds in its table): limits in
+- unit-mistake heuristics (:mod:`svcctl.core.commands.unit_checks`, thresholds in its table): limits in
   degrees (position, velocity, acceleration, jerk), a jerk limit below the acceleration limit
   (a jerk ramp :math:`t_{slope} = a_i / j_i` longer than 1 s, Eq. 2), and in each sensor
   profile a latency in milliseconds, a field of view in radians, a range in millimetres;
-- what ``simulate`` needs (:mod:`svcctl.core.model_checks`): the kinematic and collision
+- what ``simulate`` needs (:mod:`svcctl.core.commands.model_checks`): the kinematic and collision
   models (meshes, capsules), the home configuration (inside the limits, not singular) and the
   bundled task reachable from it.
 
@@ -23,7 +23,7 @@ The URDF checks also run when the schema fails, on the raw joint entries that ca
 
 For the sheet's braking capability it gives, per joint, the worst-case stop time of Eq. 3 at
 full speed, :math:`t_{stop,i} = \dot q_{max,i} / a_i + 2.5\, a_i / j_i` [s], and the braking
-travel of that stop [rad] (:func:`~svcctl.core.braking.worst_case_rollout`); the limiting
+travel of that stop [rad] (:func:`~svcctl.core.braking.capability.worst_case_rollout`); the limiting
 joint is the argmax. For each sensor, braking from full speed must begin when the person is
 :math:`v_h (t_{stop} + \Delta t + t_{acq})` [m] from the workspace circle (Eq. 4 inverted).
 """
@@ -39,20 +39,20 @@ import numpy as np
 import pinocchio as pin
 from pydantic import ValidationError
 
-from svcctl.core.braking import discrete_worst_stop_s, stopping_times, worst_case_rollout
-from svcctl.core.config_loading import problems_from_validation, read_toml, resolve_path
-from svcctl.core.errors import InputError, Problem
-from svcctl.core.model_checks import ModelCheck, check_model
-from svcctl.core.robot_model import build_model
-from svcctl.core.robot_profile import (
+from ..braking.capability import discrete_worst_stop_s, stopping_times, worst_case_rollout
+from ..config.sensor_profile import load_sensor_profile
+from ..errors import InputError, Problem
+from ..files.loading import problems_from_validation, read_toml, resolve_path
+from ..robot.model import build_model
+from ..robot.profile import (
     JointArrays,
     JointSheet,
     RobotProfile,
     parse_robot_profile,
     resolve_urdf,
 )
-from svcctl.core.sensor_profile import load_sensor_profile
-from svcctl.core.unit_checks import (
+from .model_checks import ModelCheck, check_model
+from .unit_checks import (
     POSITION_DEG_SUSPECT,
     VELOCITY_DEG_SUSPECT,
     exact,
@@ -134,7 +134,7 @@ class LimitReport:
     sensors: tuple[SensorBraking, ...]
     v_h: float  # [m/s]
     dt: float  # [s]
-    #: what simulate needs: collision capsules, home configuration (svcctl.core.model_checks)
+    #: what simulate needs: collision capsules, home configuration (svcctl.core.commands.model_checks)
     model: ModelCheck = field(default_factory=ModelCheck)
 
     @property
@@ -179,7 +179,7 @@ def _raw_joints(data: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _unit_problems(entry: dict[str, Any], joint: str, file: str) -> list[Problem]:
-    """Heuristics for limits given in the wrong unit (:mod:`svcctl.core.unit_checks`)."""
+    """Heuristics for limits given in the wrong unit (:mod:`svcctl.core.commands.unit_checks`)."""
     return joint_unit_problems(entry, joint, file)
 
 
@@ -416,7 +416,7 @@ def check_robot_sheet(
 def _model_check(
     profile: RobotProfile | None, file: str, urdf_problems: list[Problem]
 ) -> ModelCheck:
-    """:func:`~svcctl.core.model_checks.check_model` once the schema and the URDF checks pass
+    """:func:`~svcctl.core.commands.model_checks.check_model` once the schema and the URDF checks pass
     (it needs a consistent model; before that it would repeat their problems)."""
     if profile is None or urdf_problems:
         return ModelCheck()
@@ -424,7 +424,7 @@ def _model_check(
 
 
 def _sensor_problems(sensors: list[str | Path]) -> list[Problem]:
-    """Unit mistakes in each sensor profile (:func:`~svcctl.core.unit_checks.sensor_unit_problems`)."""
+    """Unit mistakes in each sensor profile (:func:`~svcctl.core.commands.unit_checks.sensor_unit_problems`)."""
     out = []
     for ref in sensors:
         path = resolve_path(ref, "svcctl.profiles", "sensor profile")

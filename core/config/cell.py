@@ -23,8 +23,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from svcctl.core.config_loading import read_toml, resolve_path, validate
-from svcctl.core.perception.visibility import Fence
+from ..files.loading import read_toml, resolve_path, validate
+from ..perception.visibility import Fence
 
 
 class CellProfile(BaseModel):

@@ -16,12 +16,12 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.cell import CellProfile, load_cell
-from svcctl.core.config_loading import looks_like_path, read_toml, resolve_path, validate
-from svcctl.core.errors import InputError, Problem, ProfileInvalid
-from svcctl.core.robot_profile import RobotProfile, load_robot_profile
-from svcctl.core.scenario import ApproachScript, load_approach_script
-from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile
+from ..errors import InputError, Problem, ProfileInvalid
+from ..files.loading import looks_like_path, read_toml, resolve_path, validate
+from ..robot.profile import RobotProfile, load_robot_profile
+from .cell import CellProfile, load_cell
+from .scenario import ApproachScript, load_approach_script
+from .sensor_profile import SensorProfile, load_sensor_profile
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -44,7 +44,7 @@ class ControllerConfig(_Strict):
     mode: ControllerMode = Field(
         "adaptive",
         description="adaptive: the paper's controller; adaptive-links: bounds from the "
-        "robot's own links (svcctl.core.links); zones / iso-ssm: baselines",
+        "robot's own links (svcctl.core.control.links); zones / iso-ssm: baselines",
     )
     dt_s: PositiveFloat = Field(0.001, description="control period Delta t [s]")
     v_h_m_s: PositiveFloat = Field(
@@ -56,7 +56,7 @@ class ControllerConfig(_Strict):
         description="intrusion distance C: a limb may reach this far beyond the body (trunk) "
         "at any speed; the separation is reduced by it and a reach beyond it is a broken "
         "assumption [m]. Unset (the default): from the run's person model "
-        "(svcctl.core.synthetic.limb_reach_m): 0 when every scripted person is a rigid "
+        "(svcctl.core.sensing.synthetic.limb_reach_m): 0 when every scripted person is a rigid "
         "cylinder (no limbs), else ISO 13855:2010's C = 0.85 m, the arm's reach that comes "
         "with the whole-body approach speed K = 1.6 m/s (detection capability above 40 mm; "
         "the C of ISO/TS 15066's S_p)",
@@ -435,7 +435,7 @@ def resolve_pipeline(
             file=src.get("trajectory.q_init_rad", path),
             field="trajectory.q_init_rad",
         )
-    from svcctl.core.task_placement import place_task  # pinocchio, only once the parts load
+    from .task_placement import place_task  # pinocchio, only once the parts load
 
     trajectory, placement = place_task(
         cfg.trajectory, robot, file=str(path), margin_rad=cfg.controller.position_margin_rad

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.config_loading import read_toml, resolve_path, validate
+from ..files.loading import read_toml, resolve_path, validate
 
 FloatArray = NDArray[np.float64]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]

@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.config_loading import read_toml, resolve_path, validate
-from svcctl.core.errors import InputError
+from ..errors import InputError
+from ..files.loading import read_toml, resolve_path, validate
 
 FloatArray = NDArray[np.float64]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

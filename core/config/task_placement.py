@@ -1,7 +1,7 @@
 r"""Placing the task on the robot: home-relative waypoints, and a reachability check before the run.
 
 A pipeline's ``[trajectory]`` with ``relative_to = "home"`` gives its waypoints as offsets from
-the end effector at the robot's home configuration (:func:`svcctl.core.robot_model.home_configuration`),
+the end effector at the robot's home configuration (:func:`svcctl.core.robot.model.home_configuration`),
 along the base frame's axes, and keeps the home end effector's orientation unless
 ``orientation_rpy_rad`` is given. The bundled paper experiment is written that way (two 0.6 m
 segments parallel to Y, centred on the home end effector), so it runs on any arm: the Panda's
@@ -24,11 +24,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from svcctl.core.errors import InputError
-from svcctl.core.kinematics import Kinematics, Pose
-from svcctl.core.pipeline import SegmentConfig, TrajectoryConfig
-from svcctl.core.robot_model import home_configuration
-from svcctl.core.robot_profile import RobotProfile
+from ..errors import InputError
+from ..robot.kinematics import Kinematics, Pose
+from ..robot.model import home_configuration
+from ..robot.profile import RobotProfile
+from .pipeline import SegmentConfig, TrajectoryConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -39,7 +39,7 @@ PATH_STEP_M = 0.05
 
 
 def _rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
-    from svcctl.core.simulation import rpy_matrix  # simulation imports the pipeline
+    from ..run.simulation import rpy_matrix  # simulation imports the pipeline
 
     return rpy_matrix(rpy)
 

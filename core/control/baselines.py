@@ -5,10 +5,10 @@ mode uses), without the adaptive velocity bounds; ``s = 0`` is a protective stop
 judged by the same independent monitor as the adaptive controller.
 
 **Which separation.** The override receives the controller's separation :math:`d_s`, the last
-measurement aged at :math:`v_h` since it was *captured* (:mod:`svcctl.core.separation`), with
+measurement aged at :math:`v_h` since it was *captured* (:mod:`svcctl.core.run.separation`), with
 the sensor's position uncertainty :math:`Z_d` already subtracted by perception
 (:class:`svcctl.core.perception.pipeline.Perception`, and the ideal source of
-:mod:`svcctl.core.synthetic`). At arrival its age is :math:`t_{acq}`, so
+:mod:`svcctl.core.sensing.synthetic`). At arrival its age is :math:`t_{acq}`, so
 
 .. math:: d_s \le d_{meas} - Z_d - v_h\, t_{acq},
 
@@ -20,10 +20,10 @@ between frames :math:`d_{eq}` keeps shrinking at :math:`v_h`, the worst case).
 
 **Discrete robot.** A command computed at one period is reached at the next (the :math:`\Delta t`
 of the reaction time), and the robot's acceleration is piecewise constant per period, so its
-stop can last one period longer than the continuous profile (:mod:`svcctl.core.safe_bounds`
+stop can last one period longer than the continuous profile (:mod:`svcctl.core.braking.safe_bounds`
 uses the same two periods). Stops are time-optimal jerk-limited braking to rest
 (the controller's braking bounds with :math:`t'_{stop} = 0`), whose duration from full speed
-is :func:`svcctl.core.braking.worst_case_rollout`'s (= Eq. 3 for the Panda's Table I).
+is :func:`svcctl.core.braking.capability.worst_case_rollout`'s (= Eq. 3 for the Panda's Table I).
 """
 
 from __future__ import annotations
@@ -32,13 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svcctl.core.braking import braking_rollout, stopping_time, worst_case_rollout
-from svcctl.core.controller import FloatArray, SpeedOverride
-from svcctl.core.errors import InputError
-from svcctl.core.kinematics import Kinematics, Pose
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline
-from svcctl.core.robot_profile import JointArrays
+from ..braking.capability import braking_rollout, stopping_time, worst_case_rollout
+from ..config.pipeline import ResolvedPipeline
+from ..errors import InputError
+from ..robot.kinematics import Kinematics, Pose
+from ..robot.profile import JointArrays
+from ..robot.workspace import Circle
+from .controller import FloatArray, SpeedOverride
 
 #: Task samples (per pass) for the joint-speed envelope of the nominal task (iso-ssm).
 ENVELOPE_SAMPLES = 200
@@ -269,7 +269,7 @@ def task_joint_speed_envelope(resolved: ResolvedPipeline) -> FloatArray:
     by :data:`ENVELOPE_MARGIN`. Only the *choice* of speed uses it; the stop decision uses the
     actual joint velocities.
     """
-    from svcctl.core.simulation import build_trajectory  # simulation imports this module
+    from ..run.simulation import build_trajectory  # simulation imports this module
 
     cfg = resolved.config
     lim = resolved.robot.arrays()

@@ -6,8 +6,8 @@ Each period, from the robot's measured state (q, qd, qdd) and the assumed separa
 2. Eq. 9: :math:`\dot q_{reg} = k_{p,reg} (q_{reg} - q)`, :math:`q_{reg} = (q_{max}+q_{min})/2`.
 3. :math:`t_{col} = d_s / v_h`, Eq. 4 :math:`t'_{stop} = \max(0, t_{col} - \Delta t)` (the
    measurement's age, Eq. 4's :math:`t_{acq}`, is already in d_s: see
-   :mod:`svcctl.core.separation`), Eq. 5 :math:`|\dot q_{brake}|` (logged, the safe band), and
-   the executable braking bounds of :mod:`svcctl.core.safe_bounds`.
+   :mod:`svcctl.core.run.separation`), Eq. 5 :math:`|\dot q_{brake}|` (logged, the safe band), and
+   the executable braking bounds of :mod:`svcctl.core.braking.safe_bounds`.
 4. Time scaling (the rule this implementation adds): Eq. 10's unconstrained minimiser is
    linear in :math:`v_{des}`, so it splits into a feedback part and the joint velocity
    :math:`u_{ff}` the trajectory's feed-forward twist needs. Then
@@ -50,24 +50,24 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.errors import SolverError
-from svcctl.core.fast import (
+from ..braking.safe_bounds import command_bounds
+from ..config.pipeline import ControllerConfig
+from ..errors import SolverError
+from ..fast import (
     braking_command_kernel,
     control_kernel,
     controller_period_kernel,
     trajectory_sample_kernel,
 )
-from svcctl.core.kinematics import Kinematics
-from svcctl.core.links import LinkBounds, PersonRegions, links_control_kernel
-from svcctl.core.pipeline import ControllerConfig
-from svcctl.core.qp import BoxQP, BoxSolver, make_solver
-from svcctl.core.robot_profile import RobotProfile
-from svcctl.core.safe_bounds import command_bounds
-from svcctl.core.trajectory import Trajectory
+from ..robot.kinematics import Kinematics
+from ..robot.profile import RobotProfile
+from .links import LinkBounds, PersonRegions, links_control_kernel
+from .qp import BoxQP, BoxSolver, make_solver
+from .trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
 
-#: A baseline's rule (svcctl.core.baselines): separation [m], joint velocities -> s in [0, 1].
+#: A baseline's rule (svcctl.core.control.baselines): separation [m], joint velocities -> s in [0, 1].
 SpeedOverride = Callable[[float, FloatArray], float]
 
 #: Time scaling recovers from 0 to 1 in no less than this [s] (it may fall at once).
@@ -132,7 +132,7 @@ class Controller:
         self.speed_override = speed_override
         if config.mode == "adaptive-links" and links is None:
             raise ValueError("controller mode 'adaptive-links' needs its link bounds")
-        #: adaptive-links: per-joint time budgets from the links (svcctl.core.links)
+        #: adaptive-links: per-joint time budgets from the links (svcctl.core.control.links)
         self.links = links if config.mode == "adaptive-links" else None
         self.tau = 0.0
         n = self.lim.n
@@ -306,7 +306,7 @@ class Controller:
 
     def _braking_command(self, qd: FloatArray, qdd: FloatArray) -> FloatArray:
         """The discrete robot's time-optimal braking step for every joint
-        (:func:`svcctl.core.safe_bounds.braking_command`, compiled)."""
+        (:func:`svcctl.core.braking.safe_bounds.braking_command`, compiled)."""
         out = np.empty_like(qd)
         braking_command_kernel(qd, qdd, self.lim.qdd_max, self.lim.qddd_max, self.dt, out)
         return out

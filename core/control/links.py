@@ -19,7 +19,7 @@ cell's diagonal :math:`h_c`, near the workspace; beyond that a *ring*, anyone ou
 vertical column over the pieces (the paper's projection: a person may lean anywhere above
 their footprint), grown by the same margin as the circle rule's, the sensor's :math:`Z_d` plus
 the limb reach :math:`C` (:mod:`svcctl.core.perception.pipeline`), and by
-:math:`v_h (t - t_m)` since capture (:mod:`svcctl.core.separation`'s rule, per piece). An
+:math:`v_h (t - t_m)` since capture (:mod:`svcctl.core.run.separation`'s rule, per piece). An
 empty fresh frame with nothing unobserved means nobody closer than ``clear_distance_m``; no
 data means a person touching every link (fail closed: every joint brakes to rest), and a frame
 without enough returns is no measurement (the last one keeps ageing).
@@ -32,7 +32,7 @@ it is affine in :math:`e`. :math:`\ell_{jk}` bounds :math:`|g_j(e)|` over every 
 (the chain length from joint j to the link's far end; 1 for a prismatic joint).
 
 **Braking travel.** From state :math:`(\dot q_j, \ddot q_j)` joint j's time-optimal
-jerk-limited stop (:func:`svcctl.core.braking.braking_rollout`) lasts :math:`D_j` and moves
+jerk-limited stop (:func:`svcctl.core.braking.capability.braking_rollout`) lasts :math:`D_j` and moves
 :math:`q_j` within the excursion interval :math:`[\lambda^-_j, \lambda^+_j] \ni 0`, over a path
 of length :math:`s_j = \int |\dot q_j|`. So that the bound holds for *every* next state the
 rate limiter can reach in one period (the command is chosen after the bound), the interval and
@@ -68,7 +68,7 @@ discs of :math:`E_k` and of a piece, and for the ring of radius :math:`\varrho` 
 .. math:: T_j = \min_{k:\ j \in \mathcal{C}(k)} c_k / v_h - 2\Delta t,
 
 and the next command must satisfy :math:`D_j(\text{next state}) \le T_j`, the executable braking
-bound of :mod:`svcctl.core.safe_bounds` per joint (its two periods: the command is reached one
+bound of :mod:`svcctl.core.braking.safe_bounds` per joint (its two periods: the command is reached one
 period later, and a discrete stop can last one period longer). Then link k's joints are at rest
 before :math:`c_k / v_h`, and until then the person (growing at :math:`v_h`) cannot reach
 :math:`E_k`, which contains every position of link k on the way.
@@ -79,9 +79,9 @@ same volume, while the person's region grows by :math:`v_h \Delta t`: the time l
 :math:`\Delta t` as the stop does, so braking stays admissible. Where the conservative
 :math:`E_k` of the next state is not inside the previous one (the remainder :math:`R_k` is not
 monotone), the bound may admit no command; that joint is then held to its fastest admissible
-deceleration (:func:`svcctl.core.safe_bounds.braking_command`), which continues the stop that
+deceleration (:func:`svcctl.core.braking.safe_bounds.braking_command`), which continues the stop that
 was admissible a period ago: safe by the same tail argument. The independent monitor
-(:mod:`svcctl.core.links_monitor`) judges the result from the true body without any of this
+(:mod:`svcctl.core.run.links_monitor`) judges the result from the true body without any of this
 linearisation.
 
 :func:`envelope_clearance_reference` is the readable numpy version (pinocchio's forward
@@ -101,11 +101,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from svcctl.core.braking import braking_rollout
-from svcctl.core.errors import InputError
-from svcctl.core.fast import accel_interval_1, pose_error_kernel, qp_kernel, stop_duration_1
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_profile import JointArrays
+from ..braking.capability import braking_rollout
+from ..errors import InputError
+from ..fast import accel_interval_1, pose_error_kernel, qp_kernel, stop_duration_1
+from ..robot.body import RobotBody
+from ..robot.profile import JointArrays
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -382,7 +382,7 @@ def link_chain(body: RobotBody, q_max_abs: FloatArray | None = None) -> LinkChai
 
 def stop_excursion(qd: float, qdd: float, A: float, J: float) -> tuple[float, float, float, float]:
     """Joint stop from (qd, qdd): (duration [s], lowest and highest q - q0 on the way [rad],
-    path length int |qd| dt [rad]), from :func:`svcctl.core.braking.braking_rollout`'s phases
+    path length int |qd| dt [rad]), from :func:`svcctl.core.braking.capability.braking_rollout`'s phases
     (numpy reference of :func:`excursion_1`)."""
     roll = braking_rollout(qd, qdd, A, J)
     v, a = float(qd), min(max(float(qdd), -A), A)

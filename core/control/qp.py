@@ -9,7 +9,7 @@ r"""The QP of Eq. 10, built by one function and solved by another.
 In the standard form :math:`\min \tfrac12 x^T H x + g^T x`:
 :math:`H = 2 (J^T J + \omega_{reg} I)` (n, n) and
 :math:`g = -2 (J^T v_{des} + \omega_{reg} \dot q_{reg})` (n,), with J (6, n), v_des (6,).
-The box comes from :func:`svcctl.core.safe_bounds.command_bounds` (position and safe bounds,
+The box comes from :func:`svcctl.core.braking.safe_bounds.command_bounds` (position and safe bounds,
 Eq. 6, expressed on the velocity).
 
 :class:`PiqpBoxSolver` keeps one piqp dense workspace and updates it in place every period;
@@ -26,8 +26,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.errors import InputError, SolverError
-from svcctl.core.fast import polish_kernel
+from ..errors import InputError, SolverError
+from ..fast import polish_kernel
 
 FloatArray = NDArray[np.float64]
 

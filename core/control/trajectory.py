@@ -6,7 +6,7 @@ orientation. ``repeat`` runs the segments back and forth that many times.
 Time scaling. The trajectory has its own clock :math:`\tau`. Each control period it advances by
 :math:`s\,\Delta t`, :math:`s \in [0, 1]`; the desired pose is :math:`x_{traj}(\tau)` and the
 feed-forward twist :math:`s\,v_{traj}(\tau)`. The controller chooses :math:`s` from the safe
-bounds (see :mod:`svcctl.core.controller`), so that a constrained robot slows down *along* its
+bounds (see :mod:`svcctl.core.control.controller`), so that a constrained robot slows down *along* its
 path instead of falling behind it.
 """
 

@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
-from svcctl.core.errors import InputError, Problem, ProfileInvalid
+from ..errors import InputError, Problem, ProfileInvalid
 
 M = TypeVar("M", bound=BaseModel)
 

@@ -5,8 +5,13 @@ in a minimum-area ellipse; the robot workspace is projected and enclosed in a ci
 the distance between the two, minus the sensor's position uncertainty ``Z_d``.
 """
 
-from svcctl.core.perception.clustering import Clusters, cluster_xy
-from svcctl.core.perception.ellipse import (
+from ..robot.workspace import (
+    Circle,
+    smallest_enclosing_circle,
+    workspace_circle_auto,
+)
+from .clustering import Clusters, cluster_xy
+from .ellipse import (
     ClosestPoint,
     Ellipse,
     EllipseCircleDistance,
@@ -15,12 +20,7 @@ from svcctl.core.perception.ellipse import (
     min_area_enclosing_ellipse,
     point_ellipse_distance,
 )
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult, Person
-from svcctl.core.perception.workspace import (
-    Circle,
-    smallest_enclosing_circle,
-    workspace_circle_auto,
-)
+from .pipeline import Perception, PerceptionConfig, PerceptionResult, Person
 
 __all__ = [
     "Circle",

@@ -87,10 +87,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.atomic import atomic_write_text
-from svcctl.core.bags.reader import CloudFrame
-from svcctl.core.config_loading import validate
-from svcctl.core.errors import InputError
+from ..bags.reader import CloudFrame
+from ..errors import InputError
+from ..files.atomic import atomic_write_text
+from ..files.loading import validate
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.fast import cell_components_kernel
+from ..fast import cell_components_kernel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -34,8 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from svcctl.core.fast import ellipse_dual_kernel, hull_prefilter_kernel, max_level_kernel
-from svcctl.core.perception.workspace import Circle
+from ..fast import ellipse_dual_kernel, hull_prefilter_kernel, max_level_kernel
+from ..robot.workspace import Circle
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

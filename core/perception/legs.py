@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.sensor_profile import LegSettings
+from ..config.sensor_profile import LegSettings
 
 if TYPE_CHECKING:
-    from svcctl.core.perception.clustering import Clusters
+    from .clustering import Clusters
 
 FloatArray = NDArray[np.float64]
 

@@ -41,16 +41,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.perception.background import BackgroundCheck, BackgroundReference
-from svcctl.core.perception.ellipse import Ellipse, ellipse_circle_distance
-from svcctl.core.perception.pipeline import PerceptionResult, Person
-from svcctl.core.perception.workspace import Circle
+from ..robot.workspace import Circle
+from .background import BackgroundCheck, BackgroundReference
+from .ellipse import Ellipse, ellipse_circle_distance
+from .pipeline import PerceptionResult, Person
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 #: A run that may hide a leg has at least this many beams: a scanner's cluster of people has 3
-#: points (:func:`svcctl.core.synthetic.perception_settings`); fewer is one reading that some
+#: points (:func:`svcctl.core.sensing.synthetic.perception_settings`); fewer is one reading that some
 #: scanners repeat over 2-3 message beams (the leg_tracker bags).
 HIDDEN_LEG_MIN_BEAMS = 3
 

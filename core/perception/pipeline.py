@@ -50,23 +50,23 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.fast import crop_kernel
-from svcctl.core.perception.clustering import cluster_xy
-from svcctl.core.perception.ellipse import (
+from ..fast import crop_kernel
+from ..robot.body import Capsules, points_inside
+from ..robot.workspace import Circle
+from .clustering import cluster_xy
+from .ellipse import (
     DEFAULT_MIN_SEMI_AXIS_M,
     DEFAULT_TOLERANCE,
     Ellipse,
     ellipse_circle_distance,
     min_area_enclosing_ellipse,
 )
-from svcctl.core.perception.legs import LegSettings, cluster_members, group_legs
-from svcctl.core.perception.visibility import (
+from .legs import LegSettings, cluster_members, group_legs
+from .visibility import (
     FreeSpaceGrid,
     VisibilityConfig,
     extend_by_body_depth,
 )
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.robot_body import Capsules, points_inside
 
 FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]

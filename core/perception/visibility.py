@@ -61,8 +61,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.robot_body import Capsules
+from ..robot.body import Capsules
+from ..robot.workspace import Circle
 
 FloatArray = NDArray[np.float64]
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]

@@ -38,18 +38,18 @@ import numpy as np
 import numpy.typing as npt
 from mcap.writer import CompressionType, Writer
 
-from svcctl.core.bags.messages import BagFormat, typestore_for
-from svcctl.core.bags.writer import (
+from ..bags.messages import BagFormat, typestore_for
+from ..bags.writer import (
     FrameTransform,
     joint_state_message,
     pointcloud2_message,
     tf_message,
 )
-from svcctl.core.errors import InputError
-from svcctl.core.perception.pipeline import Perception, PerceptionResult
-from svcctl.core.pipeline import ResolvedPipeline
-from svcctl.core.robot_body import Capsules
-from svcctl.core.simulation import RunResult
+from ..config.pipeline import ResolvedPipeline
+from ..errors import InputError
+from ..perception.pipeline import Perception, PerceptionResult
+from ..robot.body import Capsules
+from ..run.simulation import RunResult
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -112,7 +112,7 @@ def _marker(
 ) -> Any:
     t = ts.types
     qx, qy, qz, qw = quat if quat is not None else (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
-    from svcctl.core.bags.messages import make_header
+    from ..bags.messages import make_header
 
     dur = t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
     return t["visualization_msgs/msg/Marker"](
@@ -158,7 +158,7 @@ ViewedFrame = tuple[float, FloatArray, PerceptionResult]
 
 class FrameCollector:
     """Keeps what each measured frame gave, thinned for display: a replay's ``frame_sink``
-    (:func:`svcctl.core.replay.replay_bags`) when the run is written to MCAP."""
+    (:func:`svcctl.core.commands.replay.replay_bags`) when the run is written to MCAP."""
 
     def __init__(self) -> None:
         self.frames: list[ViewedFrame] = []
@@ -192,8 +192,8 @@ class _PerceptionTap(Perception):
 def _perception_frames(resolved: ResolvedPipeline, run: RunResult) -> Iterator[ViewedFrame]:
     """Every frame of a synthetic run with a rendering sensor, rendered again in the run's
     order from its seed (so the same frames)."""
-    from svcctl.core.simulation import ScheduledSensor
-    from svcctl.core.synthetic import RenderedSource, make_people
+    from ..run.simulation import ScheduledSensor
+    from ..sensing.synthetic import RenderedSource, make_people
 
     specs = resolved.scenario.people
     sensor = resolved.sensor
@@ -250,8 +250,8 @@ def _person_markers(
     """Each scripted person at ``t_s``: the body (the cylinder human as its elliptic cylinder;
     the URDF human as one cylinder per posed capsule, ends left round-less) and the nominal
     footprint ellipse on the floor."""
-    from svcctl.core.scenario import human_heading, human_xy
-    from svcctl.core.sensing.human import CylinderHuman
+    from ..config.scenario import human_heading, human_xy
+    from ..sensing.human import CylinderHuman
 
     markers: list[Any] = []
     body_id = 0
@@ -304,8 +304,8 @@ def _messages(
     """(topic, time [ns], message) in time order; ``frames``: a replay's measured frames."""
     import pinocchio as pin
 
-    from svcctl.core.kinematics import Kinematics
-    from svcctl.core.synthetic import make_people
+    from ..robot.kinematics import Kinematics
+    from ..sensing.synthetic import make_people
 
     ts = typestore_for(_FMT)
     t = ts.types

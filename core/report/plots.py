@@ -2,7 +2,7 @@ r"""Report figures (the paper's Fig. 5 and Fig. 6, a mode comparison) and ``summ
 
 Figures are drawn on a bare :class:`matplotlib.figure.Figure` with an Agg canvas: no pyplot,
 no global state, safe from threads and headless. Each PNG is rendered into memory and written
-atomically (:mod:`svcctl.core.atomic`).
+atomically (:mod:`svcctl.core.files.atomic`).
 
 Input ``columns`` are the simulation timeseries (``t_s``, ``t_col_s``, ``t_stop_s``,
 ``qd_j``, ``qd_brake_j``, ...), float arrays of equal length. Non-finite samples (inf, NaN) are
@@ -32,7 +32,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from svcctl.core.atomic import atomic_write_bytes, atomic_write_text
+from ..files.atomic import atomic_write_bytes, atomic_write_text
 
 __all__ = [
     "braking_onset_index",
@@ -633,7 +633,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 def _verdict(summary: Mapping[str, Any]) -> list[str]:
     """The verdict headline (summary.md's first line) and its reasons, one bullet each."""
-    from svcctl.core.verdict import HEADLINES, verdict_reasons
+    from ..run.verdict import HEADLINES, verdict_reasons
 
     computed, why = verdict_reasons(summary)
     v = str(summary.get("verdict") or computed)

@@ -21,7 +21,7 @@ class _Open(BaseModel):
 
 class Summary(_Open):
     verdict: Literal["compliant", "not_compliant", "assumptions_broken", "inconclusive"] = Field(
-        description="svcctl.core.verdict.verdict_of(summary): exit 0 only for compliant"
+        description="svcctl.core.run.verdict.verdict_of(summary): exit 0 only for compliant"
     )
     verdict_reasons: list[str] = Field(default_factory=list, description="why, one per line")
     compliant: bool = Field(description="verdict == 'compliant' (kept for older consumers)")

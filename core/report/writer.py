@@ -15,15 +15,15 @@ from typing import Any
 
 import numpy as np
 
-from svcctl.core.atomic import atomic_write_text
-from svcctl.core.braking import stopping_times
-from svcctl.core.coverage import braking_start_distance_m, coverage_summary
-from svcctl.core.pipeline import ResolvedPipeline
-from svcctl.core.report_schema import SCHEMA_VERSION
-from svcctl.core.serialize import to_jsonable
-from svcctl.core.simulation import REST_SPEED, RunResult
-from svcctl.core.synthetic import limb_reach_m, limb_reach_source
-from svcctl.core.verdict import apply_verdict
+from ..braking.capability import stopping_times
+from ..config.pipeline import ResolvedPipeline
+from ..files.atomic import atomic_write_text
+from ..files.serialize import to_jsonable
+from ..run.coverage import braking_start_distance_m, coverage_summary
+from ..run.simulation import REST_SPEED, RunResult
+from ..run.verdict import apply_verdict
+from ..sensing.synthetic import limb_reach_m, limb_reach_source
+from .schema import SCHEMA_VERSION
 
 TIMESERIES_FILE = "timeseries.csv"
 
@@ -48,7 +48,7 @@ def build_report(
     mon = run.monitor
     start_m = braking_start_distance_m(resolved)
     summary = {
-        "verdict": None,  # set below (svcctl.core.verdict)
+        "verdict": None,  # set below (svcctl.core.run.verdict)
         "verdict_reasons": [],
         "compliant": bool(mon.violations == 0 and run.complete),
         "complete": run.complete,
@@ -250,7 +250,7 @@ def write_report(
     out_dir: Path, resolved: ResolvedPipeline, run: RunResult, report: dict[str, Any]
 ) -> list[Path]:
     """Write the report files into ``out_dir`` (created); each one atomically."""
-    from svcctl.core.plots import plot_fig5, plot_fig6, write_summary_markdown
+    from .plots import plot_fig5, plot_fig6, write_summary_markdown
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []

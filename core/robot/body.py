@@ -1,7 +1,7 @@
 """The robot's body as capsules, posed by forward kinematics.
 
 The body is the collision geometry of the profile's URDF (or of ``[model] collision_urdf``, an
-override), ``package://`` URIs resolved (:mod:`svcctl.core.robot_model`). Each geometry becomes
+override), ``package://`` URIs resolved (:mod:`svcctl.core.robot.model`). Each geometry becomes
 one capsule, stored in its parent joint's frame:
 
 - a cylinder (axis = its local z, half-length h, radius r) is the segment
@@ -11,7 +11,7 @@ one capsule, stored in its parent joint's frame:
   capsule's end cap (``panda_collision.urdf`` writes capsules that way), any other sphere is a
   degenerate capsule (a = b);
 - a mesh (STL, DAE, ...), a box or a convex gets the capsule of
-  :func:`svcctl.core.capsule_fit.fit_capsule`, which contains every vertex.
+  :func:`svcctl.core.robot.capsule_fit.fit_capsule`, which contains every vertex.
 
 Other coal shapes (cones, ellipsoids, planes) are refused naming the geometry. The capsule table
 of a URDF is computed once per process and URDF version (:func:`_capsule_table_cached`): fitting
@@ -32,12 +32,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from svcctl.core.capsule_fit import fit_capsule
-from svcctl.core.errors import InputError
-from svcctl.core.fast import points_inside_kernel
-from svcctl.core.kinematics import revolute_chain_tables
-from svcctl.core.robot_model import build_collision, build_model
-from svcctl.core.robot_profile import RobotProfile
+from ..errors import InputError
+from ..fast import points_inside_kernel
+from .capsule_fit import fit_capsule
+from .kinematics import revolute_chain_tables
+from .model import build_collision, build_model
+from .profile import RobotProfile
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -144,7 +144,7 @@ class RobotBody:
         self._slot = np.searchsorted(self._joints, self._parent)
         self.radius = self._radius
         self.names = self._names
-        #: :func:`svcctl.core.kinematics.revolute_chain_tables` of the model (None: pinocchio
+        #: :func:`svcctl.core.robot.kinematics.revolute_chain_tables` of the model (None: pinocchio
         #: only) and, per model joint, the profile joint whose q it takes (for compiled users)
         self.chain = revolute_chain_tables(self.model)
         self.model_order = np.argsort(self._idx_q)

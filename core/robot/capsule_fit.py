@@ -1,14 +1,14 @@
 r"""A capsule that contains every vertex of a link's collision geometry (meshes, boxes, convexes).
 
 The self-filter, the workspace circle and the monitor's truth use the robot's body as capsules
-(:class:`svcctl.core.robot_body.Capsules`). A URDF's meshes (STL, DAE), boxes and convex shapes
+(:class:`svcctl.core.robot.body.Capsules`). A URDF's meshes (STL, DAE), boxes and convex shapes
 are turned into one capsule each by :func:`fit_capsule`:
 
 1. candidate axes: the three principal axes of the vertices (PCA of the convex hull's vertices)
    and the geometry's own x, y and z axes (URDF shapes are mostly axis-aligned);
 2. for an axis :math:`u`, the radius :math:`r` and the axis line are the smallest circle
    enclosing the vertices projected on the plane normal to :math:`u` (exact, Welzl:
-   :func:`svcctl.core.perception.workspace.smallest_enclosing_circle`);
+   :func:`svcctl.core.robot.workspace.smallest_enclosing_circle`);
 3. with :math:`t_i` a vertex's coordinate along the axis and :math:`\rho_i \le r` its distance
    to it, the vertex lies in the capsule of segment :math:`[t_a, t_b]` iff
    :math:`t_a - s_i \le t_i \le t_b + s_i`, :math:`s_i = \sqrt{r^2 - \rho_i^2}` (inside the
@@ -21,7 +21,7 @@ are turned into one capsule each by :func:`fit_capsule`:
 
 A capsule contains the convex hull of the points it contains (it is convex), so a mesh's
 triangles are inside too, not only its vertices. Cylinders, spheres and capsules are converted
-exactly (:mod:`svcctl.core.robot_body`), without fitting.
+exactly (:mod:`svcctl.core.robot.body`), without fitting.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def _orthonormal(u: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 def _fit_along(points: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Steps 2-3 of the module doc for one axis ``u`` (unit, (3,)): endpoints a, b, radius."""
-    from svcctl.core.perception.workspace import smallest_enclosing_circle  # no import cycle
+    from .workspace import smallest_enclosing_circle  # no import cycle
 
     e1, e2 = _orthonormal(u)
     xy = np.stack([points @ e1, points @ e2], axis=1)

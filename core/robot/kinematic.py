@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.fast import braking_command_kernel, rate_limit_kernel, rollout_periods_kernel
-from svcctl.core.robot_profile import JointArrays
+from ..fast import braking_command_kernel, rate_limit_kernel, rollout_periods_kernel
+from .profile import JointArrays
 
 FloatArray = NDArray[np.float64]
 

@@ -15,10 +15,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from svcctl.core.errors import InputError
-from svcctl.core.fast import frame_pose_jacobian_kernel
-from svcctl.core.robot_model import build_model
-from svcctl.core.robot_profile import RobotProfile
+from ..errors import InputError
+from ..fast import frame_pose_jacobian_kernel
+from .model import build_model
+from .profile import RobotProfile
 
 FloatArray = NDArray[np.float64]
 

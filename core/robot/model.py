@@ -2,7 +2,7 @@
 
 :func:`build_model` and :func:`build_collision` wrap ``pinocchio.buildModelFromUrdf`` and
 ``buildGeomFromUrdf`` (``package://`` URIs found through
-:func:`svcctl.core.robot_profile.package_dirs`). A broken URDF, a missing or unreadable mesh, an
+:func:`svcctl.core.robot.profile.package_dirs`). A broken URDF, a missing or unreadable mesh, an
 unknown frame is an :class:`~svcctl.core.errors.InputError` (exit 2) naming the file and the
 link / mesh / frame, never an internal error. The URDF's collision meshes are checked before
 pinocchio loads them (:func:`collision_meshes`), so a missing one names its link.
@@ -23,8 +23,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from svcctl.core.errors import InputError
-from svcctl.core.robot_profile import RobotProfile, package_dirs
+from ..errors import InputError
+from .profile import RobotProfile, package_dirs
 
 FloatArray = NDArray[np.float64]
 

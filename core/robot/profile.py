@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
 
-from svcctl.core.config_loading import read_toml, resolve_path, validate
-from svcctl.core.errors import InputError
+from ..errors import InputError
+from ..files.loading import read_toml, resolve_path, validate
 
 FloatArray = NDArray[np.float64]
 

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 if TYPE_CHECKING:
-    from svcctl.core.robot_body import RobotBody
+    from .body import RobotBody
 
 FloatArray = NDArray[np.float64]
 

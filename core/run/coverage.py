@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.braking import stopping_times
-from svcctl.core.pipeline import ResolvedPipeline
-from svcctl.core.scenario import HumanSpec
-from svcctl.core.verdict import Assumption
+from ..braking.capability import stopping_times
+from ..config.pipeline import ResolvedPipeline
+from ..config.scenario import HumanSpec
+from .verdict import Assumption
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

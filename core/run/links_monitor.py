@@ -1,11 +1,11 @@
 r"""The monitor's criterion for ``adaptive-links``: the links' swept volume against the true body.
 
-It does not trust the controller's envelope (:mod:`svcctl.core.links`: linearised zonotopes,
+It does not trust the controller's envelope (:mod:`svcctl.core.control.links`: linearised zonotopes,
 a separating-axis search). At every period, from the robot's *actual* state
 :math:`(q, \dot q, \ddot q)`:
 
 1. every joint's explicit jerk-limited braking roll-out
-   (:func:`svcctl.core.braking.braking_rollout`'s phases, as the circle criterion uses), lasting
+   (:func:`svcctl.core.braking.capability.braking_rollout`'s phases, as the circle criterion uses), lasting
    :math:`D_j`; link k is at rest after :math:`D_k = \max_{j \in \mathcal{C}(k)} D_j`;
 2. the links along it: forward kinematics at the roll-out's samples :math:`\tau_s = s\,h`
    (:math:`h` = one control period) and the exact floor distance :math:`d_k(\tau_s)` from each
@@ -14,7 +14,7 @@ a separating-axis search). At every period, from the robot's *actual* state
    projection);
 3. the person moving at :math:`v_h` from there. Between samples a point of link k moves at
    most :math:`\mu_s = h \sum_j (|\dot q_j(\tau_s)| + a_j h)\,\ell_{jk}` (:math:`\ell_{jk}`:
-   :class:`svcctl.core.links.LinkChain`'s lever bound), so the period is a **violation** when
+   :class:`svcctl.core.control.links.LinkChain`'s lever bound), so the period is a **violation** when
    for some link k and sample with :math:`\tau_s < D_k`
 
    .. math:: d_k(\tau_s) - \mu_s < v_h \min(\tau_s + h, D_k),
@@ -36,11 +36,11 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.links import LinkChain, capsule_ends_kernel, excursion_1, fk_kernel, link_chain
-from svcctl.core.monitor import TIME_TOLERANCE_S, MonitorResult
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_profile import JointArrays
-from svcctl.core.sensing.human import CylinderHuman, UrdfHuman
+from ..control.links import LinkChain, capsule_ends_kernel, excursion_1, fk_kernel, link_chain
+from ..robot.body import RobotBody
+from ..robot.profile import JointArrays
+from ..sensing.human import CylinderHuman, UrdfHuman
+from .monitor import TIME_TOLERANCE_S, MonitorResult
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -80,7 +80,7 @@ def segment_distance_2d(
 @numba.njit(cache=True)
 def rollout_state_1(v: float, a: float, A: float, J: float, tau: float) -> tuple[float, float]:
     """(q(tau) - q(0) [rad], qd(tau) [rad/s]) on the time-optimal stop from (v, a) (the phases
-    of :func:`svcctl.core.braking.braking_rollout`; at rest after the stop)."""
+    of :func:`svcctl.core.braking.capability.braking_rollout`; at rest after the stop)."""
     a = min(max(a, -A), A)
     sign = 1.0
     if v + a * abs(a) / (2.0 * J) < 0.0:

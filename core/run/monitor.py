@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.fast import monitor_periods_1, monitor_periods_kernel, workspace_excess_kernel
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.robot_profile import JointArrays
+from ..fast import monitor_periods_1, monitor_periods_kernel, workspace_excess_kernel
+from ..robot.profile import JointArrays
+from ..robot.workspace import Circle
 
 if TYPE_CHECKING:
-    from svcctl.core.robot_body import RobotBody
+    from ..robot.body import RobotBody
 
 FloatArray = NDArray[np.float64]
 

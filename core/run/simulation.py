@@ -1,13 +1,13 @@
 """`svcctl simulate`: a kinematic Panda runs its task at 1 kHz while a scripted person moves.
 
-A run is a pure function of its :class:`~svcctl.core.pipeline.ResolvedPipeline`: no global
+A run is a pure function of its :class:`~svcctl.core.config.pipeline.ResolvedPipeline`: no global
 state, every random draw seeded from the pipeline. Per period ``t_k = k dt``:
 
 1. sensor: captures at the sensor's rate (the first one ``t_acq`` before the run starts, so data
    is there at t = 0), each delivered ``t_acq`` (plus any ``latency`` fault) after capture;
    ``dropout`` faults drop captures; the controller's separation is the last delivered one,
-   aged at v_h since capture (:mod:`svcctl.core.separation`);
-2. controller (Eq. 7-10, :mod:`svcctl.core.controller`) -> joint velocity command;
+   aged at v_h since capture (:mod:`svcctl.core.run.separation`);
+2. controller (Eq. 7-10, :mod:`svcctl.core.control.controller`) -> joint velocity command;
 3. the kinematic robot integrates it through its rate limiter;
 4. one timeseries row; afterwards the independent monitor checks every row.
 """
@@ -24,35 +24,18 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.baselines import speed_override_for
-from svcctl.core.braking import stopping_times
-from svcctl.core.controller import Controller
-from svcctl.core.coverage import (
-    Coverage,
-    braking_start_distance_m,
-    coverage,
-    coverage_assumptions,
-    fence_assumptions,
-    in_view,
-)
-from svcctl.core.kinematics import Kinematics, Pose
-from svcctl.core.links import LinkBounds, PersonRegions
-from svcctl.core.links_monitor import check_links_run
-from svcctl.core.monitor import (
-    MonitorResult,
-    body_excess_m,
-    check_run,
-    lever_arms_m,
-    with_containment,
-    workspace_excess_m,
-)
-from svcctl.core.perception.workspace import Circle, workspace_circle_auto
-from svcctl.core.pipeline import ResolvedPipeline, TrajectoryConfig
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_sim import KinematicRobot, braking_paths
-from svcctl.core.scenario import ApproachScript, HumanSpec
-from svcctl.core.separation import SeparationEstimate
-from svcctl.core.synthetic import (
+from ..braking.capability import stopping_times
+from ..config.pipeline import ResolvedPipeline, TrajectoryConfig
+from ..config.scenario import ApproachScript, HumanSpec
+from ..control.baselines import speed_override_for
+from ..control.controller import Controller
+from ..control.links import LinkBounds, PersonRegions
+from ..control.trajectory import Trajectory, TrapezoidSegment, back_and_forth
+from ..robot.body import RobotBody
+from ..robot.kinematic import KinematicRobot, braking_paths
+from ..robot.kinematics import Kinematics, Pose
+from ..robot.workspace import Circle, workspace_circle_auto
+from ..sensing.synthetic import (
     BODY_SPEED_WINDOW_S,
     GroundTruth,
     IdealSource,
@@ -61,8 +44,25 @@ from svcctl.core.synthetic import (
     limb_reach_m,
     make_people,
 )
-from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
-from svcctl.core.verdict import Assumption
+from .coverage import (
+    Coverage,
+    braking_start_distance_m,
+    coverage,
+    coverage_assumptions,
+    fence_assumptions,
+    in_view,
+)
+from .links_monitor import check_links_run
+from .monitor import (
+    MonitorResult,
+    body_excess_m,
+    check_run,
+    lever_arms_m,
+    with_containment,
+    workspace_excess_m,
+)
+from .separation import SeparationEstimate
+from .verdict import Assumption
 
 FloatArray = NDArray[np.float64]
 
@@ -98,7 +98,7 @@ def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
     """The task of the pipeline: segments through the waypoints, back and forth ``repeat`` times.
 
     ``cfg`` is a resolved pipeline's trajectory (base-frame coordinates: a home-relative task is
-    placed by :func:`svcctl.core.task_placement.place_task` when the pipeline is resolved).
+    placed by :func:`svcctl.core.config.task_placement.place_task` when the pipeline is resolved).
     """
     if cfg.relative_to != "base":
         raise ValueError("build_trajectory needs a placed trajectory (resolve_pipeline does it)")
@@ -193,7 +193,7 @@ class Event:
 
 @dataclass
 class RunResult:
-    """Everything a run produced; :mod:`svcctl.core.report` turns it into files."""
+    """Everything a run produced; :mod:`svcctl.core.report.writer` turns it into files."""
 
     columns: dict[str, FloatArray]
     events: list[Event]
@@ -218,7 +218,7 @@ class RunResult:
     #: Coverage of every scripted person, in script order (empty in replays).
     coverages: list[Coverage] = field(default_factory=list)
     #: Which criterion the monitor judged the run by: ``workspace-circle`` (the paper's,
-    #: svcctl.core.monitor), ``links-swept-volume`` (adaptive-links, svcctl.core.links_monitor)
+    #: svcctl.core.run.monitor), ``links-swept-volume`` (adaptive-links, svcctl.core.run.links_monitor)
     #: or, replaying adaptive-links (no true body), ``links-measured-clearance``: the circle
     #: criterion's roll-out against the measured clearance of the nearest link's envelope.
     monitor_criterion: str = "workspace-circle"
@@ -754,9 +754,9 @@ def nominal_workspace_circle(
 ) -> Circle:
     """:func:`workspace_circle` over the nominal run's samples, grown until it contains the
     robot at *every* period of that run (the samples are 50 ms apart; the periods between them
-    are judged by :func:`svcctl.core.monitor.workspace_excess_m` and the configurations that
+    are judged by :func:`svcctl.core.run.monitor.workspace_excess_m` and the configurations that
     stick out join the samples), braking included: also along the robot's hardest stop
-    (:func:`svcctl.core.robot_sim.braking_paths`, every joint's time-optimal stop, as in the
+    (:func:`svcctl.core.robot.kinematic.braking_paths`, every joint's time-optimal stop, as in the
     controller's fallback) from every :data:`BRAKING_PATH_EVERY`-th period, judged at
     :data:`BRAKING_PATH_POINTS` configurations of each stop. A robot slowed or stopped by a
     person leaves the task's path by about that much (joints that brake at their own rates

@@ -2,7 +2,7 @@
 
 A capsule is the set of points within ``r`` [m] of the segment ``[a, b]``. Bodies (the person,
 the robot) are lists of capsules: arrays ``a`` (K, 3), ``b`` (K, 3), ``radius`` (K,). This is
-the same shape as :class:`svcctl.core.robot_body.Capsules`, so the sensors accept either.
+the same shape as :class:`svcctl.core.robot.body.Capsules`, so the sensors accept either.
 
 Ray ``p(t) = o + t d`` against capsule ``(a, b, r)``, with ``w = b - a`` and ``q = o - a``:
 

@@ -41,9 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from svcctl.core.sensing.capsules import CapsuleLike, as_capsule_arrays
-from svcctl.core.sensing.noise import NormalSource
-from svcctl.core.sensor_profile import CameraSpec, SensorProfile
+from ..config.sensor_profile import CameraSpec, SensorProfile
+from .capsules import CapsuleLike, as_capsule_arrays
+from .noise import NormalSource
 
 FloatArray = NDArray[np.float64]
 F32Array = NDArray[np.float32]

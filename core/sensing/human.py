@@ -1,6 +1,6 @@
 """The scripted person as capsules in the robot base frame, and their true footprint.
 
-Two models of the same :class:`~svcctl.core.scenario.HumanSpec`:
+Two models of the same :class:`~svcctl.core.config.scenario.HumanSpec`:
 
 - :class:`UrdfHuman`: the 36-dof human of ``example-robot-data``
   (``human_description/robots/human.urdf``). One capsule per link is fitted once to the
@@ -42,9 +42,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from svcctl.core.errors import InputError
-from svcctl.core.scenario import Gesture, HumanSpec, human_heading, human_xy
-from svcctl.core.sensing.capsules import CapsuleSet
+from ..config.scenario import Gesture, HumanSpec, human_heading, human_xy
+from ..errors import InputError
+from .capsules import CapsuleSet
 
 FloatArray = NDArray[np.float64]
 
@@ -321,13 +321,13 @@ class _Path:
         return (self.distances(t + w) - self.distances(t - w)) / (2.0 * w)
 
     def positions(self, t: FloatArray) -> FloatArray:
-        """:func:`~svcctl.core.scenario.human_xy` at times t (T,) -> (T, 2)."""
+        """:func:`~svcctl.core.config.scenario.human_xy` at times t (T,) -> (T, 2)."""
         return np.column_stack(
             [np.interp(t, self.ts, self.xy[:, 0]), np.interp(t, self.ts, self.xy[:, 1])]
         )
 
     def headings(self, t: FloatArray) -> FloatArray:
-        """:func:`~svcctl.core.scenario.human_heading` at times t (T,): the first moving
+        """:func:`~svcctl.core.config.scenario.human_heading` at times t (T,): the first moving
         segment ending after t, else the last moving one, else pi."""
         if self.move_end.size == 0:
             return np.full(t.shape, math.pi)

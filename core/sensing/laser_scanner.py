@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from svcctl.core.sensing.capsules import as_capsule_arrays
-from svcctl.core.sensor_profile import ScannerSpec, SensorProfile
+from ..config.sensor_profile import ScannerSpec, SensorProfile
+from .capsules import as_capsule_arrays
 
 FloatArray = NDArray[np.float64]
 

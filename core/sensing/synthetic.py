@@ -19,19 +19,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from svcctl.core.braking import stopping_time
-from svcctl.core.links import PersonRegions, unobserved_floor
-from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
-from svcctl.core.perception.visibility import VisibilityConfig
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.scenario import ApproachScript, HumanSpec
-from svcctl.core.sensing.depth_camera import DepthCamera
-from svcctl.core.sensing.faults import add_clutter, drop_points
-from svcctl.core.sensing.human import CylinderHuman, UrdfHuman
-from svcctl.core.sensing.laser_scanner import LaserScanner
-from svcctl.core.sensor_profile import SensorProfile
+from ..braking.capability import stopping_time
+from ..config.pipeline import ResolvedPipeline
+from ..config.scenario import ApproachScript, HumanSpec
+from ..config.sensor_profile import SensorProfile
+from ..control.links import PersonRegions, unobserved_floor
+from ..perception.pipeline import Perception, PerceptionConfig, PerceptionResult
+from ..perception.visibility import VisibilityConfig
+from ..robot.body import RobotBody
+from ..robot.workspace import Circle
+from .depth_camera import DepthCamera
+from .faults import add_clutter, drop_points
+from .human import CylinderHuman, UrdfHuman
+from .laser_scanner import LaserScanner
 
 FloatArray = NDArray[np.float64]
 
@@ -264,7 +264,7 @@ def braking_start_distance_m(resolved: ResolvedPipeline, sensor: SensorProfile) 
 
 def unobserved_near_m(resolved: ResolvedPipeline, sensor: SensorProfile) -> float:
     """``adaptive-links``: unobserved floor within this of the workspace circle is listed
-    piece by piece, the rest is one ring (:func:`svcctl.core.links.unobserved_floor`): the
+    piece by piece, the rest is one ring (:func:`svcctl.core.control.links.unobserved_floor`): the
     braking start distance, plus what a person covers in two sensor periods (a frame that goes
     stale) and 0.3 m to spare [m]. Farther unobserved floor limits no link before it is
     listed."""
@@ -365,7 +365,7 @@ class RenderedSource:
         self.human = human
         self.script: ApproachScript = resolved.scenario
         self.rng = np.random.default_rng(seed + 1)
-        #: adaptive-links: also deliver the people's ellipses (svcctl.core.links)
+        #: adaptive-links: also deliver the people's ellipses (svcctl.core.control.links)
         self.regions = resolved.config.controller.mode == "adaptive-links"
         self.clear_m = resolved.config.controller.clear_distance_m
         self.near_m = unobserved_near_m(resolved, resolved.sensor)
@@ -437,7 +437,7 @@ def person_regions(
 ) -> PersonRegions:  # fmt: skip
     """What one frame says about where people may be, for ``adaptive-links``: the detected
     people's ellipses (body depth included) and, with the unobserved-region rule on, the
-    floor the frame did not observe (:func:`svcctl.core.links.unobserved_floor`: cells within
+    floor the frame did not observe (:func:`svcctl.core.control.links.unobserved_floor`: cells within
     ``near_m`` of the workspace circle piece by piece, the rest as a ring); the margin is the
     same as the circle rule's, ``Z_d + C`` (:mod:`svcctl.core.perception.pipeline`)."""
     margin = perception.position_uncertainty_m + perception.config.limb_reach_m

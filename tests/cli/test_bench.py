@@ -35,8 +35,8 @@ def test_the_plain_baseline_solves_the_real_qp() -> None:
     import numpy as np
     import qpsolvers
 
-    from svcctl.core.bench import PlainStep, recorded_states
-    from svcctl.core.pipeline import resolve_pipeline
+    from svcctl.core.commands.bench import PlainStep, recorded_states
+    from svcctl.core.config.pipeline import resolve_pipeline
 
     resolved = resolve_pipeline(None)
     states = recorded_states(resolved, 4000)

@@ -13,8 +13,8 @@ import pytest
 from svcctl import __version__
 from svcctl.cli.main import main
 from svcctl.cli.options import SOLVERS, ModeChoice, SolverChoice
-from svcctl.core.catalog import bundled_profiles
-from svcctl.core.pipeline import CONTROLLER_MODES, build_overrides, resolve_pipeline
+from svcctl.core.config.catalog import bundled_profiles
+from svcctl.core.config.pipeline import CONTROLLER_MODES, build_overrides, resolve_pipeline
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -134,7 +134,7 @@ def test_profiles_lists_every_kind(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_campaigns_are_listed_when_their_folder_exists(monkeypatch: pytest.MonkeyPatch) -> None:
-    from svcctl.core import catalog
+    from svcctl.core.config import catalog
 
     monkeypatch.setattr(catalog, "CAMPAIGN_PACKAGES", ("svcctl.no_such_package",))
     assert "campaigns" not in bundled_profiles()

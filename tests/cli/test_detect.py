@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from svcctl.cli.main import main
-from svcctl.core.sensor_profile import load_sensor_profile
+from svcctl.core.config.sensor_profile import load_sensor_profile
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 DEMO = DATA / "realpeople" / "demo_stationary_simple_environment.bag"

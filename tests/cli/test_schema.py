@@ -9,7 +9,7 @@ import pytest
 from support import cylinder_script
 
 from svcctl.cli.main import main
-from svcctl.core.report_schema import SCHEMA_VERSION, Report, Summary
+from svcctl.core.report.schema import SCHEMA_VERSION, Report, Summary
 
 
 def test_schema_is_one_json_schema_document(capsys: pytest.CaptureFixture[str]) -> None:

@@ -8,7 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from svcctl.core import braking
+from svcctl.core.braking import capability as braking
+from svcctl.core.braking.safe_bounds import braking_command, command_bounds, stop_duration
+from svcctl.core.control.qp import build_qp
+from svcctl.core.control.trajectory import Trajectory, TrapezoidSegment, back_and_forth
 from svcctl.core.fast import (
     accel_interval_1,
     bounds_kernel,
@@ -26,11 +29,8 @@ from svcctl.core.fast import (
     stop_sum_1,
     trajectory_sample_kernel,
 )
-from svcctl.core.kinematics import Pose, pose_error, revolute_chain_tables
-from svcctl.core.qp import build_qp
-from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.safe_bounds import braking_command, command_bounds, stop_duration
-from svcctl.core.trajectory import Trajectory, TrapezoidSegment, back_and_forth
+from svcctl.core.robot.kinematics import Pose, pose_error, revolute_chain_tables
+from svcctl.core.robot.profile import load_robot_profile
 
 LIM = load_robot_profile("franka-panda").arrays()
 DT = 1e-3
@@ -245,7 +245,7 @@ def test_crop_kernel_matches_the_numpy_filter(dtype: type, decimation: int) -> N
     from scipy.spatial.transform import Rotation
 
     from svcctl.core.perception.pipeline import Perception, PerceptionConfig
-    from svcctl.core.perception.workspace import Circle
+    from svcctl.core.robot.workspace import Circle
 
     rng = np.random.default_rng(11)
     for trial in range(40):
@@ -321,12 +321,12 @@ def test_decode_bytes_kernel_reads_any_alignment(shift: int, point_step: int) ->
 
 @pytest.mark.parametrize("robot", ["franka-panda", "ur5"])
 def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
-    """svcctl.core.monitor.workspace_excess_m compiled (the robot's own forward kinematics)
+    """svcctl.core.run.monitor.workspace_excess_m compiled (the robot's own forward kinematics)
     against its Python loop over body_excess_m (pinocchio): rows near, across and far from the
     circle, so both the exact rows and the skipped ones are compared."""
-    from svcctl.core.monitor import workspace_excess_m
-    from svcctl.core.perception.workspace import Circle
-    from svcctl.core.robot_body import RobotBody
+    from svcctl.core.robot.body import RobotBody
+    from svcctl.core.robot.workspace import Circle
+    from svcctl.core.run.monitor import workspace_excess_m
 
     profile = load_robot_profile(robot)
     lim, body = profile.arrays(), RobotBody(profile)

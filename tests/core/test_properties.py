@@ -17,20 +17,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from support import ruckig_stop
 
-from svcctl.core.braking import (
+from svcctl.core.braking.capability import (
     available_stop_time,
     braking_velocity_limits,
     discrete_stop_periods,
 )
-from svcctl.core.controller import Controller
+from svcctl.core.braking.safe_bounds import command_bounds
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.control.controller import Controller
+from svcctl.core.control.qp import BoxQP, PiqpBoxSolver, QpsolversBoxSolver, build_qp
 from svcctl.core.errors import SolverError
-from svcctl.core.kinematics import Kinematics
-from svcctl.core.monitor import check_run
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.qp import BoxQP, PiqpBoxSolver, QpsolversBoxSolver, build_qp
-from svcctl.core.robot_profile import JointArrays, load_robot_profile
-from svcctl.core.safe_bounds import command_bounds
-from svcctl.core.simulation import build_trajectory
+from svcctl.core.robot.kinematics import Kinematics
+from svcctl.core.robot.profile import JointArrays, load_robot_profile
+from svcctl.core.run.monitor import check_run
+from svcctl.core.run.simulation import build_trajectory
 
 N = 7
 EXAMPLES = 500

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from support import ruckig_stop
 
-from svcctl.core.braking import (
+from svcctl.core.braking.capability import (
     ConstantLimitsBraking,
     available_stop_time,
     braking_rollout,
@@ -24,7 +24,7 @@ from svcctl.core.braking import (
     stopping_times,
     worst_case_rollout,
 )
-from svcctl.core.robot_profile import JointArrays, RobotProfile, load_robot_profile
+from svcctl.core.robot.profile import JointArrays, RobotProfile, load_robot_profile
 
 N_RANDOM = 3000  # seeded numpy states per oracle test, on top of hypothesis' examples
 # Hypothesis runs with database=None: no example database written into the repository.

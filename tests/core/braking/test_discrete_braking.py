@@ -17,7 +17,7 @@ import pytest
 from scipy.optimize import linprog
 from support import ruckig_stop
 
-from svcctl.core.braking import (
+from svcctl.core.braking.capability import (
     discrete_rollout,
     discrete_stop_periods,
     releases_in_time,

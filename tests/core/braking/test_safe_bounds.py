@@ -8,16 +8,16 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from svcctl.core.braking import (
+from svcctl.core.braking.capability import (
     braking_rollout,
     braking_velocity_limits,
     discrete_deadline_periods,
     discrete_stop_periods,
     next_accel_interval,
 )
+from svcctl.core.braking.safe_bounds import braking_command, command_bounds, stop_duration
 from svcctl.core.fast import stop_periods_1
-from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.safe_bounds import braking_command, command_bounds, stop_duration
+from svcctl.core.robot.profile import load_robot_profile
 
 LIM = load_robot_profile("franka-panda").arrays()
 DT = 1e-3

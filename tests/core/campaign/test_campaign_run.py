@@ -22,11 +22,11 @@ from svcctl.core.campaign.engines import WORKER_ENVIRON, WORKER_UNSET, EngineCon
 from svcctl.core.campaign.runner import run_campaign
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.campaign.store import COLUMNS, ResultStore
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.config.scenario import ApproachScript
 from svcctl.core.errors import InputError
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.report import build_report
-from svcctl.core.scenario import ApproachScript
-from svcctl.core.simulation import run_pipeline
+from svcctl.core.report.writer import build_report
+from svcctl.core.run.simulation import run_pipeline
 
 
 def small_spec(**kw: object) -> CampaignSpec:

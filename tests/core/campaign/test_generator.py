@@ -13,9 +13,9 @@ from svcctl.core.campaign import toml_out
 from svcctl.core.campaign.cases import campaign_job, case_script, verdict_of
 from svcctl.core.campaign.generator import DIM, approach_script, unit_draw, within_assumptions
 from svcctl.core.campaign.spec import PATHS, CampaignSpec, load_campaign_spec
-from svcctl.core.config_loading import validate
+from svcctl.core.config.scenario import max_human_speed, parse_approach_script
 from svcctl.core.errors import ProfileInvalid
-from svcctl.core.scenario import max_human_speed, parse_approach_script
+from svcctl.core.files.loading import validate
 
 V_H = 1.6
 
@@ -196,7 +196,7 @@ def test_people_walk_only_where_the_cell_lets_them() -> None:
     """The bundled spec's cell fences off the wall behind the robot (x < -0.15 m): no generated
     route enters it (the circle-then-dive of 180 deg or more included), the bearings cover the
     open side in both quadrants, and the same draw without fences is the plain mapping."""
-    from svcctl.core.coverage import fence_assumptions
+    from svcctl.core.run.coverage import fence_assumptions
 
     spec, _ = load_campaign_spec("paper-randomized")
     seen_paths: set[str] = set()

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from svcctl.core.audit import audit_bags
 from svcctl.core.bags.writer import (
     BagItem,
     joint_state_message,
     pointcloud2_message,
     write_bag,
 )
+from svcctl.core.commands.audit import audit_bags
 from svcctl.core.errors import BagError
 
 NAMES = [f"panda_joint{i}" for i in range(1, 8)]

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from svcctl.core.bags.reader import open_bags
-from svcctl.core.detect import detect_bags
+from svcctl.core.commands.detect import detect_bags
 
-BAG = Path(__file__).resolve().parents[2] / "recordings" / "paper-walk-in-laser.bag"
+BAG = Path(__file__).resolve().parents[3] / "recordings" / "paper-walk-in-laser.bag"
 
 
 def test_self_filter_from_joint_states_and_the_person_where_the_truth_is() -> None:

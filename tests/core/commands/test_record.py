@@ -11,10 +11,10 @@ import pytest
 from support import cylinder_script
 
 from svcctl.core.bags.reader import open_bags
+from svcctl.core.commands.record import CLOCK_OFFSET_S, RecordingInterrupted, record_script
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.config.scenario import human_xy
 from svcctl.core.errors import BagError, InputError
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.record import CLOCK_OFFSET_S, RecordingInterrupted, record_script
-from svcctl.core.scenario import human_xy
 
 SCRIPT = cylinder_script("walk", 1.0, [(0.0, (2.0, 0.3)), (1.0, (1.5, 0.3))])
 

@@ -22,7 +22,6 @@ import numpy as np
 import pytest
 from support import cylinder_script
 
-from svcctl.core import replay as replay_mod
 from svcctl.core.bags.messages import BagFormat
 from svcctl.core.bags.reader import CloudFrame, open_bags
 from svcctl.core.bags.tf import transform_matrix
@@ -35,11 +34,9 @@ from svcctl.core.bags.writer import (
     tf_message,
     write_bag,
 )
-from svcctl.core.errors import BagError, InputError
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.record import RecordResult, record_script
-from svcctl.core.replay import (
+from svcctl.core.commands import replay as replay_mod
+from svcctl.core.commands.record import RecordResult, record_script
+from svcctl.core.commands.replay import (
     BagStream,
     CaptureClock,
     FramePlacer,
@@ -48,10 +45,13 @@ from svcctl.core.replay import (
     perception_config,
     replay_bags,
 )
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.simulation import simulate, workspace_circle
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.errors import BagError, InputError
+from svcctl.core.robot.body import RobotBody
+from svcctl.core.robot.workspace import Circle
+from svcctl.core.run.simulation import simulate, workspace_circle
 
-REALBAGS = Path(__file__).resolve().parents[1] / "data" / "realbags"
+REALBAGS = Path(__file__).resolve().parents[2] / "data" / "realbags"
 
 SCRIPT = cylinder_script(
     "short-walk-in", 4.0, [(0.0, (2.4, 0.3)), (0.5, (2.4, 0.3)), (2.5, (0.85, 0.2))]

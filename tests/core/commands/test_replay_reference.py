@@ -10,12 +10,8 @@ import numpy as np
 import pytest
 
 from svcctl.core.bags.reader import CloudFrame, open_bags
-from svcctl.core.perception.background import BackgroundReference
-from svcctl.core.perception.pipeline import Perception
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.reference import learn_from_bags
-from svcctl.core.replay import (
+from svcctl.core.commands.reference import learn_from_bags
+from svcctl.core.commands.replay import (
     CloudSpan,
     FramePlacer,
     measured_rate,
@@ -23,9 +19,13 @@ from svcctl.core.replay import (
     perception_config,
     replay_bags,
 )
-from svcctl.core.sensor_profile import load_sensor_profile
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.config.sensor_profile import load_sensor_profile
+from svcctl.core.perception.background import BackgroundReference
+from svcctl.core.perception.pipeline import Perception
+from svcctl.core.robot.workspace import Circle
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 DEMO = DATA / "realpeople" / "demo_stationary_simple_environment.bag"
 TURNED = DATA / "realpeople-derived" / "demo_turned_at_5s.bag"
 NO_PLOTS = {"report": {"plots": False}}
@@ -75,7 +75,7 @@ def test_turned_scanner_fails_closed_with_one_event(reference: BackgroundReferen
     assert rep["reference"]["view_changed_clouds"] == 50
 
 
-CELL = Path(__file__).resolve().parents[2] / "recordings" / "cells" / "leg-tracker-demo-cell.toml"
+CELL = Path(__file__).resolve().parents[3] / "recordings" / "cells" / "leg-tracker-demo-cell.toml"
 
 
 def _demo_perception(frame: CloudFrame) -> Perception:

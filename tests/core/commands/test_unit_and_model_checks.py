@@ -8,14 +8,14 @@ from pathlib import Path
 import pytest
 
 from svcctl.cli.main import main
-from svcctl.core.limit_check import check_robot_sheet
-from svcctl.core.unit_checks import (
+from svcctl.core.commands.unit_checks import (
     ACCELERATION_DEG_SUSPECT,
     JERK_DEG_SUSPECT,
     T_ACQ_MS_SUSPECT_S,
 )
+from svcctl.core.commands.verify_limits import check_robot_sheet
 
-PROFILES = Path(__file__).parents[2] / "profiles"
+PROFILES = Path(__file__).parents[3] / "profiles"
 
 
 def _edit(tmp_path: Path, src: str, *edits: tuple[str, str], name: str | None = None) -> Path:
@@ -170,7 +170,7 @@ def test_bad_models_are_problems_not_crashes(tmp_path: Path) -> None:
     r = check_robot_sheet(f, [])
     assert [p.field for p in r.problems] == ["model.end_effector"]
     urdf = tmp_path / "ur5_robot.urdf"
-    from svcctl.core.robot_profile import erd_models
+    from svcctl.core.robot.profile import erd_models
 
     urdf.write_text(erd_models()["ur5"].read_text().replace("collision/upperarm.stl", "x.stl"))
     f = _edit(tmp_path, "ur5.toml", ('urdf = "example-robot-data:ur5"', f'urdf = "{urdf}"'))
@@ -205,10 +205,10 @@ def test_simulate_on_bad_models_exits_2_naming_file_and_element(
 
 def test_continuous_joints_load_as_revolute_ones() -> None:
     """The Kinova's joints 1, 4, 6 are continuous: one coordinate each, bounded by the sheet."""
-    from svcctl.core.kinematics import Kinematics
-    from svcctl.core.robot_profile import load_robot_profile
+    from svcctl.core.robot.kinematics import Kinematics
+    from svcctl.core.robot.profile import load_robot_profile
 
-    sheet = Path(__file__).parents[1] / "data" / "robots" / "kinova.toml"
+    sheet = Path(__file__).parents[2] / "data" / "robots" / "kinova.toml"
     r = check_robot_sheet(sheet, [])
     assert r.valid, [p.line() for p in r.problems]
     assert r.model.fitted_capsules == r.model.capsules == 11  # DAE meshes

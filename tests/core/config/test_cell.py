@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from svcctl.core.cell import load_cell
+from svcctl.core.config.cell import load_cell
+from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.errors import ProfileInvalid
-from svcctl.core.pipeline import resolve_pipeline
 
 
 def test_the_bundled_cells() -> None:

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from svcctl.core.config.sensor_profile import load_sensor_profile, parse_sensor_profile
 from svcctl.core.errors import InputError, ProfileInvalid
-from svcctl.core.sensor_profile import load_sensor_profile, parse_sensor_profile
 
-PROFILES = Path(__file__).parents[2] / "profiles"
+PROFILES = Path(__file__).parents[3] / "profiles"
 
 
 def write(tmp_path: Path, text: str, name: str = "sensor.toml") -> Path:

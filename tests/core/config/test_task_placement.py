@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.errors import InputError, ProfileInvalid
-from svcctl.core.kinematics import Kinematics
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.robot_model import home_configuration
-from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.simulation import build_trajectory, rpy_matrix, simulate
+from svcctl.core.robot.kinematics import Kinematics
+from svcctl.core.robot.model import home_configuration
+from svcctl.core.robot.profile import load_robot_profile
+from svcctl.core.run.simulation import build_trajectory, rpy_matrix, simulate
 
-PROFILES = Path(__file__).parents[2] / "profiles"
+PROFILES = Path(__file__).parents[3] / "profiles"
 
 
 def _without_home(tmp_path: Path, robot: str) -> Path:

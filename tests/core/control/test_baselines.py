@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from svcctl.core.baselines import (
+from svcctl.core.commands.compare import Comparison, compare_modes
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.control.baselines import (
     IsoSsmParameters,
     iso_ssm_override,
     iso_ssm_scale,
@@ -20,14 +22,12 @@ from svcctl.core.baselines import (
     zone_radii_for,
     zones_override,
 )
-from svcctl.core.compare import Comparison, compare_modes
 from svcctl.core.errors import InputError
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.verdict import expected_verdicts
+from svcctl.core.robot.profile import load_robot_profile
+from svcctl.core.robot.workspace import Circle
+from svcctl.core.run.verdict import expected_verdicts
 
-RECORDINGS = Path(__file__).resolve().parents[2] / "recordings"
+RECORDINGS = Path(__file__).resolve().parents[3] / "recordings"
 LIM = load_robot_profile("franka-panda").arrays()
 V_H, DT, T_ACQ = 1.6, 0.001, 0.03
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from support import BUNDLED_PANDA
 
-import svcctl.core.controller as controller_module
-from svcctl.core.controller import FEEDBACK_BANDWIDTH, Controller, feedback_gain_cap
-from svcctl.core.kinematics import Kinematics
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.simulation import build_trajectory, run_pipeline
+import svcctl.core.control.controller as controller_module
+from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.control.controller import FEEDBACK_BANDWIDTH, Controller, feedback_gain_cap
+from svcctl.core.robot.kinematics import Kinematics
+from svcctl.core.run.simulation import build_trajectory, run_pipeline
 
 
 def _jerk_sheet(tmp_path: Path, jerk: float) -> Path:

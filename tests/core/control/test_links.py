@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from support import ruckig_stop
 
-from svcctl.core.braking import braking_rollout
-from svcctl.core.links import (
+from svcctl.core.braking.capability import braking_rollout
+from svcctl.core.control.links import (
     LinkBounds,
     PersonRegions,
     UnobservedFloor,
@@ -24,13 +24,13 @@ from svcctl.core.links import (
     stop_excursion,
     unobserved_floor,
 )
-from svcctl.core.links_monitor import (
+from svcctl.core.robot.body import RobotBody, segment_distances
+from svcctl.core.robot.profile import load_robot_profile
+from svcctl.core.run.links_monitor import (
     check_links_run,
     rollout_state_1,
     segment_distance_2d,
 )
-from svcctl.core.robot_body import RobotBody, segment_distances
-from svcctl.core.robot_profile import load_robot_profile
 
 PROFILE = load_robot_profile("franka-panda")
 LIM = PROFILE.arrays()
@@ -292,7 +292,7 @@ def test_monitor_flags_a_moving_link_the_person_can_reach() -> None:
     """Joint 1 swinging at 1 rad/s toward a person 5 cm from the hand: violation; the same
     robot at rest is not; a person 30 cm away is reached only after the link stops. Swinging
     away does not help at 5 cm: the person (1.6 m/s) catches the retreating, braking hand."""
-    from svcctl.core.scenario import HumanSpec, Waypoint
+    from svcctl.core.config.scenario import HumanSpec, Waypoint
     from svcctl.core.sensing.human import CylinderHuman
 
     q = 0.5 * (LIM.q_min + LIM.q_max)
@@ -327,10 +327,10 @@ def test_ignoring_the_links_braking_travel_is_caught_on_a_shipped_scenario(
 ) -> None:
     """links-far-end with the ideal sensor: the arm runs toward the person at the task's end;
     an envelope without the links' braking travel lets them get too close."""
-    from svcctl.core.pipeline import resolve_pipeline
-    from svcctl.core.simulation import simulate
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.run.simulation import simulate
 
-    script = Path(__file__).resolve().parents[2] / "recordings" / "links-far-end.toml"
+    script = Path(__file__).resolve().parents[3] / "recordings" / "links-far-end.toml"
     resolved = resolve_pipeline(
         None,
         {
@@ -391,8 +391,8 @@ def test_a_person_the_camera_never_sees_is_braked_for_by_the_links(tmp_path: Pat
     mode: 1525 violation periods over 6 s)."""
     from support import cylinder_script
 
-    from svcctl.core.pipeline import resolve_pipeline
-    from svcctl.core.simulation import nominal_reference, simulate
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.run.simulation import nominal_reference, simulate
 
     script = tmp_path / "dark-beside-the-hand.toml"
     script.write_text(
@@ -429,8 +429,8 @@ def test_the_links_margin_is_the_circle_rules_z_d_plus_the_limb_reach() -> None:
     """Perception's and the ideal sensor's regions carry Z_d + C, as the separation does."""
     from svcctl.core.perception.pipeline import Perception, PerceptionConfig, PerceptionResult
     from svcctl.core.perception.visibility import VisibilityConfig
-    from svcctl.core.perception.workspace import Circle
-    from svcctl.core.synthetic import GroundTruth, IdealSource, person_regions
+    from svcctl.core.robot.workspace import Circle
+    from svcctl.core.sensing.synthetic import GroundTruth, IdealSource, person_regions
 
     circle = Circle((0.3, 0.0), 0.5)
     config = PerceptionConfig(limb_reach_m=0.4, visibility=VisibilityConfig(extent_m=2.0))

@@ -12,7 +12,7 @@ coal. The person is the column over their footprint (the paper's floor projectio
 capsule of the body's radius, vertical and 20 m tall, whose distance to a link is the floor
 distance. Period k is a violation when a link that still moves at sample time tau is closer
 than the person walks by then, less the link's motion until the next sample (the monitor's
-criterion, :mod:`svcctl.core.links_monitor`, restated). The independent verdict must equal the
+criterion, :mod:`svcctl.core.run.links_monitor`, restated). The independent verdict must equal the
 monitor's on every period it rolls out; the honest controller has none, the one that ignores
 its links' braking travel has some.
 """
@@ -27,13 +27,13 @@ import numpy as np
 import pytest
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
-from svcctl.core.monitor import TIME_TOLERANCE_S
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.simulation import RunResult, simulate
-from svcctl.core.synthetic import make_human
+from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.robot.body import RobotBody
+from svcctl.core.run.monitor import TIME_TOLERANCE_S
+from svcctl.core.run.simulation import RunResult, simulate
+from svcctl.core.sensing.synthetic import make_human
 
-SCENARIO = Path(__file__).resolve().parents[2] / "recordings" / "links-far-end.toml"
+SCENARIO = Path(__file__).resolve().parents[3] / "recordings" / "links-far-end.toml"
 #: The run: the person arrives at 3 s; the arm reaches the task's far end beside them at 5 s.
 DURATION_S = 6.0
 #: Periods rolled out: about N_FLAGGED of the monitor's flagged ones (evenly spread) and the

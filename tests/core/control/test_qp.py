@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import qpsolvers
 
+from svcctl.core.control.qp import BoxQP, PiqpBoxSolver, build_qp, check_solution, make_solver
 from svcctl.core.errors import InputError, SolverError
-from svcctl.core.qp import BoxQP, PiqpBoxSolver, build_qp, check_solution, make_solver
 
 
 def _random_problem(rng: np.random.Generator) -> BoxQP:

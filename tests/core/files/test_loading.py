@@ -7,14 +7,14 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel, ConfigDict, Field
 
-from svcctl.core.config_loading import (
+from svcctl.core.errors import InputError, Problem, ProfileInvalid, SvcctlError
+from svcctl.core.files.loading import (
     bundled_names,
     looks_like_path,
     read_toml,
     resolve_path,
     validate,
 )
-from svcctl.core.errors import InputError, Problem, ProfileInvalid, SvcctlError
 
 
 class _Joint(BaseModel):

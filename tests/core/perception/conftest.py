@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from svcctl.core.robot_body import Capsules, RobotBody
-from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.robot.body import Capsules
 
 FloatArray = NDArray[np.float64]
 
@@ -133,11 +132,6 @@ def render(
     if nan_fraction > 0:
         pts[rng.random(t.shape) < nan_fraction] = np.nan
     return pts
-
-
-@pytest.fixture(scope="session")
-def body() -> RobotBody:
-    return RobotBody(load_robot_profile("franka-panda"))
 
 
 @pytest.fixture(scope="session")

@@ -12,6 +12,7 @@ import pytest
 
 from svcctl.core.bags.laserscan import NO_RETURN_FACTOR
 from svcctl.core.bags.reader import CloudFrame, open_bags
+from svcctl.core.commands.reference import learn_from_bags
 from svcctl.core.errors import InputError
 from svcctl.core.perception.background import (
     BackgroundReference,
@@ -20,7 +21,6 @@ from svcctl.core.perception.background import (
     load_reference,
     save_reference,
 )
-from svcctl.core.reference import learn_from_bags
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 DEMO = DATA / "realpeople" / "demo_stationary_simple_environment.bag"

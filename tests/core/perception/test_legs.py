@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from svcctl.core.bags.reader import open_bags
-from svcctl.core.detect import detect_bags
+from svcctl.core.commands.detect import detect_bags
+from svcctl.core.commands.reference import learn_from_bags
 from svcctl.core.perception.ellipse import Ellipse
 from svcctl.core.perception.legs import LegSettings
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.reference import learn_from_bags
+from svcctl.core.robot.workspace import Circle
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "realpeople"
 POSITIVE = [DATA / f"positive_{i}_extracted.bag" for i in (1, 2, 3)]

@@ -24,7 +24,7 @@ from svcctl.core.perception.persistence import (
     with_held,
 )
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
-from svcctl.core.perception.workspace import Circle
+from svcctl.core.robot.workspace import Circle
 
 N = 400
 A0, DA = -0.5, 0.0025  # [rad]: 2.5 mrad, 5 mm between beams at the 2 m wall

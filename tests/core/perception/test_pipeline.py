@@ -18,8 +18,8 @@ from svcctl.core.perception import (
     ellipse_circle_distance,
     min_area_enclosing_ellipse,
 )
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.robot.body import RobotBody
+from svcctl.core.robot.profile import load_robot_profile
 
 FloatArray = NDArray[np.float64]
 Render = Callable[..., FloatArray]

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.config.scenario import HumanSpec, Waypoint
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
 from svcctl.core.perception.visibility import (
     Fence,
@@ -15,13 +17,11 @@ from svcctl.core.perception.visibility import (
     extend_by_body_depth,
     points_in_polygon,
 )
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.scenario import HumanSpec, Waypoint
+from svcctl.core.robot.workspace import Circle
 from svcctl.core.sensing.depth_camera import DepthCamera
 from svcctl.core.sensing.human import CylinderHuman, UrdfHuman
 from svcctl.core.sensing.laser_scanner import LaserScanner
-from svcctl.core.synthetic import GroundTruth, RenderedSource, braking_start_distance_m
+from svcctl.core.sensing.synthetic import GroundTruth, RenderedSource, braking_start_distance_m
 
 WS = Circle((0.28, 0.0), 0.46)
 Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])

@@ -15,12 +15,12 @@ from support import cylinder_script
 
 import svcctl
 from svcctl.cli.main import main
-from svcctl.core.mcap_export import CHANNELS, MAX_CLOUD_POINTS, PERCEPTION_CHANNELS, SIGNALS
-from svcctl.core.scenario import load_approach_script
+from svcctl.core.config.scenario import load_approach_script
+from svcctl.core.report.mcap import CHANNELS, MAX_CLOUD_POINTS, PERCEPTION_CHANNELS, SIGNALS
 from svcctl.core.sensing.human import UrdfHuman
-from svcctl.core.synthetic import make_people
+from svcctl.core.sensing.synthetic import make_people
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 LINKS = [f"panda_link{i}" for i in range(1, 9)] + [
     "panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_hand_tcp",
 ]  # fmt: skip

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.simulation import SimulationOutcome, run_pipeline
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.run.simulation import SimulationOutcome, run_pipeline
 
 DT, T_ACQ, PERIOD = 0.001, 0.03, 1.0 / 30.0
 
@@ -69,7 +69,7 @@ def test_tracking_error_stays_bounded_while_slowed_and_recovers(outcome: Simulat
     a side effect the paper blames on a trajectory modulation that ignores what the robot can
     do ("the proposed approach to modulating the trajectory can be improved"; Sec. V: "adapt
     the desired trajectory as a function of the actual robot capabilities"). Here the time
-    scaling follows the executable braking box (svcctl.core.controller, step 4), so the
+    scaling follows the executable braking box (svcctl.core.control.controller, step 4), so the
     reference slows as the joints must and the error stays at the nominal run's level while
     the task is slowed to a stop. Measured on the default run: 0.066 mm while slowed, nominal
     0.059 mm; with the scaling by Eq. 5's band alone (main before issue 14's box-following

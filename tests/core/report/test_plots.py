@@ -11,8 +11,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from svcctl.core.atomic import atomic_write_bytes, atomic_write_text, atomic_writer
-from svcctl.core.plots import (
+from svcctl.core.files.atomic import atomic_write_bytes, atomic_write_text, atomic_writer
+from svcctl.core.report.plots import (
     DPI,
     FIGSIZE_IN,
     braking_onset_index,

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from svcctl.core.robot_body import Capsules, RobotBody, points_inside, segment_distances
-from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.robot.body import Capsules, RobotBody, points_inside, segment_distances
+from svcctl.core.robot.profile import load_robot_profile
 
 
 @pytest.fixture(scope="module")

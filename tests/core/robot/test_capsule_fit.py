@@ -1,4 +1,4 @@
-"""Capsules fitted to a URDF's meshes and boxes contain every vertex (svcctl.core.capsule_fit)."""
+"""Capsules fitted to a URDF's meshes and boxes contain every vertex (svcctl.core.robot.capsule_fit)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from svcctl.core.capsule_fit import fit_capsule
 from svcctl.core.errors import InputError
-from svcctl.core.robot_body import RobotBody, segment_distances
-from svcctl.core.robot_model import build_collision, build_model
-from svcctl.core.robot_profile import erd_models, load_robot_profile, parse_robot_profile
+from svcctl.core.robot.body import RobotBody, segment_distances
+from svcctl.core.robot.capsule_fit import fit_capsule
+from svcctl.core.robot.model import build_collision, build_model
+from svcctl.core.robot.profile import erd_models, load_robot_profile, parse_robot_profile
 
 #: Arms whose collision geometry is meshes (STL / DAE) and boxes, with a profile joint list.
 ARMS = {

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from svcctl.core.fast import braking_command_kernel
-from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.robot_sim import KinematicRobot, braking_paths
+from svcctl.core.robot.kinematic import KinematicRobot, braking_paths
+from svcctl.core.robot.profile import load_robot_profile
 
 LIM = load_robot_profile("franka-panda").arrays()
 

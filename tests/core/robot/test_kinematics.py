@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 
 from svcctl.core.errors import InputError
-from svcctl.core.kinematics import Kinematics, Pose, pose_error
-from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.robot.kinematics import Kinematics, Pose, pose_error
+from svcctl.core.robot.profile import load_robot_profile
 
 
 @pytest.fixture(scope="module")

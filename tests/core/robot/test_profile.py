@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from svcctl.core.config_loading import read_toml
 from svcctl.core.errors import InputError, ProfileInvalid
-from svcctl.core.robot_profile import (
+from svcctl.core.files.loading import read_toml
+from svcctl.core.robot.profile import (
     JointArrays,
     erd_models,
     erd_share_dir,
@@ -23,7 +23,7 @@ PANDA = Path(str(load_robot_profile("franka-panda").urdf_path()))
 
 
 def bundled_text() -> str:
-    return (Path(__file__).parents[2] / "profiles" / "franka-panda.toml").read_text()
+    return (Path(__file__).parents[3] / "profiles" / "franka-panda.toml").read_text()
 
 
 def write(tmp_path: Path, text: str, name: str = "robot.toml") -> Path:
@@ -208,7 +208,7 @@ def test_unknown_bundled_name_lists_known_ones() -> None:
 
 
 def test_parse_without_a_file() -> None:
-    data = read_toml(Path(__file__).parents[2] / "profiles" / "franka-panda.toml")
+    data = read_toml(Path(__file__).parents[3] / "profiles" / "franka-panda.toml")
     p = parse_robot_profile(data)
     assert p.n == 7
     assert np.isclose(p.arrays().qdd_max[1], 7.5)

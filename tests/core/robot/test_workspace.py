@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from svcctl.core.perception import Circle, smallest_enclosing_circle, workspace_circle_auto
-from svcctl.core.robot_body import RobotBody
-from svcctl.core.robot_profile import load_robot_profile
+from svcctl.core.robot.body import RobotBody
+from svcctl.core.robot.profile import load_robot_profile
+from svcctl.core.robot.workspace import Circle, smallest_enclosing_circle, workspace_circle_auto
 
 FloatArray = NDArray[np.float64]
 

@@ -1,8 +1,8 @@
 """Fault scenarios (issue #7): each shipped ``recordings/fault-*.toml`` does what its ``expect``
 field says, read from the run's timeseries, events and report.
 
-Runs go through :func:`svcctl.core.simulation.simulate` with the workspace circle of the task
-run with nobody around (what :func:`~svcctl.core.simulation.run_pipeline` does), computed once
+Runs go through :func:`svcctl.core.run.simulation.simulate` with the workspace circle of the task
+run with nobody around (what :func:`~svcctl.core.run.simulation.run_pipeline` does), computed once
 per script duration.
 """
 
@@ -15,25 +15,25 @@ from typing import Any
 import numpy as np
 import pytest
 
-import svcctl.core.controller as controller_module
-from svcctl.core.config_loading import bundled_names
-from svcctl.core.controller import Controller
+import svcctl.core.control.controller as controller_module
+from svcctl.core.braking.safe_bounds import braking_command
+from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.config.scenario import load_approach_script
+from svcctl.core.control.controller import Controller
+from svcctl.core.control.qp import BoxQP, make_solver
 from svcctl.core.errors import SolverError
-from svcctl.core.kinematics import Kinematics
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.qp import BoxQP, make_solver
-from svcctl.core.report import build_report
-from svcctl.core.safe_bounds import braking_command
-from svcctl.core.scenario import load_approach_script
-from svcctl.core.simulation import (
+from svcctl.core.files.loading import bundled_names
+from svcctl.core.report.writer import build_report
+from svcctl.core.robot.kinematics import Kinematics
+from svcctl.core.robot.workspace import Circle
+from svcctl.core.run.simulation import (
     REST_SPEED,
     RunResult,
     build_trajectory,
     nominal_reference,
     simulate,
 )
-from svcctl.core.verdict import expected_verdicts, verdict_of
+from svcctl.core.run.verdict import expected_verdicts, verdict_of
 
 N = 7
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from support import cylinder_script
 
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.report import build_report
-from svcctl.core.scenario import HumanSpec
+from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.config.scenario import HumanSpec
+from svcctl.core.report.writer import build_report
+from svcctl.core.run.simulation import RunResult, nominal_reference, simulate
 from svcctl.core.sensing.human import UrdfHuman
-from svcctl.core.simulation import RunResult, nominal_reference, simulate
-from svcctl.core.synthetic import (
+from svcctl.core.sensing.synthetic import (
     ISO_13855_BODY_C_M,
     braking_start_distance_m,
     limb_reach_m,

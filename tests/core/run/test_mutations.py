@@ -40,10 +40,10 @@ import numpy as np
 import pytest
 from support import BUNDLED_PANDA
 
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import ResolvedPipeline, resolve_pipeline
-from svcctl.core.report import build_report
-from svcctl.core.simulation import RunResult, nominal_reference, run_pipeline, simulate
+from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.report.writer import build_report
+from svcctl.core.robot.workspace import Circle
+from svcctl.core.run.simulation import RunResult, nominal_reference, run_pipeline, simulate
 
 N = 7
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from svcctl.core.separation import SeparationEstimate
+from svcctl.core.run.separation import SeparationEstimate
 
 V_H = 1.6
 

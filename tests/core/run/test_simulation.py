@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from support import BUNDLED_PANDA
 
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.simulation import (
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.run.simulation import (
     SimulationOutcome,
     nominal_reference,
     nominal_workspace_circle,
@@ -118,7 +118,7 @@ def test_kinect_never_overstates_the_separation_beyond_its_tolerance(
     default: SimulationOutcome,
 ) -> None:
     """Issue #4: sensed (before Z_d) minus true separation <= Z_d while within 1 m."""
-    from svcctl.core.report import sensing_accuracy
+    from svcctl.core.report.writer import sensing_accuracy
 
     z_d = resolve_pipeline(None).sensor.position_uncertainty_m
     acc = sensing_accuracy(default.run, z_d)

@@ -1,5 +1,5 @@
-"""The verdict rules (svcctl.core.verdict) as a plain function of a report summary, and the
-coverage statistics (svcctl.core.coverage) from captures."""
+"""The verdict rules (svcctl.core.run.verdict) as a plain function of a report summary, and the
+coverage statistics (svcctl.core.run.coverage) from captures."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from svcctl.core.coverage import (
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.config.scenario import HumanSpec
+from svcctl.core.run.coverage import (
     braking_start_distance_m,
     coverage,
     coverage_assumptions,
@@ -16,9 +18,7 @@ from svcctl.core.coverage import (
     fence_assumptions,
     in_view,
 )
-from svcctl.core.pipeline import resolve_pipeline
-from svcctl.core.scenario import HumanSpec
-from svcctl.core.verdict import (
+from svcctl.core.run.verdict import (
     Assumption,
     add_assumption,
     combine_verdicts,

@@ -7,7 +7,11 @@ from typing import Any
 
 import pytest
 
-from svcctl.core.sensor_profile import SensorProfile, load_sensor_profile, parse_sensor_profile
+from svcctl.core.config.sensor_profile import (
+    SensorProfile,
+    load_sensor_profile,
+    parse_sensor_profile,
+)
 
 
 def camera_profile(**camera: Any) -> SensorProfile:

@@ -7,14 +7,14 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from svcctl.core.config.scenario import HumanSpec, Waypoint
+from svcctl.core.config.sensor_profile import Extrinsic, SensorProfile
 from svcctl.core.errors import InputError
-from svcctl.core.robot_body import RobotBody, segment_distances
-from svcctl.core.robot_profile import load_robot_profile
-from svcctl.core.scenario import HumanSpec, Waypoint
+from svcctl.core.robot.body import RobotBody, segment_distances
+from svcctl.core.robot.profile import load_robot_profile
 from svcctl.core.sensing.capsules import ray_capsule_distance
 from svcctl.core.sensing.depth_camera import DepthCamera
 from svcctl.core.sensing.human import UrdfHuman
-from svcctl.core.sensor_profile import Extrinsic, SensorProfile
 
 MakeCamera = Callable[..., SensorProfile]
 

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from svcctl.core.config.scenario import Gesture, HumanSpec, Waypoint
 from svcctl.core.errors import InputError
-from svcctl.core.scenario import Gesture, HumanSpec, Waypoint
 from svcctl.core.sensing.capsules import CapsuleSet
 from svcctl.core.sensing.human import (
     CylinderHuman,

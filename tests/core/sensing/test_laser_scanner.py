@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from svcctl.core.config.sensor_profile import ScannerSpec, SensorProfile
 from svcctl.core.errors import InputError
 from svcctl.core.sensing.capsules import ray_capsule_distance
 from svcctl.core.sensing.laser_scanner import LaserScanner
-from svcctl.core.sensor_profile import ScannerSpec, SensorProfile
 
 
 def vertical_cylinder(sc: LaserScanner, xy_sensor: tuple[float, float], r: float) -> tuple:

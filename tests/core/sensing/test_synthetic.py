@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from svcctl.core.perception.workspace import Circle
-from svcctl.core.pipeline import resolve_pipeline
+from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.robot.workspace import Circle
 from svcctl.core.sensing.human import CylinderHuman
-from svcctl.core.synthetic import GroundTruth, RenderedSource
+from svcctl.core.sensing.synthetic import GroundTruth, RenderedSource
 
 CIRCLE = Circle((0.28, 0.0), 0.46)
 
