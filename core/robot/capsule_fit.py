@@ -8,7 +8,7 @@ are turned into one capsule each by :func:`fit_capsule`:
    and the geometry's own x, y and z axes (URDF shapes are mostly axis-aligned);
 2. for an axis :math:`u`, the radius :math:`r` and the axis line are the smallest circle
    enclosing the vertices projected on the plane normal to :math:`u` (exact, Welzl:
-   :func:`svcctl.core.robot.workspace.smallest_enclosing_circle`);
+   :func:`svcctl.core.robot.circle.smallest_enclosing_circle`);
 3. with :math:`t_i` a vertex's coordinate along the axis and :math:`\rho_i \le r` its distance
    to it, the vertex lies in the capsule of segment :math:`[t_a, t_b]` iff
    :math:`t_a - s_i \le t_i \le t_b + s_i`, :math:`s_i = \sqrt{r^2 - \rho_i^2}` (inside the
@@ -31,6 +31,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
+
+from .circle import smallest_enclosing_circle
 
 FloatArray = NDArray[np.float64]
 
@@ -56,8 +58,6 @@ def _orthonormal(u: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 def _fit_along(points: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Steps 2-3 of the module doc for one axis ``u`` (unit, (3,)): endpoints a, b, radius."""
-    from .workspace import smallest_enclosing_circle  # no import cycle
-
     e1, e2 = _orthonormal(u)
     xy = np.stack([points @ e1, points @ e2], axis=1)
     circle = smallest_enclosing_circle(xy)
