@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from ..errors import InputError, Problem, ProfileInvalid
 from ..files.loading import looks_like_path, read_toml, resolve_path, validate
@@ -22,17 +22,12 @@ from ..robot.profile import RobotProfile, load_robot_profile
 from .cell import CellProfile, load_cell
 from .scenario import ApproachScript, load_approach_script
 from .sensor_profile import SensorProfile, load_sensor_profile
+from .task import FiniteFloat, PositiveFloat, TrajectoryConfig, Vec3
+from .task import Strict as _Strict
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
-Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 
 DEFAULT_PIPELINE = "paper-experiment"
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 ControllerMode = Literal["adaptive", "adaptive-links", "zones", "iso-ssm"]
@@ -101,38 +96,6 @@ class ControllerConfig(_Strict):
         "ignore-link-travel",
         "half-v-h",
     ] = Field("none", description="deliberately broken controllers, for mutation tests only")
-
-
-class SegmentConfig(_Strict):
-    to_xyz_m: Vec3 = Field(description="end of this straight segment, base frame [m]")
-
-
-class TrajectoryConfig(_Strict):
-    relative_to: Literal["base", "home"] = Field(
-        "base",
-        description="base: start_xyz_m and to_xyz_m are positions in the base frame; home: "
-        "offsets [m] (base-frame axes) from the end effector at the robot's home configuration, "
-        "whose orientation the task then keeps unless orientation_rpy_rad is given",
-    )
-    start_xyz_m: Vec3 = Field((0.45, -0.3, 0.4), description="start of the task [m]")
-    segments: list[SegmentConfig] = Field(
-        default_factory=lambda: [SegmentConfig(to_xyz_m=(0.45, 0.3, 0.4))],
-        description="segments after the start; played forward then back when repeat > 0",
-    )
-    back_and_forth: bool = Field(True, description="play each pass forward then backward")
-    repeat: int = Field(4, ge=1, le=10000, description="number of passes")
-    acceleration_m_s2: PositiveFloat = Field(0.8, description="trapezoid acceleration [m/s^2]")
-    velocity_m_s: PositiveFloat = Field(0.6, description="trapezoid cruise speed [m/s]")
-    orientation_rpy_rad: Vec3 | None = Field(
-        None,
-        description="fixed end-effector orientation in the base frame, roll-pitch-yaw [rad] "
-        "(default: the home end effector's with relative_to = 'home', else (pi, 0, 0))",
-    )
-    q_init_rad: list[float] | None = Field(
-        None,
-        description="IK seed for the start pose (default: the home configuration with "
-        "relative_to = 'home', else mid-range of each joint)",
-    )
 
 
 class WorkspaceConfig(_Strict):
