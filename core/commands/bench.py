@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from ..braking.capability import braking_velocity_limits
 from ..config.pipeline import ResolvedPipeline, resolve_pipeline
 from ..control.controller import Controller
+from ..control.trajectory import build_trajectory
 from ..perception.pipeline import Perception
 from ..robot.body import RobotBody
 from ..robot.kinematics import Kinematics, Pose, pose_error
@@ -106,8 +107,6 @@ def recorded_states(resolved: ResolvedPipeline, n: int) -> RecordedStates:
 def controller_timing(
     resolved: ResolvedPipeline, states: RecordedStates, solver: str, always_solve: bool, n: int
 ) -> Timing:
-    from ..run.simulation import build_trajectory
-
     cfg = resolved.config.controller.model_copy(update={"solver": solver})
     kin = Kinematics(resolved.robot)
     traj = build_trajectory(resolved.config.trajectory)
@@ -138,8 +137,6 @@ class PlainStep:
 
     def __init__(self, resolved: ResolvedPipeline) -> None:
         import piqp
-
-        from ..run.simulation import build_trajectory
 
         self.cfg = resolved.config.controller
         self.lim = resolved.robot.arrays()

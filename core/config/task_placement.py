@@ -25,10 +25,10 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import InputError
-from ..robot.kinematics import Kinematics, Pose
+from ..robot.kinematics import Kinematics, Pose, rpy_matrix
 from ..robot.model import home_configuration
 from ..robot.profile import RobotProfile
-from .pipeline import SegmentConfig, TrajectoryConfig
+from .task import SegmentConfig, TrajectoryConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -36,12 +36,6 @@ FloatArray = NDArray[np.float64]
 DEFAULT_RPY_RAD = (math.pi, 0.0, 0.0)
 #: Spacing of the reachability samples along each straight segment [m].
 PATH_STEP_M = 0.05
-
-
-def _rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
-    from ..run.simulation import rpy_matrix  # simulation imports the pipeline
-
-    return rpy_matrix(rpy)
 
 
 def _fmt(v: FloatArray | tuple[float, ...]) -> str:
@@ -124,7 +118,7 @@ def _check_reachable(
     lim = robot.arrays()
     lo = np.minimum(lim.q_min + margin_rad, 0.5 * (lim.q_min + lim.q_max))
     hi = np.maximum(lim.q_max - margin_rad, 0.5 * (lim.q_min + lim.q_max))
-    R = _rpy_matrix(traj.orientation_rpy_rad or DEFAULT_RPY_RAD)
+    R = rpy_matrix(traj.orientation_rpy_rad or DEFAULT_RPY_RAD)
     points = [np.array(traj.start_xyz_m)] + [np.array(s.to_xyz_m) for s in traj.segments]
     fields = ["trajectory.start_xyz_m"] + [
         f"trajectory.segments[{k}].to_xyz_m" for k in range(len(traj.segments))

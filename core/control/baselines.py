@@ -39,6 +39,7 @@ from ..robot.kinematics import Kinematics, Pose
 from ..robot.profile import JointArrays
 from ..robot.workspace import Circle
 from .controller import FloatArray, SpeedOverride
+from .trajectory import build_trajectory
 
 #: Task samples (per pass) for the joint-speed envelope of the nominal task (iso-ssm).
 ENVELOPE_SAMPLES = 200
@@ -269,8 +270,6 @@ def task_joint_speed_envelope(resolved: ResolvedPipeline) -> FloatArray:
     by :data:`ENVELOPE_MARGIN`. Only the *choice* of speed uses it; the stop decision uses the
     actual joint velocities.
     """
-    from ..run.simulation import build_trajectory  # simulation imports this module
-
     cfg = resolved.config
     lim = resolved.robot.arrays()
     kin = Kinematics(resolved.robot)

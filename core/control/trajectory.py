@@ -13,11 +13,15 @@ path instead of falling behind it.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..config.task import TrajectoryConfig
+from ..robot.kinematics import rpy_matrix
 
 FloatArray = NDArray[np.float64]
 
@@ -129,3 +133,24 @@ def back_and_forth(
         segs.append(TrapezoidSegment(a, b, accel_m_s2, vel_m_s))
         segs.append(TrapezoidSegment(b, a, accel_m_s2, vel_m_s))
     return segs
+
+
+def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
+    """The task of the pipeline: segments through the waypoints, back and forth ``repeat`` times.
+
+    ``cfg`` is a resolved pipeline's trajectory (base-frame coordinates: a home-relative task is
+    placed by :func:`svcctl.core.config.task_placement.place_task` when the pipeline is resolved).
+    """
+    if cfg.relative_to != "base":
+        raise ValueError("build_trajectory needs a placed trajectory (resolve_pipeline does it)")
+    pts = [np.array(cfg.start_xyz_m)] + [np.array(s.to_xyz_m) for s in cfg.segments]
+    segs: list[TrapezoidSegment] = []
+    if cfg.back_and_forth and len(pts) == 2:
+        segs = back_and_forth(pts[0], pts[1], cfg.acceleration_m_s2, cfg.velocity_m_s, cfg.repeat)
+    else:
+        path = pts + (pts[-2::-1] if cfg.back_and_forth else [])
+        for _ in range(cfg.repeat):
+            for a, b in itertools.pairwise(path):
+                segs.append(TrapezoidSegment(a, b, cfg.acceleration_m_s2, cfg.velocity_m_s))
+    rpy = cfg.orientation_rpy_rad if cfg.orientation_rpy_rad is not None else (math.pi, 0.0, 0.0)
+    return Trajectory(segs, rpy_matrix(rpy))

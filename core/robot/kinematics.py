@@ -9,6 +9,7 @@ the base frame (pinocchio's ``LOCAL_WORLD_ALIGNED``), so :math:`v = J(q) \dot q`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -225,4 +226,24 @@ def _fast_tables(
         *chain,
         np.ascontiguousarray(frame.placement.rotation, dtype=np.float64),
         np.array(frame.placement.translation, dtype=np.float64),
+    )
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
+    """Rotation R = Rz(yaw) Ry(pitch) Rx(roll), shape (3, 3)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
     )

@@ -14,7 +14,6 @@ state, every random draw seeded from the pipeline. Per period ``t_k = k dt``:
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -25,12 +24,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..braking.capability import stopping_times
-from ..config.pipeline import ResolvedPipeline, TrajectoryConfig
+from ..config.pipeline import ResolvedPipeline
 from ..config.scenario import ApproachScript, HumanSpec
 from ..control.baselines import speed_override_for
 from ..control.controller import Controller
 from ..control.links import LinkBounds, PersonRegions
-from ..control.trajectory import Trajectory, TrapezoidSegment, back_and_forth
+from ..control.trajectory import Trajectory, build_trajectory
 from ..robot.body import RobotBody
 from ..robot.kinematic import KinematicRobot, braking_paths
 from ..robot.kinematics import Kinematics, Pose
@@ -72,47 +71,6 @@ REST_SPEED = 1e-3
 RESUME_SPEED = 2e-2
 #: A braking episode ends after this long without a binding safe bound [s].
 RELEASE_HOLD_S = 0.25
-
-
-def rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
-    """Rotation R = Rz(yaw) Ry(pitch) Rx(roll), shape (3, 3)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
-    """The task of the pipeline: segments through the waypoints, back and forth ``repeat`` times.
-
-    ``cfg`` is a resolved pipeline's trajectory (base-frame coordinates: a home-relative task is
-    placed by :func:`svcctl.core.config.task_placement.place_task` when the pipeline is resolved).
-    """
-    if cfg.relative_to != "base":
-        raise ValueError("build_trajectory needs a placed trajectory (resolve_pipeline does it)")
-    pts = [np.array(cfg.start_xyz_m)] + [np.array(s.to_xyz_m) for s in cfg.segments]
-    segs: list[TrapezoidSegment] = []
-    if cfg.back_and_forth and len(pts) == 2:
-        segs = back_and_forth(pts[0], pts[1], cfg.acceleration_m_s2, cfg.velocity_m_s, cfg.repeat)
-    else:
-        path = pts + (pts[-2::-1] if cfg.back_and_forth else [])
-        for _ in range(cfg.repeat):
-            for a, b in itertools.pairwise(path):
-                segs.append(TrapezoidSegment(a, b, cfg.acceleration_m_s2, cfg.velocity_m_s))
-    rpy = cfg.orientation_rpy_rad if cfg.orientation_rpy_rad is not None else (math.pi, 0.0, 0.0)
-    return Trajectory(segs, rpy_matrix(rpy))
 
 
 @dataclass(frozen=True)

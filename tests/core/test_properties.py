@@ -26,11 +26,11 @@ from svcctl.core.braking.safe_bounds import command_bounds
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.control.controller import Controller
 from svcctl.core.control.qp import BoxQP, PiqpBoxSolver, QpsolversBoxSolver, build_qp
+from svcctl.core.control.trajectory import build_trajectory
 from svcctl.core.errors import SolverError
 from svcctl.core.robot.kinematics import Kinematics
 from svcctl.core.robot.profile import JointArrays, load_robot_profile
 from svcctl.core.run.monitor import check_run
-from svcctl.core.run.simulation import build_trajectory
 
 N = 7
 EXAMPLES = 500

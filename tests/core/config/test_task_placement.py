@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.control.trajectory import build_trajectory
 from svcctl.core.errors import InputError, ProfileInvalid
-from svcctl.core.robot.kinematics import Kinematics
+from svcctl.core.robot.kinematics import Kinematics, rpy_matrix
 from svcctl.core.robot.model import home_configuration
 from svcctl.core.robot.profile import load_robot_profile
-from svcctl.core.run.simulation import build_trajectory, rpy_matrix, simulate
+from svcctl.core.run.simulation import simulate
 
 PROFILES = Path(__file__).parents[3] / "profiles"
 

@@ -14,8 +14,9 @@ from support import BUNDLED_PANDA
 import svcctl.core.control.controller as controller_module
 from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.control.controller import FEEDBACK_BANDWIDTH, Controller, feedback_gain_cap
+from svcctl.core.control.trajectory import build_trajectory
 from svcctl.core.robot.kinematics import Kinematics
-from svcctl.core.run.simulation import build_trajectory, run_pipeline
+from svcctl.core.run.simulation import run_pipeline
 
 
 def _jerk_sheet(tmp_path: Path, jerk: float) -> Path:
