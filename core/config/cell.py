@@ -21,10 +21,27 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..files.loading import read_toml, resolve_path, validate
-from ..perception.visibility import Fence
+
+
+class Fence(BaseModel):
+    """A region of the floor no person can come from (a wall, a fixed guard), base frame."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field("", description="what it is, e.g. 'wall behind the robot'")
+    polygon_xy_m: list[tuple[float, float]] = Field(
+        min_length=3, description="simple polygon vertices in the robot base frame [m]"
+    )
+
+    @model_validator(mode="after")
+    def _finite(self) -> Fence:
+        if not np.all(np.isfinite(np.asarray(self.polygon_xy_m))):
+            raise ValueError("polygon_xy_m must be finite")
+        return self
 
 
 class CellProfile(BaseModel):

@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ..config.cell import Fence
 from ..robot.body import Capsules
 from ..robot.workspace import Circle
 
@@ -81,23 +82,6 @@ _ROBOT_SAMPLES = 9
 
 #: Cell states of the grid.
 UNOBSERVED, FREE, BODY = 0, 1, 2
-
-
-class Fence(BaseModel):
-    """A region of the floor no person can come from (a wall, a fixed guard), base frame."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    name: str = Field("", description="what it is, e.g. 'wall behind the robot'")
-    polygon_xy_m: list[tuple[float, float]] = Field(
-        min_length=3, description="simple polygon vertices in the robot base frame [m]"
-    )
-
-    @model_validator(mode="after")
-    def _finite(self) -> Fence:
-        if not np.all(np.isfinite(np.asarray(self.polygon_xy_m))):
-            raise ValueError("polygon_xy_m must be finite")
-        return self
 
 
 class VisibilityConfig(BaseModel):
