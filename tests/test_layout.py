@@ -1,9 +1,15 @@
-"""The package's shape (issue 17): imports inside the package are relative, so the source tree
-reads as it is installed, and every sub-package folder is one the wheel ships."""
+"""The package's shape (issue 17): the layers' dependency rule holds (import-linter's contracts
+in ``pyproject.toml``, function-level imports included), imports inside the package are
+relative, so the source tree reads as it is installed, and every sub-package folder is one the
+wheel ships."""
 
 from __future__ import annotations
 
 import ast
+import os
+import shutil
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -63,3 +69,65 @@ def test_every_package_folder_is_listed_for_the_wheel() -> None:
         if "_package" not in init.parts
     }
     assert folders - listed == set()
+
+
+def lint_imports(
+    config: Path, cwd: Path, pythonpath: Path | None = None
+) -> subprocess.CompletedProcess[str]:
+    """``lint-imports`` on ``config`` (no cache: nothing is written), run from ``cwd``."""
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
+    code = "from importlinter.cli import lint_imports_command; lint_imports_command()"
+    return subprocess.run(
+        [sys.executable, "-c", code, "--no-cache", "--no-logo", str(config)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_the_import_contracts_hold() -> None:
+    done = lint_imports(ROOT / "pyproject.toml", ROOT)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "Contracts: 3 kept, 0 broken." in done.stdout
+
+
+def _tree_as_installed(dest: Path) -> Path:
+    """A copy of the package's sources laid out as installed (``svcctl/core``, ``svcctl/cli``)."""
+    skip = shutil.ignore_patterns("__pycache__")
+    shutil.copytree(ROOT / "core" / "_package", dest / "svcctl", ignore=skip)
+    shutil.copytree(
+        ROOT / "core",
+        dest / "svcctl" / "core",
+        ignore=shutil.ignore_patterns("__pycache__", "_package"),
+    )
+    shutil.copytree(ROOT / "cli", dest / "svcctl" / "cli", ignore=skip)
+    shutil.copy(ROOT / "pyproject.toml", dest / "pyproject.toml")
+    return dest
+
+
+def test_a_forbidden_import_inside_a_function_breaks_the_contracts(tmp_path: Path) -> None:
+    """Braking (Eq. 3-6) importing the simulation, hidden in a function: an upward import and
+    a cycle (the simulation imports braking)."""
+    tree = _tree_as_installed(tmp_path)
+    braking = tree / "svcctl" / "core" / "braking" / "capability.py"
+    braking.write_text(
+        braking.read_text()
+        + "\n\ndef _probe() -> None:\n    from ..run import simulation  # noqa\n"
+    )
+    done = lint_imports(tree / "pyproject.toml", tree, pythonpath=tree)
+    assert done.returncode == 1, done.stdout + done.stderr
+    out = done.stdout
+    assert "svcctl.core.braking is not allowed to import svcctl.core.run" in out
+    assert "svcctl.core.braking.capability -> svcctl.core.run.simulation" in out
+    assert "Contracts: 1 kept, 2 broken." in out
+
+
+def test_the_untouched_copy_passes(tmp_path: Path) -> None:
+    """The copy itself is sound: only the probe breaks it."""
+    tree = _tree_as_installed(tmp_path)
+    done = lint_imports(tree / "pyproject.toml", tree, pythonpath=tree)
+    assert done.returncode == 0, done.stdout + done.stderr
