@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -131,3 +132,18 @@ def test_the_untouched_copy_passes(tmp_path: Path) -> None:
     tree = _tree_as_installed(tmp_path)
     done = lint_imports(tree / "pyproject.toml", tree, pythonpath=tree)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_readme_layout_names_every_layer_and_nothing_else() -> None:
+    """The README's layout table lists each folder and top-level module under core/."""
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("\n## Layout\n", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| `")]
+    named = {n for row in rows for n in re.findall(r"`([a-z_]+(?:/|\.py))`", row.split("|")[1])}
+    present = {
+        p.name + ("/" if p.is_dir() else "")
+        for p in (ROOT / "core").iterdir()
+        if (p.is_dir() and (p / "__init__.py").exists() and p.name != "_package")
+        or (p.suffix == ".py" and p.name != "__init__.py")
+    }
+    assert named == present
