@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from svcctl.core.braking.capability import discrete_worst_stop_s
+from svcctl.core.braking.discrete import discrete_worst_stop_s
 from svcctl.core.commands.verify_limits import DISCRETE_STOP_TOLERANCE_S
 from svcctl.core.fast import bounds_kernel, braking_command_kernel, rate_limit_kernel
 from svcctl.core.robot.profile import JointArrays

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .capability import (
+from .discrete import (
     discrete_braking_accel,
     discrete_deadline_periods,
     next_accel_interval,
@@ -47,25 +47,6 @@ from .capability import (
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-
-def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray) -> FloatArray:
-    """Duration [s] of the time-optimal stop from (qd [rad/s], qdd [rad/s^2]), per joint.
-
-    Vectorised closed form of :func:`svcctl.core.braking.capability.braking_rollout` (same case split:
-    mirror when releasing the acceleration at once would cross zero; cruise at -a when the
-    deceleration peak ``a_p = sqrt(j qd + qdd^2 / 2)`` would exceed ``a``).
-    """
-    a = np.clip(qdd, -A, A)
-    v_release = qd + a * np.abs(a) / (2.0 * J)
-    sign = np.where(v_release < 0.0, -1.0, 1.0)
-    v, a = sign * qd, sign * a
-    ap = np.sqrt(np.maximum(J * v + 0.5 * a * a, 0.0))
-    cruise = ap > A
-    t_cruise = (a + A) / J + (v + 0.5 * a * a / J - A * A / J) / A + A / J
-    t_short = (a + 2.0 * ap) / J
-    out: FloatArray = np.where(cruise, t_cruise, t_short)
-    return out
 
 
 @dataclass(frozen=True)

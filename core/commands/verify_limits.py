@@ -39,7 +39,8 @@ import numpy as np
 import pinocchio as pin
 from pydantic import ValidationError
 
-from ..braking.capability import discrete_worst_stop_s, stopping_times, worst_case_rollout
+from ..braking.capability import stopping_times, worst_case_rollout
+from ..braking.discrete import discrete_worst_stop_s
 from ..config.sensor_profile import load_sensor_profile
 from ..errors import InputError, Problem
 from ..files.loading import problems_from_validation, read_toml, resolve_path

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..braking.capability import stopping_times
+from ..braking.paths import braking_paths
 from ..config.pipeline import ResolvedPipeline
 from ..config.scenario import ApproachScript, HumanSpec
 from ..control.baselines import speed_override_for
@@ -31,7 +32,7 @@ from ..control.controller import Controller
 from ..control.links import LinkBounds, PersonRegions
 from ..control.trajectory import Trajectory, build_trajectory
 from ..robot.body import RobotBody
-from ..robot.kinematic import KinematicRobot, braking_paths
+from ..robot.kinematic import KinematicRobot
 from ..robot.kinematics import Kinematics, Pose
 from ..robot.workspace import Circle, workspace_circle_auto
 from ..sensing.synthetic import (
@@ -714,7 +715,7 @@ def nominal_workspace_circle(
     robot at *every* period of that run (the samples are 50 ms apart; the periods between them
     are judged by :func:`svcctl.core.run.monitor.workspace_excess_m` and the configurations that
     stick out join the samples), braking included: also along the robot's hardest stop
-    (:func:`svcctl.core.robot.kinematic.braking_paths`, every joint's time-optimal stop, as in the
+    (:func:`svcctl.core.braking.paths.braking_paths`, every joint's time-optimal stop, as in the
     controller's fallback) from every :data:`BRAKING_PATH_EVERY`-th period, judged at
     :data:`BRAKING_PATH_POINTS` configurations of each stop. A robot slowed or stopped by a
     person leaves the task's path by about that much (joints that brake at their own rates

@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from svcctl.core.braking import capability as braking
-from svcctl.core.braking.safe_bounds import braking_command, command_bounds, stop_duration
+from svcctl.core.braking import discrete as braking
+from svcctl.core.braking.discrete import stop_duration
+from svcctl.core.braking.safe_bounds import braking_command, command_bounds
 from svcctl.core.control.qp import build_qp
 from svcctl.core.control.trajectory import Trajectory, TrapezoidSegment, back_and_forth
 from svcctl.core.fast import (

@@ -17,11 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from support import ruckig_stop
 
-from svcctl.core.braking.capability import (
-    available_stop_time,
-    braking_velocity_limits,
-    discrete_stop_periods,
-)
+from svcctl.core.braking.capability import available_stop_time, braking_velocity_limits
+from svcctl.core.braking.discrete import discrete_stop_periods
 from svcctl.core.braking.safe_bounds import command_bounds
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.control.controller import Controller

@@ -17,11 +17,7 @@ import pytest
 from scipy.optimize import linprog
 from support import ruckig_stop
 
-from svcctl.core.braking.capability import (
-    discrete_rollout,
-    discrete_stop_periods,
-    releases_in_time,
-)
+from svcctl.core.braking.discrete import discrete_rollout, discrete_stop_periods, releases_in_time
 from svcctl.core.fast import braking_accel_1, rate_limit_kernel, stop_periods_1
 
 DT = 1e-3

@@ -8,14 +8,14 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from svcctl.core.braking.capability import (
-    braking_rollout,
-    braking_velocity_limits,
+from svcctl.core.braking.capability import braking_rollout, braking_velocity_limits
+from svcctl.core.braking.discrete import (
     discrete_deadline_periods,
     discrete_stop_periods,
     next_accel_interval,
+    stop_duration,
 )
-from svcctl.core.braking.safe_bounds import braking_command, command_bounds, stop_duration
+from svcctl.core.braking.safe_bounds import braking_command, command_bounds
 from svcctl.core.fast import stop_periods_1
 from svcctl.core.robot.profile import load_robot_profile
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from svcctl.core.braking.paths import braking_paths
 from svcctl.core.fast import braking_command_kernel
-from svcctl.core.robot.kinematic import KinematicRobot, braking_paths
+from svcctl.core.robot.kinematic import KinematicRobot
 from svcctl.core.robot.profile import load_robot_profile
 
 LIM = load_robot_profile("franka-panda").arrays()

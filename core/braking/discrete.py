@@ -1,0 +1,292 @@
+r"""The discrete robot's stop: what the rate limiter lets a joint do, period by period.
+
+The continuous model (:mod:`.capability`, Eq. 3-6) stops a joint along a jerk-limited profile;
+the kinematic robot (:mod:`svcctl.core.robot.kinematic`) holds each period's acceleration
+constant, so its stop takes a whole number of periods. Here, per joint: the duration of the
+continuous time-optimal stop from a state (v, a) (:func:`stop_duration`), the exact number of
+periods the discrete robot needs to rest (:func:`discrete_stop_periods`), the time-optimal
+braking step (:func:`discrete_braking_accel`), the accelerations the next period may take and
+still stop in time (:func:`next_accel_interval`), and the roll-out (:func:`discrete_rollout`).
+
+Each readable reference below has a compiled kernel at the end of the module (numba, scalar,
+loop-free closed forms where the reference sums or bisects), named in its docstring; the tests
+check each pair on random states.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+# The rate limiter (svcctl.core.robot.kinematic) holds the acceleration constant over each period: the
+# robot's state at a period boundary is (v, a) with v the velocity [rad/s] and a the acceleration
+# applied over the last period [rad/s^2]; the next one may be anything in
+# [max(-A, a - u), min(A, a + u)], u = j dt [rad/s^2], and v' = v + a' dt. The robot is at rest
+# once v = 0 and |a| <= u (it can then hold a = 0). These readable references (explicit sums,
+# bisection) are what the compiled kernels at the end of this module transcribe in closed form.
+
+#: Velocity round-off [rad/s]: |v| below this counts as 0 in the discrete stop conditions.
+REST_TOLERANCE = 1e-12
+#: Acceleration round-off [rad/s^2] in the discrete stop conditions.
+ACCEL_TOLERANCE = 1e-9
+
+
+def discrete_stop_sum(x: float, n: int, A: float, u: float) -> float:
+    r"""The largest velocity change [rad/s per dt] of an n-period stop after acceleration x.
+
+    :math:`S_n(x) = \sum_{k=0}^{n-1} \max(-A, x - (k+1) u, -(n-k) u)`: the lowest acceleration
+    sequence that the jerk limit allows from x (ramp down at u per period, hold -A, ramp back
+    up to end within one step u of zero); any n-period stop from x lies above it term by term.
+    """
+    k = np.arange(n, dtype=np.float64)
+    return float(np.maximum(np.maximum(-A, x - (k + 1.0) * u), -(n - k) * u).sum())
+
+
+def release_sum(x: float, u: float) -> float:
+    r"""Velocity change [rad/s per dt] of the fastest release of a deceleration x to zero:
+    :math:`R(x) = \sum_{m \ge 1} \min(0, x + m u)` (0 for x >= -u)."""
+    if x >= -u:
+        return 0.0
+    m = np.arange(1.0, -x / u + 1.0)
+    return float(np.minimum(0.0, x + m * u).sum())
+
+
+def releases_in_time(v: float, a: float, u: float, dt: float) -> bool:
+    """From (v >= 0, a), the fastest release of the deceleration ends at a velocity >= 0:
+    the stop need not undershoot through zero."""
+    return v + dt * release_sum(a, u) >= -REST_TOLERANCE
+
+
+def stops_within(v: float, a: float, n: int, A: float, u: float, dt: float) -> bool:
+    r"""The state (v, a) can be at rest within n periods, moving up to rest from below or not
+    crossing zero: :math:`|a| \le (n+1) u` and :math:`v + S_n(a)\,\Delta t \le 0`.
+
+    Necessary (:math:`S_n` is the lower envelope of every stop) and sufficient: the sequences
+    ``max(L_k, min(a + (k+1) u, -alpha))`` for alpha in [0, A] sweep the final velocity
+    continuously from >= 0 (with :func:`releases_in_time`) down to <= 0.
+    """
+    return (
+        abs(a) <= (n + 1) * u + ACCEL_TOLERANCE
+        and v + dt * discrete_stop_sum(a, n, A, u) <= REST_TOLERANCE
+    )
+
+
+def _branch(v: float, a: float, u: float, dt: float) -> tuple[float, float]:
+    """(v, a) mirrored so that :func:`stops_within` applies: moving (or accelerating) positive
+    and able to release in time, or else the mirror of such a state that must cross zero (its
+    stop ends from the other side)."""
+    s = 1.0 if v > REST_TOLERANCE or (abs(v) <= REST_TOLERANCE and a > 0.0) else -1.0
+    v, a = s * v, s * a
+    if not releases_in_time(v, a, u, dt):
+        v, a = -v, -a  # the stop must cross zero: it ends from the other side
+    return v, a
+
+
+def at_rest(v: float, a: float, u: float) -> bool:
+    """The discrete robot is at rest: v = 0 and it can hold a = 0 next period."""
+    return abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE
+
+
+def discrete_stop_periods(v: float, a: float, A: float, j: float, dt: float) -> int:
+    """The fewest periods the rate-limited joint needs from (v [rad/s], a [rad/s^2]) to rest.
+
+    Exact for the discrete robot (checked against a linear program over every acceleration
+    sequence, and against the period-by-period roll-out of :func:`discrete_braking_accel`).
+    """
+    u = j * dt
+    if at_rest(v, a, u):
+        return 0
+    v, a = _branch(v, a, u, dt)
+    n = 1
+    while not stops_within(v, a, n, A, u, dt):
+        n *= 2
+    lo = n // 2  # stops_within is monotone in n (rest can be held): bisect (lo, n]
+    while n - lo > 1:
+        mid = (lo + n) // 2
+        if stops_within(v, a, mid, A, u, dt):
+            n = mid
+        else:
+            lo = mid
+    return n
+
+
+def release_accel(v: float, u: float, dt: float) -> float:
+    """The lowest next acceleration from velocity v [rad/s] whose fastest release still ends at
+    a velocity >= 0 (bisection on :func:`releases_in_time`, increasing in the acceleration)."""
+    if v <= 0.0:
+        return -v / dt
+    lo, hi = -v / dt - u * (1.0 + math.sqrt(2.0 * v / (u * dt))), 0.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if v + mid * dt + dt * release_sum(mid, u) >= 0.0:  # the root, not the tolerance
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def discrete_braking_accel(v: float, a: float, A: float, j: float, dt: float) -> float:
+    """The time-optimal braking step of the discrete robot: the next acceleration [rad/s^2].
+
+    Decelerate at the full jerk limit (down to -A) as long as the fastest release still ends at
+    a velocity >= 0, then release at the full jerk limit (no undershoot through zero). From a
+    state that cannot release in time it releases at once (the stop then crosses zero).
+    """
+    u = j * dt
+    if at_rest(v, a, u):
+        return 0.0
+    s = 1.0 if v > REST_TOLERANCE or (abs(v) <= REST_TOLERANCE and a > 0.0) else -1.0
+    v, a = s * v, s * a
+    lo, hi = max(-A, a - u), min(A, a + u)
+    return s * min(max(lo, release_accel(v, u, dt)), hi)
+
+
+def cap_interval(
+    v: float, lo: float, hi: float, n: int, A: float, j: float, dt: float
+) -> tuple[float, float]:
+    """The next accelerations x in [lo, hi] after which (v + x dt, x) meets the capacity
+    condition of :func:`stops_within` for n periods: [lo, x_max] (lo > hi when empty), by
+    bisection (the condition's left side increases with x).
+
+    The plan asks for no residual (<= 0), so that round-off does not build up over the periods
+    the robot rides the bound; a state tight within :data:`REST_TOLERANCE` keeps only ``lo``.
+    """
+    u = j * dt
+
+    def h(x: float) -> float:
+        return v + x * dt + dt * discrete_stop_sum(x, n, A, u)
+
+    def ok(x: float) -> bool:
+        return h(x) <= 0.0
+
+    if lo > hi or ok(hi):
+        return lo, hi
+    if h(lo) > REST_TOLERANCE:
+        return 1.0, 0.0
+    if h(lo) > 0.0:  # tight within round-off: only lo, which carries the residual no further
+        return lo, lo
+    good, bad = lo, hi
+    for _ in range(80):
+        mid = 0.5 * (good + bad)
+        if ok(mid):
+            good = mid
+        else:
+            bad = mid
+    return lo, good
+
+
+def next_accel_interval(
+    v: float, a: float, n: int, A: float, j: float, dt: float
+) -> tuple[float, float, bool]:
+    """Every next acceleration from (v, a) after which the joint can be at rest within n more
+    periods (:func:`discrete_stop_periods` <= n): (lo, hi, nonempty) [rad/s^2].
+
+    Mirrored so that v >= 0. From ``release_accel(v)`` up the next state releases in time (the
+    capacity condition bounds it from above); below it, the next state must cross zero (or
+    already moves the other way) and the mirrored capacity condition bounds it from below. The
+    two parts meet at ``release_accel(v)``, so the admissible set is one interval.
+    """
+    s = 1.0 if v > 0.0 or (v == 0.0 and a >= 0.0) else -1.0
+    v, a = s * v, s * a
+    u = j * dt
+    fit = (n + 1) * u + ACCEL_TOLERANCE
+    r_lo, r_hi = max(-A, a - u, -fit), min(A, a + u, fit)
+    a_rel = release_accel(v, u, dt)
+    if a_rel <= r_hi + ACCEL_TOLERANCE:  # releasing at once is enough, within round-off
+        a_rel = min(a_rel, r_hi)
+    p_lo, p_hi = cap_interval(v, max(r_lo, a_rel), r_hi, n, A, j, dt)
+    m_lo, m_hi = cap_interval(-v, -min(r_hi, a_rel), -r_lo, n, A, j, dt)
+    lo, hi = -m_hi, -m_lo
+    if p_lo <= p_hi and m_lo <= m_hi:
+        lo, hi = min(lo, p_lo), max(hi, p_hi)
+    elif p_lo <= p_hi:
+        lo, hi = p_lo, p_hi
+    elif not m_lo <= m_hi:
+        return 0.0, 0.0, False
+    return (lo, hi, True) if s > 0.0 else (-hi, -lo, True)
+
+
+def discrete_rollout(
+    v: float, a: float, A: float, j: float, dt: float, max_periods: int = 1_000_000
+) -> FloatArray:
+    """The velocities [rad/s] of the discrete robot braking with :func:`discrete_braking_accel`
+    from (v, a) until at rest, through the rate limiter's own arithmetic; v first."""
+    u = j * dt
+    out = [v]
+    for _ in range(max_periods):
+        if at_rest(v, a, u):
+            break
+        a_n = discrete_braking_accel(v, a, A, j, dt)
+        c = v + a_n * dt
+        a = min(max((c - v) / dt, a - u, -A), a + u, A)
+        v = v + a * dt
+        out.append(v)
+    return np.array(out)
+
+
+def discrete_deadline_periods(t_stop_available_s: float, A: float, j: float, dt: float) -> int:
+    r"""Periods the joint may still need to rest after the next one, for Eq. 5's band.
+
+    A discrete stop that ends :math:`2.5 a/j` before the band's zero,
+    :math:`(n + 1)\Delta t \le t'_{stop} - 2.5 a/j`, keeps
+    :math:`|\dot q| \le a\,(t'_{stop} - 2.5 a/j)` (Eq. 5) at every period; 0 (rest) is always
+    allowed.
+    """
+    T = t_stop_available_s - 2.5 * A / j
+    if not math.isfinite(T):
+        return 1 << 40
+    return max(0, math.floor(T / dt + 1e-9) - 1)
+
+
+def discrete_worst_stop_s(qd_max: float, A: float, j: float, dt: float) -> tuple[float, float]:
+    r"""The discrete robot's slowest stop against Eq. 3 over :math:`0 < \dot q \le \dot q_{max}`,
+    from the state Eq. 3 assumes (:math:`\ddot q = a`, still accelerating away from rest).
+
+    Returns ``(excess_s, speed)``: the supremum of
+    :math:`N^*(\dot q, a)\,\Delta t - (\dot q / a + 2.5\, a / j)` [s] and the speed [rad/s] where
+    it is approached. With :math:`V_n = -\Delta t\, S_n(a)` the highest speed that stops within
+    n periods, :math:`N^* = n` on :math:`(V_{n-1}, V_n]`, so the supremum is at the left ends.
+    Positive when the period is long against :math:`a / j`: Eq. 3 then understates the stop.
+    It takes one step per period of that stop.
+    """
+    from ..fast import stop_sum_1  # the closed form: one period count is O(1)
+
+    u = j * dt
+    eq3_margin = 2.5 * A / j
+    n = max(1, math.ceil(A / u - 1.0 - 1e-12))  # fewest periods that can release a
+    v_prev = 0.0
+    worst, at = -math.inf, 0.0
+    while True:
+        v_n = -dt * stop_sum_1(A, n, A, u)
+        if v_n >= v_prev:  # speeds in (v_prev, v_n] need exactly n periods
+            excess = n * dt - v_prev / A - eq3_margin
+            if excess > worst:
+                worst, at = excess, v_prev
+            v_prev = v_n
+        if v_prev >= qd_max:
+            return worst, at
+        n += 1
+
+
+def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray) -> FloatArray:
+    """Duration [s] of the time-optimal stop from (qd [rad/s], qdd [rad/s^2]), per joint.
+
+    Vectorised closed form of :func:`svcctl.core.braking.capability.braking_rollout` (same case split:
+    mirror when releasing the acceleration at once would cross zero; cruise at -a when the
+    deceleration peak ``a_p = sqrt(j qd + qdd^2 / 2)`` would exceed ``a``).
+    """
+    a = np.clip(qdd, -A, A)
+    v_release = qd + a * np.abs(a) / (2.0 * J)
+    sign = np.where(v_release < 0.0, -1.0, 1.0)
+    v, a = sign * qd, sign * a
+    ap = np.sqrt(np.maximum(J * v + 0.5 * a * a, 0.0))
+    cruise = ap > A
+    t_cruise = (a + A) / J + (v + 0.5 * a * a / J - A * A / J) / A + A / J
+    t_short = (a + 2.0 * ap) / J
+    out: FloatArray = np.where(cruise, t_cruise, t_short)
+    return out
