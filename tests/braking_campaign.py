@@ -6,7 +6,7 @@ understates their discrete stop, are run too and counted apart),
 joints that want to move at random speeds up to their limit, and a person reaching the
 workspace circle at up to v_h: straight in from afar, or standing still and then sprinting at
 v_h. The sensor is ideal (exact separation every period, t_acq = 0). Every period the
-controller's executable box (svcctl.core.fast.bounds_kernel, what the QP is constrained to) is
+controller's executable box (svcctl.core.braking.safe_bounds.bounds_kernel, what the QP is constrained to) is
 applied to the wanted speeds, pinned joints brake, and the rate limiter integrates. Afterwards:
 
 - the monitor's verdict (svcctl.core.run.monitor.check_run, the discrete roll-out): 0 violations;
@@ -27,8 +27,9 @@ import numba
 import numpy as np
 
 from svcctl.core.braking.discrete import discrete_worst_stop_s
+from svcctl.core.braking.safe_bounds import bounds_kernel, braking_command_kernel
 from svcctl.core.commands.verify_limits import DISCRETE_STOP_TOLERANCE_S
-from svcctl.core.fast import bounds_kernel, braking_command_kernel, rate_limit_kernel
+from svcctl.core.robot.kinematic import rate_limit_kernel
 from svcctl.core.robot.profile import JointArrays
 from svcctl.core.run.monitor import check_run
 

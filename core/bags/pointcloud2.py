@@ -14,6 +14,7 @@ organized cloud (``height > 1``) keeps its ``(H, W, 3)`` shape so pixel neighbou
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Sequence
 from functools import lru_cache
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from ..fast import decode_xyz_bytes_kernel, decode_xyz_kernel
+from ..compiled import jit
 from .messages import POINTCLOUD2, make_header
 
 if TYPE_CHECKING:
@@ -152,6 +153,8 @@ def decode_xyz(msg: PointCloud2Like, stride: int = 1) -> Points:
     Raises:
         CloudLayoutError: fields, steps and data length that do not describe a cloud.
         ValueError: ``stride < 1``.
+
+    Compiled: :func:`decode_xyz_kernel`, :func:`decode_xyz_bytes_kernel`.
     """
     if stride < 1:
         raise ValueError(f"stride must be >= 1, not {stride}")
@@ -276,3 +279,57 @@ def encode_pointcloud2(
         data=packed.reshape(-1).view(np.uint8),
         is_dense=bool(np.isfinite(pts).all()),
     )
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def _store_point(out: Any, i: int, j: int, x: float, y: float, z: float) -> None:
+    """``out[i, j] = (x, y, z)``, or all-NaN for a point without a return (a coordinate
+    NaN/Inf, or exactly (0, 0, 0)), as :func:`svcctl.core.bags.pointcloud2.decode_xyz` marks it."""
+    if (
+        math.isfinite(x)
+        and math.isfinite(y)
+        and math.isfinite(z)
+        and not (x == 0.0 and y == 0.0 and z == 0.0)
+    ):
+        out[i, j, 0], out[i, j, 1], out[i, j, 2] = x, y, z
+    else:
+        nan = np.float32(np.nan)
+        out[i, j, 0], out[i, j, 1], out[i, j, 2] = nan, nan, nan
+
+
+@jit
+def decode_xyz_kernel(view: Any, out: Any) -> None:
+    """:func:`svcctl.core.bags.pointcloud2.decode_xyz`'s packed float32 path in one pass:
+    copy the (strided) view (H, W, 3) into ``out`` (H, W, 3), no-return points all-NaN
+    (:func:`_store_point`)."""
+    for i in range(view.shape[0]):
+        for j in range(view.shape[1]):
+            x, y, z = view[i, j, 0], view[i, j, 1], view[i, j, 2]
+            _store_point(out, i, j, x, y, z)
+
+
+@jit
+def decode_xyz_bytes_kernel(buf: Any, offset: int, row_stride: int, point_stride: int,
+                            out: Any) -> None:  # fmt: skip
+    """:func:`decode_xyz`'s packed float32 path like :func:`decode_xyz_kernel`, reading little-endian float32 x, y, z straight from the message
+    bytes ``buf`` (uint8): point (i, j) starts at ``offset + i * row_stride + j * point_stride``.
+    Each coordinate is assembled from its four bytes, so the buffer may have any alignment (ROS 1
+    messages place ``data`` at arbitrary offsets). For little-endian machines."""
+    word = np.empty(3, dtype=np.uint32)
+    xyz = word.view(np.float32)
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            o = offset + i * row_stride + j * point_stride
+            for c in range(3):
+                b = o + 4 * c
+                word[c] = (
+                    np.uint32(buf[b])
+                    | (np.uint32(buf[b + 1]) << np.uint32(8))
+                    | (np.uint32(buf[b + 2]) << np.uint32(16))
+                    | (np.uint32(buf[b + 3]) << np.uint32(24))
+                )
+            x, y, z = xyz[0], xyz[1], xyz[2]
+            _store_point(out, i, j, x, y, z)

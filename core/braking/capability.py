@@ -102,6 +102,8 @@ def braking_rollout(qd: float, qdd: float, a_max: float, j_max: float) -> Brakin
     ``a_p^2 = j qd + qdd^2 / 2`` (capped at ``a_max`` with a constant-deceleration phase);
     if ``v_r < 0`` the mirrored problem is solved. This is what Ruckig returns for a
     velocity-interface stop (the tests check it to 1e-9 s).
+
+    Compiled: :func:`svcctl.core.run.links_monitor.rollout_state_1`.
     """
     A, J = float(a_max), float(j_max)
     v0 = float(qd)

@@ -20,6 +20,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled import jit
+
 FloatArray = NDArray[np.float64]
 
 
@@ -42,6 +44,8 @@ def discrete_stop_sum(x: float, n: int, A: float, u: float) -> float:
     :math:`S_n(x) = \sum_{k=0}^{n-1} \max(-A, x - (k+1) u, -(n-k) u)`: the lowest acceleration
     sequence that the jerk limit allows from x (ramp down at u per period, hold -A, ramp back
     up to end within one step u of zero); any n-period stop from x lies above it term by term.
+
+    Compiled: :func:`stop_sum_1`.
     """
     k = np.arange(n, dtype=np.float64)
     return float(np.maximum(np.maximum(-A, x - (k + 1.0) * u), -(n - k) * u).sum())
@@ -49,7 +53,10 @@ def discrete_stop_sum(x: float, n: int, A: float, u: float) -> float:
 
 def release_sum(x: float, u: float) -> float:
     r"""Velocity change [rad/s per dt] of the fastest release of a deceleration x to zero:
-    :math:`R(x) = \sum_{m \ge 1} \min(0, x + m u)` (0 for x >= -u)."""
+    :math:`R(x) = \sum_{m \ge 1} \min(0, x + m u)` (0 for x >= -u).
+
+    Compiled: :func:`release_sum_1`.
+    """
     if x >= -u:
         return 0.0
     m = np.arange(1.0, -x / u + 1.0)
@@ -97,6 +104,8 @@ def discrete_stop_periods(v: float, a: float, A: float, j: float, dt: float) -> 
 
     Exact for the discrete robot (checked against a linear program over every acceleration
     sequence, and against the period-by-period roll-out of :func:`discrete_braking_accel`).
+
+    Compiled: :func:`stop_periods_1`.
     """
     u = j * dt
     if at_rest(v, a, u):
@@ -117,7 +126,10 @@ def discrete_stop_periods(v: float, a: float, A: float, j: float, dt: float) -> 
 
 def release_accel(v: float, u: float, dt: float) -> float:
     """The lowest next acceleration from velocity v [rad/s] whose fastest release still ends at
-    a velocity >= 0 (bisection on :func:`releases_in_time`, increasing in the acceleration)."""
+    a velocity >= 0 (bisection on :func:`releases_in_time`, increasing in the acceleration).
+
+    Compiled: :func:`release_accel_1`.
+    """
     if v <= 0.0:
         return -v / dt
     lo, hi = -v / dt - u * (1.0 + math.sqrt(2.0 * v / (u * dt))), 0.0
@@ -136,6 +148,8 @@ def discrete_braking_accel(v: float, a: float, A: float, j: float, dt: float) ->
     Decelerate at the full jerk limit (down to -A) as long as the fastest release still ends at
     a velocity >= 0, then release at the full jerk limit (no undershoot through zero). From a
     state that cannot release in time it releases at once (the stop then crosses zero).
+
+    Compiled: :func:`braking_accel_1`.
     """
     u = j * dt
     if at_rest(v, a, u):
@@ -155,6 +169,8 @@ def cap_interval(
 
     The plan asks for no residual (<= 0), so that round-off does not build up over the periods
     the robot rides the bound; a state tight within :data:`REST_TOLERANCE` keeps only ``lo``.
+
+    Compiled: :func:`cap_upper_1`.
     """
     u = j * dt
 
@@ -190,6 +206,8 @@ def next_accel_interval(
     capacity condition bounds it from above); below it, the next state must cross zero (or
     already moves the other way) and the mirrored capacity condition bounds it from below. The
     two parts meet at ``release_accel(v)``, so the admissible set is one interval.
+
+    Compiled: :func:`accel_interval_1`.
     """
     s = 1.0 if v > 0.0 or (v == 0.0 and a >= 0.0) else -1.0
     v, a = s * v, s * a
@@ -215,7 +233,10 @@ def discrete_rollout(
     v: float, a: float, A: float, j: float, dt: float, max_periods: int = 1_000_000
 ) -> FloatArray:
     """The velocities [rad/s] of the discrete robot braking with :func:`discrete_braking_accel`
-    from (v, a) until at rest, through the rate limiter's own arithmetic; v first."""
+    from (v, a) until at rest, through the rate limiter's own arithmetic; v first.
+
+    Compiled: :func:`rollout_periods_1`, :func:`rollout_periods_kernel`.
+    """
     u = j * dt
     out = [v]
     for _ in range(max_periods):
@@ -236,6 +257,8 @@ def discrete_deadline_periods(t_stop_available_s: float, A: float, j: float, dt:
     :math:`(n + 1)\Delta t \le t'_{stop} - 2.5 a/j`, keeps
     :math:`|\dot q| \le a\,(t'_{stop} - 2.5 a/j)` (Eq. 5) at every period; 0 (rest) is always
     allowed.
+
+    Compiled: :func:`deadline_periods_1`.
     """
     T = t_stop_available_s - 2.5 * A / j
     if not math.isfinite(T):
@@ -254,7 +277,6 @@ def discrete_worst_stop_s(qd_max: float, A: float, j: float, dt: float) -> tuple
     Positive when the period is long against :math:`a / j`: Eq. 3 then understates the stop.
     It takes one step per period of that stop.
     """
-    from ..fast import stop_sum_1  # the closed form: one period count is O(1)
 
     u = j * dt
     eq3_margin = 2.5 * A / j
@@ -279,6 +301,8 @@ def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray)
     Vectorised closed form of :func:`svcctl.core.braking.capability.braking_rollout` (same case split:
     mirror when releasing the acceleration at once would cross zero; cruise at -a when the
     deceleration peak ``a_p = sqrt(j qd + qdd^2 / 2)`` would exceed ``a``).
+
+    Compiled: :func:`stop_duration_1`.
     """
     a = np.clip(qdd, -A, A)
     v_release = qd + a * np.abs(a) / (2.0 * J)
@@ -290,3 +314,245 @@ def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray)
     t_short = (a + 2.0 * ap) / J
     out: FloatArray = np.where(cruise, t_cruise, t_short)
     return out
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def stop_duration_1(v: float, a: float, A: float, J: float) -> float:
+    """:func:`svcctl.core.braking.discrete.stop_duration` for one joint [s]."""
+    a = min(max(a, -A), A)
+    if v + a * abs(a) / (2.0 * J) < 0.0:
+        v, a = -v, -a
+    ap = math.sqrt(max(J * v + 0.5 * a * a, 0.0))
+    if ap > A:
+        return (a + A) / J + (v + 0.5 * a * a / J - A * A / J) / A + A / J
+    return (a + 2.0 * ap) / J
+
+
+@jit
+def stop_sum_1(x: float, n: int, A: float, u: float) -> float:
+    """:func:`svcctl.core.braking.discrete.discrete_stop_sum` in closed form (arithmetic series)."""
+    if n <= 0:
+        return 0.0
+    nf = float(n)
+    # Terms k < kc follow the ramp down x - (k+1) u, the rest the ramp up -(n-k) u; each is
+    # clipped at -A.
+    kc = min(max(math.floor((x / u + nf - 1.0) / 2.0) + 1.0, 0.0), nf)
+    kd = min(max(math.floor((x + A) / u), 0.0), kc)
+    jr = min(max(math.floor(A / u), 0.0), nf - kc)
+    return (
+        kd * x - u * kd * (kd + 1.0) / 2.0 - A * (kc - kd)
+        - u * jr * (jr + 1.0) / 2.0 - A * (nf - kc - jr)
+    )  # fmt: skip
+
+
+@jit
+def _stop_sum_slope(x: float, n: int, A: float, u: float) -> float:
+    """d/dx of :func:`stop_sum_1` (from the right): the unclipped ramp-down terms."""
+    nf = float(n)
+    kc = min(max(math.floor((x / u + nf - 1.0) / 2.0) + 1.0, 0.0), nf)
+    return min(max(math.floor((x + A) / u), 0.0), kc)
+
+
+@jit
+def release_sum_1(x: float, u: float) -> float:
+    """:func:`svcctl.core.braking.discrete.release_sum` in closed form."""
+    if x >= -u:
+        return 0.0
+    m = math.ceil(-x / u) - 1.0
+    return m * x + u * m * (m + 1.0) / 2.0
+
+
+@jit
+def release_accel_1(v: float, u: float, dt: float) -> float:
+    """:func:`svcctl.core.braking.discrete.release_accel` in closed form.
+
+    With p periods of release (p (p+1)/2 >= v / (u dt), the smallest such p >= 1) the lowest
+    acceleration is ``-v / (p dt) - u (p - 1) / 2``.
+    """
+    if v <= 0.0:
+        return -v / dt
+    w = v / (u * dt)
+    p = max(math.ceil((math.sqrt(1.0 + 8.0 * w) - 1.0) / 2.0), 1.0)
+    while p > 1.0 and (p - 1.0) * p / 2.0 >= w:
+        p -= 1.0
+    while p * (p + 1.0) / 2.0 < w:
+        p += 1.0
+    return -v / (p * dt) - u * (p - 1.0) / 2.0
+
+
+@jit
+def _releases_in_time(v: float, a: float, u: float, dt: float) -> bool:
+    return v + dt * release_sum_1(a, u) >= -REST_TOLERANCE
+
+
+@jit
+def _stops_within(v: float, a: float, n: int, A: float, u: float, dt: float) -> bool:
+    """:func:`svcctl.core.braking.discrete.stops_within`."""
+    return (
+        abs(a) <= (n + 1) * u + ACCEL_TOLERANCE
+        and v + dt * stop_sum_1(a, n, A, u) <= REST_TOLERANCE
+    )
+
+
+@jit
+def stop_periods_1(v: float, a: float, A: float, J: float, dt: float) -> int:
+    """:func:`svcctl.core.braking.discrete.discrete_stop_periods`, searched from the continuous stop."""
+    u = J * dt
+    if abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE:
+        return 0
+    if not (v > REST_TOLERANCE or (abs(v) <= REST_TOLERANCE and a > 0.0)):
+        v, a = -v, -a
+    if not _releases_in_time(v, a, u, dt):
+        v, a = -v, -a
+    guess = max(int(stop_duration_1(v, a, A, J) / dt), 1)
+    # lo: not enough periods (0 never is: the joint is not at rest); hi: enough.
+    if _stops_within(v, a, guess, A, u, dt):
+        hi, step = guess, 1
+        lo = hi - step
+        while lo >= 1 and _stops_within(v, a, lo, A, u, dt):
+            hi = lo
+            step *= 2
+            lo = hi - step
+        lo = max(lo, 0)
+    else:
+        lo, step = guess, 1
+        hi = lo + step
+        while not _stops_within(v, a, hi, A, u, dt):
+            lo = hi
+            step *= 2
+            hi = lo + step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if _stops_within(v, a, mid, A, u, dt):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@jit
+def braking_accel_1(v: float, a: float, A: float, J: float, dt: float) -> float:
+    """:func:`svcctl.core.braking.discrete.discrete_braking_accel` (the time-optimal braking step)."""
+    u = J * dt
+    if abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE:
+        return 0.0
+    s = 1.0 if v > REST_TOLERANCE or (abs(v) <= REST_TOLERANCE and a > 0.0) else -1.0
+    v, a = s * v, s * a
+    lo, hi = max(-A, a - u), min(A, a + u)
+    return s * min(max(lo, release_accel_1(v, u, dt)), hi)
+
+
+@jit
+def cap_upper_1(
+    v: float, lo: float, hi: float, n: int, A: float, J: float, dt: float
+) -> tuple[float, float]:
+    """:func:`svcctl.core.braking.discrete.cap_interval`: the x in [lo, hi] with
+    ``v + x dt + S_n(x) dt <= 0``, an interval [lo, x_max] (lo > hi when empty). The upper end
+    by Newton's method on that convex piecewise-linear function (bracketed, from above, each
+    step aimed just below the root)."""
+    u = J * dt
+    if lo > hi:
+        return lo, hi
+    h_hi = v + hi * dt + dt * stop_sum_1(hi, n, A, u)
+    if h_hi <= 0.0:
+        return lo, hi
+    h_lo = v + lo * dt + dt * stop_sum_1(lo, n, A, u)
+    if h_lo > REST_TOLERANCE:
+        return 1.0, 0.0
+    if h_lo > 0.0:  # tight within round-off: only lo, which carries the residual no further
+        return lo, lo
+    good, bad, x, hx = lo, hi, hi, h_hi
+    for _ in range(200):
+        slope = dt * (1.0 + _stop_sum_slope(x, n, A, u))
+        x_new = x - hx / slope * (1.0 + 1e-9) - 1e-15  # aim just below the root
+        if not good < x_new < bad:
+            x_new = 0.5 * (good + bad)
+        x = x_new
+        hx = v + x * dt + dt * stop_sum_1(x, n, A, u)
+        if hx <= 0.0:
+            good = x
+            if hx >= -1e-14:
+                break
+        else:
+            bad = x
+        if bad - good <= 1e-13 * max(1.0, abs(bad)):
+            break
+    return lo, good
+
+
+@jit
+def accel_interval_1(
+    v: float, a: float, n: int, A: float, J: float, dt: float
+) -> tuple[float, float, bool]:
+    """:func:`svcctl.core.braking.discrete.next_accel_interval`."""
+    s = 1.0 if v > 0.0 or (v == 0.0 and a >= 0.0) else -1.0
+    v, a = s * v, s * a
+    u = J * dt
+    fit = (n + 1) * u + ACCEL_TOLERANCE
+    r_lo, r_hi = max(-A, a - u, -fit), min(A, a + u, fit)
+    a_rel = release_accel_1(v, u, dt)
+    if a_rel <= r_hi + ACCEL_TOLERANCE:  # releasing at once is enough, within round-off
+        a_rel = min(a_rel, r_hi)
+    p_lo, p_hi = cap_upper_1(v, max(r_lo, a_rel), r_hi, n, A, J, dt)
+    m_lo, m_hi = cap_upper_1(-v, -min(r_hi, a_rel), -r_lo, n, A, J, dt)
+    lo, hi = -m_hi, -m_lo
+    if p_lo <= p_hi and m_lo <= m_hi:
+        lo, hi = min(lo, p_lo), max(hi, p_hi)
+    elif p_lo <= p_hi:
+        lo, hi = p_lo, p_hi
+    elif not m_lo <= m_hi:
+        return 0.0, 0.0, False
+    return (lo, hi, True) if s > 0.0 else (-hi, -lo, True)
+
+
+@jit
+def deadline_periods_1(t_avail: float, A: float, J: float, dt: float) -> int:
+    """:func:`svcctl.core.braking.discrete.discrete_deadline_periods` (finite t_avail)."""
+    return max(0, math.floor((t_avail - 2.5 * A / J) / dt + 1e-9) - 1)
+
+
+@jit
+def rollout_periods_1(v: float, a: float, A: float, J: float, dt: float) -> int:
+    """:func:`discrete_rollout`'s length less one, compiled: periods until one joint is at
+    rest, braking with :func:`braking_accel_1` through the rate
+    limiter's arithmetic."""
+    u = J * dt
+    k = 0
+    while not (abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE):
+        c = v + braking_accel_1(v, a, A, J, dt) * dt
+        a_n = min(max((c - v) / dt, a - u), a + u)
+        a = min(max(a_n, -A), A)
+        v = v + a * dt
+        k += 1
+        if k > 100_000_000:
+            break
+    return k
+
+
+@jit
+def rollout_periods_kernel(
+    qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float, out: FloatArray
+) -> None:
+    """The monitor's roll-out: per row of ``qd``/``qdd`` (T, n), the periods until every joint
+    is at rest braking with :func:`braking_accel_1` through the rate limiter's arithmetic
+    (:func:`svcctl.core.braking.discrete.discrete_rollout`), into ``out`` (T,)."""
+    rows, n = qd.shape
+    for r in range(rows):
+        worst = 0
+        for i in range(n):
+            v, a = qd[r, i], qdd[r, i]
+            u = J[i] * dt
+            k = 0
+            while not (abs(v) <= REST_TOLERANCE and abs(a) <= u + ACCEL_TOLERANCE):
+                c = v + braking_accel_1(v, a, A[i], J[i], dt) * dt
+                a_n = min(max((c - v) / dt, a - u), a + u)
+                a = min(max(a_n, -A[i]), A[i])
+                v = v + a * dt
+                k += 1
+                if k > 100_000_000:
+                    break
+            worst = max(worst, k)
+        out[r] = worst

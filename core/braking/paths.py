@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..fast import braking_command_kernel, rate_limit_kernel, rollout_periods_kernel
-from ..robot.kinematic import CLIP_TOLERANCE
+from ..robot.kinematic import CLIP_TOLERANCE, rate_limit_kernel
 from ..robot.profile import JointArrays
+from .discrete import rollout_periods_kernel
+from .safe_bounds import braking_command_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -27,7 +28,7 @@ def braking_paths(
 ) -> tuple[FloatArray, FloatArray]:
     """The robot braking to rest as hard as it can from each of M states (M, n) [rad, rad/s,
     rad/s^2]: every joint's time-optimal discrete stop (the command of the controller's braking
-    fallback, :func:`svcctl.core.fast.braking_command_kernel`) through this rate limiter, all
+    fallback, :func:`svcctl.core.braking.safe_bounds.braking_command_kernel`) through this rate limiter, all
     states in lockstep.
 
     Returns (configurations, travel): the configurations (P, M, n) [rad] at ``points`` instants

@@ -9,18 +9,18 @@ Eq. 5 is one the rate limiter must clip in turn (DESIGN.md, "a known subtlety").
 The robot is the rate limiter of :mod:`svcctl.core.robot.kinematic`: its acceleration is constant over
 each period and changes by at most :math:`u_i = j_i \Delta t` from one period to the next. Let
 :math:`N^*(\dot q, \ddot q)` be the fewest periods it needs from that state to rest
-(:func:`svcctl.core.braking.capability.discrete_stop_periods`, exact) and
+(:func:`svcctl.core.braking.discrete.discrete_stop_periods`, exact) and
 
 .. math:: n_i = \max\big(0, \lfloor (t'_{stop} - 2.5\, a_i / j_i) / \Delta t \rfloor - 1\big)
 
 the periods left after the next one before Eq. 5's band of joint i reaches zero
-(:func:`svcctl.core.braking.capability.discrete_deadline_periods`). The next command :math:`c_i`, reached
+(:func:`svcctl.core.braking.discrete.discrete_deadline_periods`). The next command :math:`c_i`, reached
 after one period with acceleration :math:`(c_i - \dot q_i)/\Delta t`, must satisfy
 
 .. math:: N^*\big(c_i, (c_i - \dot q_i)/\Delta t\big) \le n_i
 
 without undershooting through zero, and lie in what the rate limiter accepts in one period. The
-admissible accelerations form an interval (:func:`svcctl.core.braking.capability.next_accel_interval`).
+admissible accelerations form an interval (:func:`svcctl.core.braking.discrete.next_accel_interval`).
 
 Why this keeps the velocity inside Eq. 5's band: a stop that ends :math:`(n_i + 1)\Delta t`
 after now with :math:`|\ddot q| \le a_i` has :math:`|\dot q| \le a_i (t'_{stop} - 2.5 a_i/j_i)`
@@ -33,16 +33,22 @@ undershoot through zero. When :math:`n_i = 0` the only admissible next state is 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled import jit
 from .discrete import (
+    accel_interval_1,
+    braking_accel_1,
+    deadline_periods_1,
     discrete_braking_accel,
     discrete_deadline_periods,
     next_accel_interval,
     release_accel,
+    release_accel_1,
 )
 
 FloatArray = NDArray[np.float64]
@@ -81,6 +87,8 @@ def command_bounds(
     ``t_stop_available_s`` is Eq. 4's :math:`t'_{stop}` as applied (inf: nobody around).
     Position limits become velocity bounds the joint can still brake from before the limit:
     :math:`\\dot q \\le -a\\tau + \\sqrt{(a\\tau)^2 + 2 a (q_{max} - q)}`, :math:`\\tau = a/j + \\Delta t`.
+
+    Compiled: :func:`bounds_kernel`.
     """
     reach_lo = qd + np.maximum(-A, qdd - J * dt) * dt
     reach_hi = qd + np.minimum(A, qdd + J * dt) * dt
@@ -145,13 +153,99 @@ def braking_command(
     qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float
 ) -> FloatArray:
     """The fastest admissible deceleration of the discrete robot: the next velocity [rad/s] of its
-    time-optimal stop (:func:`svcctl.core.braking.capability.discrete_braking_accel`: full jerk, released in
+    time-optimal stop (:func:`svcctl.core.braking.discrete.discrete_braking_accel`: full jerk, released in
     time so that no joint undershoots through zero).
 
     Used when the QP is infeasible or its solution fails the checks (fail closed).
+
+    Compiled: :func:`braking_command_kernel`.
     """
     out = np.empty_like(qd)
     for i in range(qd.shape[0]):
         a_n = discrete_braking_accel(float(qd[i]), float(qdd[i]), float(A[i]), float(J[i]), dt)
         out[i] = qd[i] + a_n * dt
     return out
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+#: Slack on D <= T [s] (floating-point round-off), as in :mod:`svcctl.core.braking.safe_bounds`.
+T_TOLERANCE_S = 1e-9
+
+
+@jit
+def braking_command_kernel(
+    qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float, out: FloatArray
+) -> None:
+    """:func:`svcctl.core.braking.safe_bounds.braking_command` into ``out``."""
+    for i in range(qd.shape[0]):
+        out[i] = qd[i] + braking_accel_1(qd[i], qdd[i], A[i], J[i], dt) * dt
+
+
+@jit
+def bounds_kernel(
+    qd: FloatArray,
+    qdd: FloatArray,
+    t_avail: float,
+    A: FloatArray,
+    J: FloatArray,
+    qd_max: FloatArray,
+    dt: float,
+    q: FloatArray,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    margin: float,
+    safe: bool,
+    use_position: bool,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    pinned: BoolArray,
+) -> float:
+    """:func:`svcctl.core.braking.safe_bounds.command_bounds` without the pinned joints' braking
+    command (the caller fills those in). Writes the outputs; returns max_i T_i [s]
+    (t'_stop - 2.5 a_i / j_i - dt)."""
+    n = qd.shape[0]
+    apply_safe = safe and math.isfinite(t_avail)
+    t_left = -math.inf
+    for i in range(n):
+        reach_lo = qd[i] + max(-A[i], qdd[i] - J[i] * dt) * dt
+        reach_hi = qd[i] + min(A[i], qdd[i] + J[i] * dt) * dt
+        u = J[i] * dt
+        # The velocity limit as a bound the joint can still release its acceleration before.
+        v_hi = qd[i] - release_accel_1(qd_max[i] - qd[i], u, dt) * dt
+        v_lo = qd[i] + release_accel_1(qd_max[i] + qd[i], u, dt) * dt
+        low = max(-qd_max[i], reach_lo, min(v_lo, reach_hi))
+        high = min(qd_max[i], reach_hi, max(v_hi, reach_lo))
+        pinned[i] = False
+        safe_lo[i] = -math.inf
+        safe_hi[i] = math.inf
+        if apply_safe:
+            t_left = max(t_left, max(t_avail, 0.0) - 2.5 * A[i] / J[i] - dt)
+            periods = deadline_periods_1(max(t_avail, 0.0), A[i], J[i], dt)
+            a_lo, a_hi, ok = accel_interval_1(qd[i], qdd[i], periods, A[i], J[i], dt)
+            lim_lo = lim_hi = False
+            if ok:
+                lim_lo = a_lo > max(-A[i], qdd[i] - J[i] * dt) + 1e-12
+                lim_hi = a_hi < min(A[i], qdd[i] + J[i] * dt) - 1e-12
+                low = max(low, qd[i] + a_lo * dt)
+                high = min(high, qd[i] + a_hi * dt)
+            if ok and high < low <= high + 1e-12:
+                high = low  # a box tight within round-off (riding a bound exactly)
+            if not ok or low > high:
+                pinned[i] = True
+            if lim_hi or pinned[i]:
+                safe_hi[i] = high
+            if lim_lo or pinned[i]:
+                safe_lo[i] = low
+        if use_position:
+            tau = A[i] / J[i] + dt
+            room_hi = max(q_max[i] - margin - q[i], 0.0)
+            room_lo = max(q[i] - q_min[i] - margin, 0.0)
+            high = min(high, -A[i] * tau + math.sqrt((A[i] * tau) ** 2 + 2.0 * A[i] * room_hi))
+            low = max(low, A[i] * tau - math.sqrt((A[i] * tau) ** 2 + 2.0 * A[i] * room_lo))
+        lo[i] = low
+        hi[i] = high
+    return t_left if apply_safe else math.inf

@@ -46,26 +46,24 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..braking.safe_bounds import command_bounds
+from ..braking.discrete import deadline_periods_1, stop_sum_1
+from ..braking.safe_bounds import bounds_kernel, braking_command_kernel, command_bounds
+from ..compiled import jit
 from ..config.pipeline import ControllerConfig
 from ..errors import SolverError
-from ..fast import (
-    braking_command_kernel,
-    control_kernel,
-    controller_period_kernel,
-    trajectory_sample_kernel,
-)
-from ..robot.kinematics import Kinematics
+from ..robot.kinematics import Kinematics, frame_pose_jacobian_kernel, pose_error_kernel
 from ..robot.profile import RobotProfile
 from .links import LinkBounds, PersonRegions, links_control_kernel
-from .qp import BoxQP, BoxSolver, make_solver
-from .trajectory import Trajectory
+from .qp import BoxQP, BoxSolver, make_solver, qp_kernel
+from .trajectory import Trajectory, trajectory_sample_kernel
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 #: A baseline's rule (svcctl.core.control.baselines): separation [m], joint velocities -> s in [0, 1].
 SpeedOverride = Callable[[float, FloatArray], float]
@@ -174,6 +172,8 @@ class Controller:
 
         ``adaptive-links`` uses ``person`` (the last measurement's regions, None before any)
         at time ``t_s`` instead of ``separation_m``.
+
+        Compiled: :func:`controller_period_kernel`.
         """
         cfg, lim, dt = self.cfg, self.lim, self.dt
         if self.links is not None:
@@ -220,7 +220,7 @@ class Controller:
 
     def _sample_task(self) -> None:
         """The task at the clock ``tau``: position and velocity into ``_p_traj``, ``_v_lin``
-        (:meth:`Trajectory.sample_into`, compiled: svcctl.core.fast.trajectory_sample_kernel)."""
+        (:meth:`Trajectory.sample_into`, compiled: svcctl.core.control.trajectory.trajectory_sample_kernel)."""
         trajectory_sample_kernel(
             self.traj.table, self.tau, self.traj.duration_s, self._p_traj, self._v_lin
         )
@@ -323,3 +323,117 @@ class Controller:
         self._safe_lo[:] = -band
         self._safe_hi[:] = band
         self._pinned[:] = False
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def control_kernel(
+    R: FloatArray,
+    p: FloatArray,
+    R_t: FloatArray,
+    p_t: FloatArray,
+    v_traj: FloatArray,
+    J: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    t_avail: float,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    qd_max: FloatArray,
+    A: FloatArray,
+    Jk: FloatArray,
+    k_p: FloatArray,
+    k_p_reg: float,
+    w_reg: float,
+    dt: float,
+    margin: float,
+    safe: bool,
+    band_from_box: bool,
+    s_override: float,
+    s_prev: float,
+    s_rise: float,
+    e: FloatArray,
+    v_fb: FloatArray,
+    qd_reg: FloatArray,
+    qd_brake: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    pinned: BoolArray,
+    H: FloatArray,
+    g: FloatArray,
+    u: FloatArray,
+) -> tuple[float, bool, bool, bool, float, bool]:
+    """One controller period without the rare paths: pose error (Eq. 7), Eq. 9, Eq. 5, the
+    executable braking box, Eq. 10 unconstrained and the time scaling.
+
+    Returns (s, u inside the box, a safe bound binds, any joint pinned, max_i T_i, the box is
+    not empty). With
+    ``band_from_box`` False the box is left as the caller filled it (sabotage modes).
+    """
+    n = q.shape[0]
+    pose_error_kernel(R, p, R_t, p_t, e)
+    for r in range(6):
+        v_fb[r] = k_p[r] * e[r]
+    for i in range(n):
+        qd_reg[i] = k_p_reg * (0.5 * (q_max[i] + q_min[i]) - q[i])
+        qd_brake[i] = min(max((t_avail - 2.5 * A[i] / Jk[i]) * A[i], 0.0), qd_max[i])
+    t_left = math.inf
+    if band_from_box:
+        t_left = bounds_kernel(
+            qd, qdd, t_avail, A, Jk, qd_max, dt, q, q_min, q_max, margin, safe, True,
+            lo, hi, safe_lo, safe_hi, pinned,
+        )  # fmt: skip
+    any_pinned = False
+    feasible = True
+    for i in range(n):
+        if pinned[i]:
+            any_pinned = True
+        if not lo[i] <= hi[i] + 1e-12:
+            feasible = False
+    # The time scaling follows the bound the box enforces: the steady speed from which the
+    # discrete joint still rests within the deadline (below Eq. 5's band when a/j is long).
+    qd_scale = qd_brake.copy()
+    if safe and band_from_box and math.isfinite(t_avail):
+        for i in range(n):
+            periods = deadline_periods_1(max(t_avail, 0.0), A[i], Jk[i], dt)
+            steady = -dt * stop_sum_1(0.0, periods, A[i], Jk[i] * dt)
+            qd_scale[i] = min(qd_scale[i], max(steady, 0.0))
+    s, inside, binds = qp_kernel(
+        J, v_fb, v_traj, qd_reg, w_reg, qd_scale, s_override, s_prev, s_rise,
+        lo, hi, safe_lo, safe_hi, H, g, u,
+    )  # fmt: skip
+    return s, inside and feasible, binds, any_pinned, t_left, feasible
+
+
+@jit
+def controller_period_kernel(
+    q: FloatArray, qd: FloatArray, qdd: FloatArray, tau: float, t_avail: float, safe: bool,
+    band_from_box: bool, s_override: float, s_prev: float, R_joint: FloatArray,
+    p_joint: FloatArray, axis: Any, R_frame: FloatArray, p_frame: FloatArray,
+    table: FloatArray, duration_s: float, R_t: FloatArray, lim: FloatArray, k_p: FloatArray,
+    gains: FloatArray, p_t: FloatArray, v_traj: FloatArray, e: FloatArray, v_fb: FloatArray,
+    ws: FloatArray, pinned: BoolArray, H: FloatArray,
+) -> tuple[float, bool, bool, bool, float, bool]:  # fmt: skip
+    """:meth:`svcctl.core.control.controller.Controller.step`'s compiled period in one call: the
+    kinematics (:func:`frame_pose_jacobian_kernel`), the task at clock ``tau``
+    (:func:`trajectory_sample_kernel` into ``p_t`` and ``v_traj[:3]``) and
+    :func:`control_kernel`. The arrays are packed: ``lim`` (5, n) = q_min, q_max, qd_max,
+    qdd_max, qddd_max; ``gains`` = k_p_reg, w_reg, dt, position margin, time-scale rise per
+    period; ``ws`` (8, n) = qd_reg, qd_brake, lo, hi, safe_lo, safe_hi, u, g (the outputs).
+    Returns what :func:`control_kernel` returns."""
+    n = q.shape[0]
+    R, p, J = np.empty((3, 3)), np.empty(3), np.empty((6, n))
+    R_i, p_i, J_w = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((6, n))
+    frame_pose_jacobian_kernel(q, R_joint, p_joint, axis, R_frame, p_frame, R_i, p_i, J_w, R, p, J)
+    trajectory_sample_kernel(table, tau, duration_s, p_t, v_traj[:3])
+    return control_kernel(
+        R, p, R_t, p_t, v_traj, J, q, qd, qdd, t_avail,
+        lim[0], lim[1], lim[2], lim[3], lim[4], k_p, gains[0], gains[1], gains[2], gains[3],
+        safe, band_from_box, s_override, s_prev, gains[4],
+        e, v_fb, ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], pinned, H, ws[7], ws[6],
+    )  # fmt: skip

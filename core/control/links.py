@@ -102,10 +102,12 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..braking.capability import braking_rollout
+from ..braking.discrete import accel_interval_1, stop_duration_1
 from ..errors import InputError
-from ..fast import accel_interval_1, pose_error_kernel, qp_kernel, stop_duration_1
 from ..robot.body import RobotBody
+from ..robot.kinematics import pose_error_kernel
 from ..robot.profile import JointArrays
+from .qp import qp_kernel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

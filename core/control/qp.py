@@ -20,14 +20,15 @@ solution is never passed on.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled import jit
 from ..errors import InputError, SolverError
-from ..fast import polish_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -54,7 +55,10 @@ def build_qp(
     ub: FloatArray,
     out: BoxQP | None = None,
 ) -> BoxQP:
-    """Eq. 10 in standard form (see module doc); fills ``out`` in place when given."""
+    """Eq. 10 in standard form (see module doc); fills ``out`` in place when given.
+
+    Compiled: :func:`qp_kernel`.
+    """
     n = J.shape[1]
     if out is None:
         out = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
@@ -127,6 +131,8 @@ def polish(x: FloatArray, qp: BoxQP, tol: float = 1e-7) -> FloatArray:
     Variables within ``tol`` of a bound are fixed there; the free ones solve
     ``H_ff x_f = -(g_f + H_fa x_a)``. The refined point is kept only if it stays in the box and
     its multipliers have the right signs (so it is the exact optimum); otherwise ``x`` is kept.
+
+    Compiled: :func:`polish_kernel`.
     """
     at_lb = x <= qp.lb + tol
     at_ub = x >= qp.ub - tol
@@ -180,3 +186,184 @@ def make_solver(name: str, n: int) -> BoxSolver:
     if name == "piqp":
         return PiqpBoxSolver(n)
     return QpsolversBoxSolver(name)
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def cholesky_kernel(M: FloatArray, L: FloatArray) -> bool:
+    """``M = L L^T`` (n, n), the lower factor written into ``L`` (zeros above the diagonal on
+    entry); False when ``M`` is not positive definite. The reference is numpy's
+    ``np.linalg.cholesky`` (tests/core/test_kernels.py); :func:`cholesky_solve_kernel` solves
+    with the factor. The one Cholesky of the compiled path: Eq. 10's optimum
+    (:func:`qp_kernel`) and the active-set polish (:func:`polish_kernel`) share it."""
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    return False
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    return True
+
+
+@jit
+def cholesky_solve_kernel(L: FloatArray, b: FloatArray, x: FloatArray) -> None:
+    """``x = (L L^T)^{-1} b`` (n,) with :func:`cholesky_kernel`'s factor: forward, then back
+    substitution in place (reference: ``scipy.linalg.cho_solve``)."""
+    n = b.shape[0]
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * x[k]
+        x[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * x[k]
+        x[i] = acc / L[i, i]
+
+
+@jit
+def qp_kernel(
+    J: FloatArray,
+    v_fb: FloatArray,
+    v_traj: FloatArray,
+    qd_reg: FloatArray,
+    w_reg: float,
+    qd_brake: FloatArray,
+    s_override: float,
+    s_prev: float,
+    s_rise: float,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    H: FloatArray,
+    g: FloatArray,
+    u: FloatArray,
+) -> tuple[float, bool, bool]:
+    """Eq. 10 without bounds and the time scaling of :mod:`svcctl.core.control.controller`.
+
+    Fills ``H = 2 (J^T J + w I)`` and ``g = -2 (J^T v_des + w qd_reg)`` for the box QP (as
+    :func:`build_qp` builds them, with
+    ``v_des = v_fb + s v_traj``) and ``u = -H^{-1} g``, the unconstrained optimum. ``s`` is
+    ``min(1, min_i qd_brake_i / |u_ff,i|, s_prev + s_rise)`` (``s_override`` replaces the band
+    when it is not NaN: the baselines). Returns (s, u inside [lo, hi], a safe bound binds).
+    """
+    m, n = J.shape
+    rhs_fb = np.empty(n)
+    rhs_ff = np.empty(n)
+    for i in range(n):
+        sf = 0.0
+        st = 0.0
+        for r in range(m):
+            sf += J[r, i] * v_fb[r]
+            st += J[r, i] * v_traj[r]
+        rhs_fb[i] = 2.0 * (sf + w_reg * qd_reg[i])
+        rhs_ff[i] = 2.0 * st
+        for j in range(i, n):
+            h = 0.0
+            for r in range(m):
+                h += J[r, i] * J[r, j]
+            H[i, j] = 2.0 * h
+            H[j, i] = 2.0 * h
+        H[i, i] += 2.0 * w_reg
+    # Cholesky H = L L^T, then both solves.
+    L = np.zeros((n, n))
+    if not cholesky_kernel(H, L):
+        return 0.0, False, True
+    u_fb = np.empty(n)
+    u_ff = np.empty(n)
+    cholesky_solve_kernel(L, rhs_fb, u_fb)
+    cholesky_solve_kernel(L, rhs_ff, u_ff)
+    if math.isnan(s_override):
+        s_band = math.inf
+        for i in range(n):
+            need = abs(u_ff[i])
+            if need > 1e-12:
+                s_band = min(s_band, qd_brake[i] / need)
+    else:
+        s_band = s_override
+    s = max(min(1.0, s_band, s_prev + s_rise), 0.0)
+    inside = True
+    binds = s < 1.0
+    for i in range(n):
+        u[i] = u_fb[i] + s * u_ff[i]
+        g[i] = -(rhs_fb[i] + s * rhs_ff[i])
+        if not (lo[i] <= u[i] <= hi[i]):  # also False for NaN
+            inside = False
+        if u[i] > safe_hi[i] or u[i] < safe_lo[i]:
+            binds = True
+    return s, inside, binds
+
+
+@jit
+def polish_kernel(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, x: FloatArray,
+                  tol: float) -> bool:  # fmt: skip
+    """:func:`svcctl.core.control.qp.polish` in place: refine ``x`` on its active set (exact KKT).
+
+    Returns False (``x`` untouched) when the refined point leaves the box or a multiplier
+    has the wrong sign; then the caller keeps the solver's ``x``.
+    """
+    n = x.shape[0]
+    y = x.copy()
+    free = np.empty(n, dtype=np.bool_)
+    nf = 0
+    for i in range(n):
+        if x[i] <= lb[i] + tol:
+            y[i] = lb[i]
+            free[i] = False
+        elif x[i] >= ub[i] - tol:
+            y[i] = ub[i]
+            free[i] = False
+        else:
+            free[i] = True
+            nf += 1
+    if nf > 0:
+        idx = np.empty(nf, dtype=np.int64)
+        k = 0
+        for i in range(n):
+            if free[i]:
+                idx[k] = i
+                k += 1
+        M = np.empty((nf, nf))
+        rhs = np.empty(nf)
+        for a in range(nf):
+            i = idx[a]
+            acc = -g[i]
+            for j in range(n):
+                if not free[j]:
+                    acc -= H[i, j] * y[j]
+            rhs[a] = acc
+            for b in range(nf):
+                M[a, b] = H[i, idx[b]]
+        L = np.zeros((nf, nf))  # Cholesky of the free block
+        if not cholesky_kernel(M, L):
+            return False
+        z = np.empty(nf)
+        cholesky_solve_kernel(L, rhs, z)
+        for a in range(nf):
+            y[idx[a]] = z[a]
+    for i in range(n):
+        if y[i] < lb[i] - 1e-12 or y[i] > ub[i] + 1e-12:
+            return False
+        if not free[i]:
+            grad = g[i]
+            for j in range(n):
+                grad += H[i, j] * y[j]
+            at_lb = y[i] == lb[i]
+            at_ub = y[i] == ub[i]
+            if at_lb and not at_ub and grad < -1e-9:
+                return False
+            if at_ub and not at_lb and grad > 1e-9:
+                return False
+    for i in range(n):
+        x[i] = min(max(y[i], lb[i]), ub[i])
+    return True

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled import jit
 from ..config.task import TrajectoryConfig
 from ..robot.kinematics import rpy_matrix
 
@@ -86,7 +87,7 @@ class Trajectory:
             [(float(a), float(u)) for a, u in zip(s.start, s.direction, strict=True)]
             for s in segments
         ]
-        #: The same segments for :func:`svcctl.core.fast.trajectory_sample_kernel` (the
+        #: The same segments for :func:`svcctl.core.control.trajectory.trajectory_sample_kernel` (the
         #: controller's compiled call), one row per segment, (S, 12): start time [s], duration
         #: [s], acceleration [m/s^2], peak speed [m/s], length [m], path before it [m], start
         #: point (3,) [m], unit direction (3,).
@@ -108,7 +109,10 @@ class Trajectory:
 
     def sample_into(self, tau: float, p_out: FloatArray, v_out: FloatArray) -> float:
         """:meth:`sample` writing position [m] and velocity [m/s] into ``p_out``, ``v_out`` (3,)
-        (the controller's per-period call: no arrays created); returns the path covered [m]."""
+        (the controller's per-period call: no arrays created); returns the path covered [m].
+
+        Compiled: :func:`trajectory_sample_kernel`.
+        """
         tau = min(max(tau, 0.0), self.duration_s)
         k = bisect.bisect_right(self._start_list, tau) - 1
         k = min(max(k, 0), len(self.segments) - 1)
@@ -154,3 +158,34 @@ def build_trajectory(cfg: TrajectoryConfig) -> Trajectory:
                 segs.append(TrapezoidSegment(a, b, cfg.acceleration_m_s2, cfg.velocity_m_s))
     rpy = cfg.orientation_rpy_rad if cfg.orientation_rpy_rad is not None else (math.pi, 0.0, 0.0)
     return Trajectory(segs, rpy_matrix(rpy))
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def trajectory_sample_kernel(
+    table: FloatArray, tau: float, duration_s: float, p_out: FloatArray, v_out: FloatArray
+) -> float:
+    """:meth:`svcctl.core.control.trajectory.Trajectory.sample_into` on its ``table`` (S, 12): the
+    position [m] and velocity [m/s] at clock ``tau`` [s] into ``p_out``, ``v_out`` (3,) and the
+    path covered [m] (:meth:`svcctl.core.control.trajectory.TrapezoidSegment.arc`, the same arithmetic)."""
+    tau = min(max(tau, 0.0), duration_s)
+    k = 0
+    for i in range(table.shape[0]):  # the last segment that started by tau (bisect_right)
+        if table[i, 0] <= tau:
+            k = i
+    T, a, v, L = table[k, 1], table[k, 2], table[k, 3], table[k, 4]
+    t = min(max(tau - table[k, 0], 0.0), T)
+    t_acc = v / a
+    if t < t_acc:
+        s, speed = 0.5 * a * t * t, a * t
+    elif t > T - t_acc:
+        r = T - t
+        s, speed = L - 0.5 * a * r * r, a * r
+    else:
+        s, speed = 0.5 * a * t_acc * t_acc + v * (t - t_acc), v
+    for i in range(3):  # p = start + s u, v = speed u
+        p_out[i] = table[k, 6 + i] + s * table[k, 9 + i]
+        v_out[i] = speed * table[k, 9 + i]
+    return float(table[k, 5] + s)

@@ -9,17 +9,18 @@ side. Clusters with fewer than ``min_points`` points are dropped as noise.
 
 Cell keys are packed into int64, ``np.unique`` lists the occupied cells, and a compiled
 union-find over the sorted keys (neighbours by binary search,
-:func:`svcctl.core.fast.cell_components_kernel`) labels the cell graph. Cost O(N log N).
+:func:`svcctl.core.perception.clustering.cell_components_kernel`) labels the cell graph. Cost O(N log N).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..fast import cell_components_kernel
+from ..compiled import jit
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -77,3 +78,48 @@ def cluster_xy(points: FloatArray, tolerance_m: float, min_points: int = 1) -> C
     relabel[keep] = np.arange(keep.shape[0], dtype=np.int64)
     labels = relabel[point_comp]
     return Clusters(labels=labels, sizes=counts[keep].astype(np.int64))
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def _root(parent: Any, a: int) -> int:
+    """Union-find root of a, halving the path on the way."""
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@jit
+def cell_components_kernel(cells: Any, span: int, comp: Any) -> int:
+    """Connected components of occupied grid cells under the 8-neighbourhood.
+
+    ``cells`` (M,) sorted unique keys ``i * span + j`` (:mod:`svcctl.core.perception.clustering`);
+    neighbours are found by binary search and joined by union-find. ``comp`` (M,) gets labels
+    0..n-1 numbered in order of each component's first cell (as scipy's
+    ``connected_components`` numbers them); returns n.
+    """
+    m = cells.shape[0]
+    parent = np.arange(m)
+    for c in range(m):
+        i = cells[c] // span
+        j = cells[c] - i * span
+        for d in range(4):  # half of the 8-neighbourhood: each pair once
+            di, dj = (1, 0) if d == 0 else (0, 1) if d == 1 else (1, 1) if d == 2 else (1, -1)
+            key = (i + di) * span + (j + dj)
+            pos = np.searchsorted(cells, key)
+            if pos < m and cells[pos] == key:
+                ra, rb = _root(parent, c), _root(parent, pos)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    n = 0
+    label = np.full(m, -1, dtype=np.int64)
+    for c in range(m):
+        r = _root(parent, c)
+        if label[r] < 0:
+            label[r] = n
+            n += 1
+        comp[c] = label[r]
+    return n

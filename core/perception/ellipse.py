@@ -29,12 +29,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from ..fast import ellipse_dual_kernel, hull_prefilter_kernel, max_level_kernel
+from ..compiled import jit
 from ..robot.workspace import Circle
 
 FloatArray = NDArray[np.float64]
@@ -105,7 +106,10 @@ class Ellipse:
         return math.pi * float(self.semi_axes[0] * self.semi_axes[1])
 
     def level(self, points: FloatArray) -> FloatArray:
-        """``(x - c)^T A (x - c)`` for points (N, 2): <= 1 inside, 1 on the boundary [-]."""
+        """``(x - c)^T A (x - c)`` for points (N, 2): <= 1 inside, 1 on the boundary [-].
+
+        Compiled: :func:`max_level_kernel`.
+        """
         d = np.asarray(points, dtype=np.float64).reshape(-1, 2) - self.center
         A = self.shape
         out: FloatArray = (
@@ -197,6 +201,8 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
     which bounds the area
     ratio to the optimum by ``(1 + tol)^(3/2)`` (after the caller's exact scaling). Returns (c, A) with
     ``c = sum u_i x_i`` and ``A = (sum u_i (x_i - c)(x_i - c)^T)^-1 / 2``.
+
+    Compiled: :func:`ellipse_dual_kernel`.
     """
     n = x.shape[0]
     Q = np.empty((n, 3))
@@ -294,7 +300,7 @@ def _dual_active_set(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]
 
 
 def _dual_active_set_fast(x: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
-    """:func:`_dual_active_set` compiled (:func:`svcctl.core.fast.ellipse_dual_kernel`, the
+    """:func:`_dual_active_set` compiled (:func:`svcctl.core.perception.ellipse.ellipse_dual_kernel`, the
     same steps); the numpy reference decides whenever the compiled one cannot (singular
     working set, non-finite result)."""
     try:
@@ -355,7 +361,7 @@ def _hull_vertices(x: FloatArray) -> IntArray:
     """Indices of the convex hull's vertices of x (N, 2), counter-clockwise (qhull).
 
     Above ``_PREFILTER_MIN_POINTS`` points, qhull sees only the subset with the same hull that
-    :func:`svcctl.core.fast.hull_prefilter_kernel` keeps (about 4% of a person's footprint,
+    :func:`svcctl.core.perception.ellipse.hull_prefilter_kernel` keeps (about 4% of a person's footprint,
     ~sqrt(N) columns): the result is the same, at a fraction of the cost.
 
     Raises:
@@ -498,3 +504,264 @@ def ellipse_circle_distance(ellipse: Ellipse, circle: Circle) -> EllipseCircleDi
     if cp.inside:
         return EllipseCircleDistance(0.0, c)
     return EllipseCircleDistance(max(0.0, cp.distance_m - circle.radius_m), cp.point)
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def ellipse_dual_kernel(
+    x: FloatArray, tol: float, max_iter: int, inner_tol: float, newton_tol: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`svcctl.core.perception.ellipse._dual_active_set`, compiled: the dual active-set
+    method for the minimum-area enclosing ellipse of x (n, 2). Returns (c (2,), A (2, 2))."""
+    n = x.shape[0]
+    Q = np.empty((n, 3))
+    for i in range(n):
+        Q[i, 0], Q[i, 1], Q[i, 2] = x[i, 0], x[i, 1], 1.0
+    _, V = np.linalg.eigh(x.T @ x)
+    along = x @ V[:, 1]
+    i0, i1 = int(np.argmin(along)), int(np.argmax(along))
+    e0, e1 = x[i1, 0] - x[i0, 0], x[i1, 1] - x[i0, 1]
+    side = e0 * (x[:, 1] - x[i0, 1]) - e1 * (x[:, 0] - x[i0, 0])
+    W = np.empty(n + 8, dtype=np.int64)
+    u = np.empty(n + 8)
+    W[0], W[1] = i0, i1
+    m = 2
+    for k in (int(np.argmax(side)), int(np.argmin(side))):
+        seen = False
+        for a in range(m):
+            if W[a] == k:
+                seen = True
+        if not seen and abs(side[k]) > 1e-9 * (e0 * e0 + e1 * e1):
+            W[m] = k
+            m += 1
+    for a in range(m):
+        u[a] = 1.0 / m
+    Minv = np.eye(3)
+    h_u = -math.inf
+    for _ in range(max_iter):
+        QW = Q[W[:m]]
+        uw = u[:m]
+        M = (QW * uw.reshape(-1, 1)).T @ QW
+        Minv = np.linalg.inv(M)  # type: ignore[assignment]  # stubs widen inv's dtype
+        G = QW @ Minv @ QW.T
+        g = np.diag(G).copy()
+        if g.max() - g.min() > 3.0 * inner_tol:
+            K = np.ones((m + 1, m + 1))
+            K[:m, :m] = -(G * G)
+            K[m, m] = 0.0
+            rhs = np.zeros(m + 1)
+            rhs[:m] = -g
+            D = np.linalg.lstsq(K, rhs)[0][:m]
+            slope = float(g @ D)
+            if slope > newton_tol:
+                alpha, block = 1.0, -1
+                if D.min() < 0.0:
+                    best = math.inf
+                    for a in range(m):
+                        if D[a] < 0.0:
+                            r = -uw[a] / D[a]
+                            if r < best:
+                                best, block = r, a
+                    if best < 1.0:
+                        alpha = best
+                    else:
+                        block = -1
+                if h_u > -math.inf:
+                    h0 = h_u
+                else:
+                    sgn, ld = np.linalg.slogdet(M)
+                    h0 = ld if sgn > 0 else -math.inf
+                un = uw.copy()
+                found = block >= 0 and alpha <= 1e-12
+                while not found and alpha > 1e-12:
+                    trial = uw + alpha * D
+                    sgn, ld = np.linalg.slogdet((QW * trial.reshape(-1, 1)).T @ QW)
+                    h_t = ld if sgn > 0 else -math.inf
+                    if h_t > h0 + 0.25 * alpha * slope:
+                        un, h_u, found = trial, h_t, True
+                    else:
+                        alpha *= 0.5
+                        block = -1
+                if found:
+                    un = np.maximum(un, 0.0)
+                    if block >= 0:
+                        un[block] = 0.0
+                    if un.min() <= 1e-14:
+                        mm = 0
+                        for a in range(m):
+                            if un[a] > 1e-14:
+                                W[mm] = W[a]
+                                un[mm] = un[a]
+                                mm += 1
+                        m = mm
+                        un = un[:m].copy()
+                        h_u = -math.inf
+                    s = un.sum()
+                    for a in range(m):
+                        u[a] = un[a] / s
+                    continue
+        g_all = ((Q @ Minv) * Q).sum(axis=1)
+        if g_all.max() <= 3.0 * (1.0 + tol):
+            break
+        viol = g_all > 3.0 * (1.0 + tol)
+        for a in range(m):
+            viol[W[a]] = False
+        if not viol.any():
+            break
+        local = np.zeros(n, dtype=np.bool_)
+        any_local = False
+        for i in range(n):
+            if viol[i] and g_all[i] >= g_all[i - 1] and g_all[i] >= g_all[(i + 1) % n]:
+                local[i] = True
+                any_local = True
+        enter = np.flatnonzero(local if any_local else viol)
+        if enter.size > 6:
+            enter = enter[np.argsort(-g_all[enter])[:6]]
+        ne = enter.size
+        for j in enter:
+            if m >= W.shape[0]:
+                break
+            k_j = g_all[j]
+            lam = (k_j - 3.0) / (3.0 * (k_j - 1.0)) / ne
+            for a in range(m):
+                u[a] *= 1.0 - lam
+            W[m] = j
+            u[m] = lam
+            m += 1
+        h_u = -math.inf
+    xw = x[W[:m]]
+    uw = u[:m]
+    c = uw @ xw
+    d = xw - c
+    S = (d * uw.reshape(-1, 1)).T @ d
+    A = np.linalg.inv(S) / 2.0
+    return c, A  # type: ignore[return-value, unused-ignore]  # some stubs widen inv's dtype
+
+
+@jit
+def max_level_kernel(x: FloatArray, c: FloatArray, A: FloatArray) -> float:
+    """``max_i (x_i - c)^T A (x_i - c)`` over x (N, 2), in the order of
+    :meth:`svcctl.core.perception.ellipse.Ellipse.level` (so the same rounding) [-]."""
+    best = -math.inf
+    for i in range(x.shape[0]):
+        d0, d1 = x[i, 0] - c[0], x[i, 1] - c[1]
+        v: float = A[0, 0] * d0**2 + 2.0 * A[0, 1] * d0 * d1 + A[1, 1] * d1**2
+        if v > best or v != v:  # NaN propagates, as np.max would
+            best = v
+            if v != v:
+                return v
+    return best
+
+
+@jit
+def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """z of (a - o) x (b - o): > 0 when b is left of the directed line o -> a."""
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@jit
+def _chain(x: FloatArray, order: Any, sign: float) -> Any:
+    """Andrew's monotone chain over x[order] (sorted by x, then y): the lower hull for
+    ``sign = 1``, the upper hull for ``sign = -1``, both left to right (indices into x)."""
+    out = np.empty(order.shape[0], dtype=np.int64)
+    m = 0
+    for i in order:
+        while m >= 2:
+            o, a = out[m - 2], out[m - 1]
+            if sign * _cross(x[o, 0], x[o, 1], x[a, 0], x[a, 1], x[i, 0], x[i, 1]) > 0.0:
+                break
+            m -= 1
+        out[m] = i
+        m += 1
+    return out[:m]
+
+
+@jit
+def _chain_at(x: FloatArray, chain: Any, xb: FloatArray, worst: float) -> FloatArray:
+    """The chain's height at each of the sorted abscissae xb [m]; NaN outside its x-range. At a
+    vertical edge the ``worst`` (+1: higher, -1: lower) end counts."""
+    out = np.full(xb.shape[0], np.nan)
+    m = chain.shape[0]
+    j = 0
+    for b in range(xb.shape[0]):
+        v = xb[b]
+        if m < 2 or v < x[chain[0], 0] or v > x[chain[m - 1], 0]:
+            continue
+        while j < m - 2 and x[chain[j + 1], 0] < v:
+            j += 1
+        ax, ay, bx, by = x[chain[j], 0], x[chain[j], 1], x[chain[j + 1], 0], x[chain[j + 1], 1]
+        if bx > ax:
+            out[b] = ay + (by - ay) * ((v - ax) / (bx - ax))
+        else:
+            out[b] = max(worst * ay, worst * by) * worst
+    return out
+
+
+@jit
+def hull_prefilter_kernel(x: FloatArray, n_columns: int, keep: BoolArray) -> int:
+    """A subset of x (N, 2) with the same convex hull, marked in ``keep`` (N,); returns its size.
+
+    K = the lowest and the highest point of each of ``n_columns`` equal x-columns: hull(K) lies
+    inside hull(x), so a point strictly inside hull(K) is no vertex of hull(x) and can go. Per
+    column, the heights of hull(K)'s lower chain L and upper chain U at the column's two edges
+    bound an interval ``max(L) + eps < y < min(U) - eps`` (L convex, U concave: the extremes
+    over the column are at its edges) whose points are strictly inside and are dropped;
+    ``eps = 1e-12`` of the extent [m]. K and every other point stay.
+    """
+    N: int = x.shape[0]
+    keep[:] = True
+    if N < 4:
+        return N
+    x0, x1, y0, y1 = x[0, 0], x[0, 0], x[0, 1], x[0, 1]
+    for i in range(N):
+        x0, x1 = min(x0, x[i, 0]), max(x1, x[i, 0])
+        y0, y1 = min(y0, x[i, 1]), max(y1, x[i, 1])
+    width = x1 - x0
+    extent = max(width, y1 - y0)
+    if not (width > 0.0 and extent < math.inf):
+        return N
+    column = np.empty(N, dtype=np.int64)
+    low = np.full(n_columns, -1, dtype=np.int64)
+    high = np.full(n_columns, -1, dtype=np.int64)
+    for i in range(N):
+        k = min(int((x[i, 0] - x0) / width * n_columns), n_columns - 1)
+        column[i] = k
+        if low[k] < 0 or x[i, 1] < x[low[k], 1]:
+            low[k] = i
+        if high[k] < 0 or x[i, 1] > x[high[k], 1]:
+            high[k] = i
+    cand = np.empty(2 * n_columns, dtype=np.int64)
+    m = 0
+    for k in range(n_columns):
+        if low[k] >= 0:
+            cand[m] = low[k]
+            m += 1
+            if high[k] != low[k]:
+                cand[m] = high[k]
+                m += 1
+    cand = cand[:m]
+    by_y = cand[np.argsort(x[cand, 1], kind="mergesort")]
+    order = by_y[np.argsort(x[by_y, 0], kind="mergesort")]  # by x, then y
+    edges = np.empty(n_columns + 1)
+    for k in range(n_columns + 1):
+        edges[k] = x0 + width * (k / n_columns)
+    lower = _chain_at(x, _chain(x, order, 1.0), edges, 1.0)
+    upper = _chain_at(x, _chain(x, order, -1.0), edges, -1.0)
+    eps = 1e-12 * extent
+    y_lo = np.empty(n_columns)
+    y_hi = np.empty(n_columns)
+    for k in range(n_columns):
+        a, b, c, d = lower[k], lower[k + 1], upper[k], upper[k + 1]
+        if a == a and b == b and c == c and d == d:
+            y_lo[k], y_hi[k] = max(a, b) + eps, min(c, d) - eps
+        else:  # a column edge outside hull(K)'s x-range: drop nothing there
+            y_lo[k], y_hi[k] = math.inf, -math.inf
+    n_keep: int = N
+    for i in range(N):
+        k = column[i]
+        if y_lo[k] < x[i, 1] < y_hi[k]:
+            keep[i] = False
+            n_keep -= 1
+    return n_keep

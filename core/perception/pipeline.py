@@ -44,13 +44,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ..fast import crop_kernel
+from ..compiled import jit
 from ..robot.body import Capsules, points_inside
 from ..robot.workspace import Circle
 from .clustering import cluster_xy
@@ -299,7 +299,7 @@ class Perception:
 
     def _crop(self, c: NDArray[np.floating]) -> tuple[FloatArray, int]:
         """Steps 1-5 on the (possibly strided) grid, compiled
-        (:func:`svcctl.core.fast.crop_kernel`) -> (points (M, 3) in the base frame [m], n_valid).
+        (:func:`svcctl.core.perception.pipeline.crop_kernel`) -> (points (M, 3) in the base frame [m], n_valid).
 
         The range test and the base-frame height ``z_b = R[2] . p + t_z`` (floor and crop-box
         height) run in the cloud's precision before any copy, so only the points above the floor
@@ -345,7 +345,10 @@ class Perception:
     def filter_points(
         self, cloud: NDArray[np.floating], robot_capsules: Capsules | None
     ) -> tuple[FloatArray, int, int, int]:
-        """Steps 1-6: (points (M, 3) in the base frame [m], n_input, n_examined, n_valid)."""
+        """Steps 1-6: (points (M, 3) in the base frame [m], n_input, n_examined, n_valid).
+
+        Compiled: :func:`crop_kernel`.
+        """
         c, n_input = self._grid(cloud)
         pb, n_valid = self._crop(c)
         if robot_capsules is not None and pb.shape[0] > 0:
@@ -493,3 +496,40 @@ class Perception:
             unobserved_separation_m=d_u,
             inside_cells=inside,
         )
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def crop_kernel(c: Any, zrow: Any, r2_lim: Any, z_lim: Any, R: FloatArray, t: FloatArray,
+                xy_lo: FloatArray, xy_hi: FloatArray, out: FloatArray) -> tuple[int, int]:  # fmt: skip
+    """:meth:`svcctl.core.perception.pipeline.Perception.filter_points`' steps before the
+    self-filter, fused: for each point p of c (H, W, 3) in the sensor frame, in c's precision,
+    ``valid = r2_lim[0] < |p|^2 < r2_lim[1]`` (NaN/Inf fail) and the base-frame height
+    ``z_b = zrow . p + zrow[3]`` in ``(z_lim[0], z_lim[1]]``; the survivors are mapped in float64
+    to ``R p + t`` and kept when x, y lie in ``[xy_lo, xy_hi]``. They fill ``out`` (H*W, 3) in
+    row-major order. Returns (number kept, number valid)."""
+    m = 0
+    n_valid = 0
+    r2min, r2max = r2_lim[0], r2_lim[1]
+    zlo, zhi = z_lim[0], z_lim[1]
+    for i in range(c.shape[0]):
+        for j in range(c.shape[1]):
+            x, y, z = c[i, j, 0], c[i, j, 1], c[i, j, 2]
+            r2 = x * x + y * y + z * z
+            if not (r2 < r2max and r2 > r2min):
+                continue
+            n_valid += 1
+            zb = x * zrow[0] + y * zrow[1] + z * zrow[2] + zrow[3]
+            if not (zb > zlo and zb <= zhi):
+                continue
+            xd, yd, zd = float(x), float(y), float(z)
+            bx = R[0, 0] * xd + R[0, 1] * yd + R[0, 2] * zd + t[0]
+            by = R[1, 0] * xd + R[1, 1] * yd + R[1, 2] * zd + t[1]
+            if not (xy_lo[0] <= bx <= xy_hi[0] and xy_lo[1] <= by <= xy_hi[1]):
+                continue
+            out[m, 0], out[m, 1] = bx, by
+            out[m, 2] = R[2, 0] * xd + R[2, 1] * yd + R[2, 2] * zd + t[2]
+            m += 1
+    return m, n_valid

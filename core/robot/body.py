@@ -32,8 +32,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ..compiled import jit
 from ..errors import InputError
-from ..fast import points_inside_kernel
 from .capsule_fit import fit_capsule
 from .kinematics import revolute_chain_tables
 from .model import build_collision, build_model
@@ -93,7 +93,7 @@ def points_inside(points: FloatArray, capsules: Capsules, margin: float = 0.0) -
 
     Points outside the capsules' joint bounding box (grown by margin) are rejected first; the
     others get the exact point-to-segment distance of :func:`segment_distances`, compiled
-    (:func:`svcctl.core.fast.points_inside_kernel`).
+    (:func:`svcctl.core.robot.body.points_inside_kernel`).
     """
     p = np.asarray(points)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -103,7 +103,7 @@ def points_inside(points: FloatArray, capsules: Capsules, margin: float = 0.0) -
         return mask
     lim = np.ascontiguousarray(capsules.radius + margin, dtype=np.float64)
     lo, hi = capsules.bounds(margin)
-    # The exact point-to-segment test of segment_distances, compiled (svcctl.core.fast).
+    # The exact point-to-segment test of segment_distances, compiled (points_inside_kernel below).
     points_inside_kernel(
         np.ascontiguousarray(p, dtype=np.float64),
         np.ascontiguousarray(capsules.a),
@@ -355,3 +355,31 @@ def _capsule_table(
         tuple(names),
         fitted,
     )
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def points_inside_kernel(p: FloatArray, a: FloatArray, b: FloatArray, lim: FloatArray,
+                         lo: FloatArray, hi: FloatArray, out: BoolArray) -> None:  # fmt: skip
+    """:func:`svcctl.core.robot.body.points_inside`: ``out[n]`` = point n within ``lim[k]`` of
+    segment ``[a_k, b_k]`` for some k (``t = clip((p-a).(b-a)/|b-a|^2, 0, 1)``). Points outside
+    the box [lo, hi] (which holds every grown capsule) are outside without a distance."""
+    K = a.shape[0]
+    for n in range(p.shape[0]):
+        px, py, pz = p[n, 0], p[n, 1], p[n, 2]
+        hit = False
+        if lo[0] <= px <= hi[0] and lo[1] <= py <= hi[1] and lo[2] <= pz <= hi[2]:
+            for k in range(K):
+                abx, aby, abz = b[k, 0] - a[k, 0], b[k, 1] - a[k, 1], b[k, 2] - a[k, 2]
+                apx, apy, apz = px - a[k, 0], py - a[k, 1], pz - a[k, 2]
+                L2 = abx * abx + aby * aby + abz * abz
+                t = 0.0
+                if L2 > 0.0:
+                    t = min(max((apx * abx + apy * aby + apz * abz) / L2, 0.0), 1.0)
+                dx, dy, dz = apx - t * abx, apy - t * aby, apz - t * abz
+                if dx * dx + dy * dy + dz * dz <= lim[k] * lim[k]:
+                    hit = True
+                    break
+        out[n] = hit

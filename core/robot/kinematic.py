@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..fast import rate_limit_kernel
+from ..compiled import jit
 from .profile import JointArrays
 
 FloatArray = NDArray[np.float64]
@@ -36,7 +36,7 @@ class KinematicRobot:
         """Advance one period under ``command`` [rad/s]; True when the limiter clipped it.
 
         ``a = clip((c - qd)/dt, qdd -+ j dt, -+a_max)``, ``qd' = clip(qd + a dt, -+qd_max)``,
-        ``q' = q + (qd + qd') dt / 2`` (:func:`svcctl.core.fast.rate_limit_kernel`).
+        ``q' = q + (qd + qd') dt / 2`` (:func:`svcctl.core.robot.kinematic.rate_limit_kernel`).
         """
         lim = self.limits
         if not (isinstance(command, np.ndarray) and command.dtype == np.float64):
@@ -48,3 +48,34 @@ class KinematicRobot:
         if clipped:
             self.clipped_cycles += 1
         return bool(clipped)
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def rate_limit_kernel(
+    command: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    qd_max: FloatArray,
+    qdd_max: FloatArray,
+    qddd_max: FloatArray,
+    dt: float,
+    tolerance: float,
+) -> bool:
+    """:meth:`svcctl.core.robot.kinematic.KinematicRobot.step` in place; True when it clipped."""
+    clipped = False
+    for i in range(q.shape[0]):
+        a = (command[i] - qd[i]) / dt
+        jdt = qddd_max[i] * dt
+        a = min(max(a, qdd[i] - jdt), qdd[i] + jdt)
+        a = min(max(a, -qdd_max[i]), qdd_max[i])
+        v = min(max(qd[i] + a * dt, -qd_max[i]), qd_max[i])
+        if abs(v - command[i]) > tolerance:
+            clipped = True
+        q[i] += 0.5 * (qd[i] + v) * dt
+        qdd[i] = (v - qd[i]) / dt
+        qd[i] = v
+    return clipped

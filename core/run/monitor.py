@@ -5,7 +5,7 @@ It does not trust the controller's numbers. From the robot's *actual* state at e
 periods the discrete robot needs to rest, braking as fast as the rate limiter allows (the exact
 count, checked against a linear program over every acceleration sequence and against Ruckig's
 continuous stop; wherever the verdict is within two periods it also rolls the braking out period
-by period through the rate limiter's arithmetic, :func:`svcctl.core.fast.monitor_periods_kernel`),
+by period through the rate limiter's arithmetic, :func:`svcctl.core.run.monitor.monitor_periods_kernel`),
 and requires every joint to be at rest before a person walking at
 :math:`v_h` from the *true* position (synthetic runs) or the measured one (replays) could reach
 the workspace circle:
@@ -19,13 +19,21 @@ scripted person never walks faster than :math:`v_h`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..fast import monitor_periods_1, monitor_periods_kernel, workspace_excess_kernel
+from ..braking.discrete import (
+    discrete_rollout,
+    discrete_stop_periods,
+    rollout_periods_1,
+    stop_periods_1,
+)
+from ..compiled import jit
+from ..robot.kinematics import forward_kinematics_kernel
 from ..robot.profile import JointArrays
 from ..robot.workspace import Circle
 
@@ -70,7 +78,7 @@ def braking_rollout_s(
     """Per row of qd, qdd (T, n): the discrete robot's time to rest [s], slowest joint (T,).
 
     The exact stop count everywhere; rows within two periods of ``t_col_s`` [s] (all rows when
-    None) are also rolled out period by period (:func:`svcctl.core.fast.monitor_periods_kernel`).
+    None) are also rolled out period by period (:func:`svcctl.core.run.monitor.monitor_periods_kernel`).
     """
     out = np.zeros(qd.shape[0])
     if qd.shape[0]:
@@ -82,6 +90,18 @@ def braking_rollout_s(
             limits.qdd_max, limits.qddd_max, dt_s, t_col, out,
         )  # fmt: skip
     return out * dt_s
+
+
+def monitor_periods(v: float, a: float, A: float, J: float, dt: float, t_col: float) -> int:
+    """The monitor's stop count for one joint from (v [rad/s], a [rad/s^2]): the exact count of
+    :func:`svcctl.core.braking.discrete.discrete_stop_periods`, and within two periods of the
+    time to collision ``t_col`` [s] the larger of it and the explicit roll-out's
+    (:func:`svcctl.core.braking.discrete.discrete_rollout`). Compiled: :func:`monitor_periods_1`
+    (one joint), :func:`monitor_periods_kernel` (every row and joint)."""
+    k = discrete_stop_periods(v, a, A, J, dt)
+    if k * dt >= t_col - 2.0 * dt:
+        k = max(k, len(discrete_rollout(v, a, A, J, dt)) - 1)
+    return k
 
 
 def joint_braking_s(
@@ -183,6 +203,8 @@ def workspace_excess_m(
     robot was far enough inside at the last evaluated row that it cannot have reached the circle
     since, at ``sum_i |qd_i| lever_i`` (:func:`lever_arms_m`); skipped rows hold that bound
     (negative). So every period is judged, at a fraction of the forward kinematics.
+
+    Compiled: :func:`workspace_excess_kernel`.
     """
     rows = q.shape[0]
     out = np.zeros(rows)
@@ -211,3 +233,85 @@ def workspace_excess_m(
             out[k] = -margin
             k += 1
     return out
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@jit
+def monitor_periods_kernel(
+    qd: FloatArray,
+    qdd: FloatArray,
+    A: FloatArray,
+    J: FloatArray,
+    dt: float,
+    t_col: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`monitor_periods` per row (T, n), slowest joint -> ``out`` (T,): the exact count of
+    :func:`stop_periods_1` for every joint, and wherever it comes within two periods of the time
+    to collision ``t_col`` (T,) [s], also the explicit roll-out of :func:`rollout_periods_1` (the
+    larger of the two is kept; they agree, tests/core/test_kernels.py)."""
+    rows, n = qd.shape
+    for r in range(rows):
+        worst = 0
+        for i in range(n):
+            worst = max(worst, monitor_periods_1(qd[r, i], qdd[r, i], A[i], J[i], dt, t_col[r]))
+        out[r] = worst
+
+
+@jit
+def monitor_periods_1(v: float, a: float, A: float, J: float, dt: float, t_col: float) -> int:
+    """:func:`monitor_periods` compiled, for one joint: the exact count of
+    :func:`stop_periods_1`, and within two periods of ``t_col`` [s] the larger of it and the
+    roll-out's (:func:`rollout_periods_1`)."""
+    k = stop_periods_1(v, a, A, J, dt)
+    if k * dt >= t_col - 2.0 * dt:
+        k = max(k, rollout_periods_1(v, a, A, J, dt))
+    return k
+
+
+@jit
+def workspace_excess_kernel(
+    q: FloatArray, speed: FloatArray, R_joint: FloatArray, p_joint: FloatArray, axis: Any,
+    parent: Any, a_local: FloatArray, b_local: FloatArray, radius: FloatArray, cx: float,
+    cy: float, r_circle: float, dt: float, out: FloatArray,
+) -> int:  # fmt: skip
+    """:func:`svcctl.core.run.monitor.workspace_excess_m` compiled, for a body whose model
+    :func:`forward_kinematics_kernel` handles: per row of q (T, n) the robot's reach beyond the
+    circle (centre (cx, cy), radius r_circle [m]) into ``out`` (T,), exact
+    (:func:`svcctl.core.run.monitor.body_excess_m`: capsule k's ends ``R_j a_k + p_j`` in its
+    parent joint j's frame, 0 the base) at the rows it evaluates, the lever-arm bound
+    ``speed`` (T,) [m/s] at the rows it skips. Returns the rows evaluated exactly."""
+    rows, n = q.shape
+    R_i, p_i, J_w = np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)), np.empty((6, n))
+    R_i[0] = np.eye(3)  # the base (pinocchio's universe joint)
+    p_i[0] = 0.0
+    K = a_local.shape[0]
+    evaluated = 0
+    k = 0
+    while k < rows:
+        forward_kinematics_kernel(q[k], R_joint, p_joint, axis, R_i[1:], p_i[1:], J_w)
+        worst = -math.inf
+        for c in range(K):
+            R, t = R_i[parent[c]], p_i[parent[c]]
+            ends = 0.0
+            for e in range(2):
+                x = a_local[c] if e == 0 else b_local[c]
+                # numpy's einsum sums R[i, 0] x0, R[i, 1] x1, R[i, 2] x2 left to right
+                ex = ((R[0, 0] * x[0] + R[0, 1] * x[1]) + R[0, 2] * x[2]) + t[0]
+                ey = ((R[1, 0] * x[0] + R[1, 1] * x[1]) + R[1, 2] * x[2]) + t[1]
+                d = math.hypot(ex - cx, ey - cy)
+                ends = d if e == 0 else max(ends, d)
+            worst = max(worst, ends + radius[c])
+        out[k] = worst - r_circle
+        evaluated += 1
+        margin = -out[k]
+        k += 1
+        while k < rows:
+            margin -= dt * max(speed[k - 1], speed[k])
+            if margin <= 1e-6:  # close enough to the circle: evaluate this row exactly
+                break
+            out[k] = -margin
+            k += 1
+    return evaluated

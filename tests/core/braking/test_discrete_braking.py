@@ -17,8 +17,14 @@ import pytest
 from scipy.optimize import linprog
 from support import ruckig_stop
 
-from svcctl.core.braking.discrete import discrete_rollout, discrete_stop_periods, releases_in_time
-from svcctl.core.fast import braking_accel_1, rate_limit_kernel, stop_periods_1
+from svcctl.core.braking.discrete import (
+    braking_accel_1,
+    discrete_rollout,
+    discrete_stop_periods,
+    releases_in_time,
+    stop_periods_1,
+)
+from svcctl.core.robot.kinematic import rate_limit_kernel
 
 DT = 1e-3
 
@@ -99,7 +105,7 @@ def test_the_braking_step_is_time_optimal_at_the_full_jerk_limit_without_undersh
         q, qd, qdd = np.zeros(1), np.array([v]), np.array([a])
         accels = []
         for _k in range(n):
-            c = qd + braking_accel_1(qd[0], qdd[0], A, J, DT) * DT  # paired in test_fast
+            c = qd + braking_accel_1(qd[0], qdd[0], A, J, DT) * DT  # paired in test_kernels
             clipped = rate_limit_kernel(
                 c, q, qd, qdd, np.array([10.0]), np.array([A]), np.array([J]), DT, 1e-9
             )

@@ -14,9 +14,9 @@ from svcctl.core.braking.discrete import (
     discrete_stop_periods,
     next_accel_interval,
     stop_duration,
+    stop_periods_1,
 )
 from svcctl.core.braking.safe_bounds import braking_command, command_bounds
-from svcctl.core.fast import stop_periods_1
 from svcctl.core.robot.profile import load_robot_profile
 
 LIM = load_robot_profile("franka-panda").arrays()
@@ -53,7 +53,7 @@ def test_the_interval_is_every_admissible_next_acceleration(
     v, a = 3.0 * v_frac * scale, a_frac * A
     lo, hi, ok = next_accel_interval(v, a, n, A, J, DT)
     grid = np.linspace(max(-A, a - J * DT), min(A, a + J * DT), 401)
-    # the compiled stop count (test_fast pairs it with the reference) keeps this brute force fast
+    # the compiled stop count (test_kernels pairs it with the reference) keeps this brute force fast
     fits = np.array([stop_periods_1(v + x * DT, x, A, J, DT) <= n for x in grid])
     if fits.any():
         assert ok

@@ -283,8 +283,7 @@ def test_a_sheet_whose_1khz_stop_outlasts_eq3_is_refused(tmp_path: Path) -> None
 def test_the_discrete_stop_check_is_the_supremum_over_speeds() -> None:
     """discrete_worst_stop_s against the stop count on a grid of speeds and accelerations: no
     state of the sheet stops slower than the returned supremum says."""
-    from svcctl.core.braking.discrete import discrete_worst_stop_s
-    from svcctl.core.fast import stop_periods_1
+    from svcctl.core.braking.discrete import discrete_worst_stop_s, stop_periods_1
 
     for A, J in ((15.0, 7500.0), (1.0, 20000.0), (3.0, 20000.0), (30.0, 100.0)):
         excess, _ = discrete_worst_stop_s(2.0, A, J, 1e-3)

@@ -71,7 +71,7 @@ def test_empty_and_errors() -> None:
     )
 )
 def test_cell_components_match_scipy(ij: list[tuple[int, int]]) -> None:
-    from svcctl.core.fast import cell_components_kernel
+    from svcctl.core.perception.clustering import cell_components_kernel
 
     span = 1 << 31
     pairs = np.array(sorted(ij), dtype=np.int64)  # sorted (i, j): the order of their keys

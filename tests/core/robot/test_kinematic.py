@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from svcctl.core.braking.paths import braking_paths
-from svcctl.core.fast import braking_command_kernel
+from svcctl.core.braking.safe_bounds import braking_command_kernel
 from svcctl.core.robot.kinematic import KinematicRobot
 from svcctl.core.robot.profile import load_robot_profile
 

@@ -66,7 +66,7 @@ def test_unreachable_start_pose_is_an_input_error(kin: Kinematics) -> None:
 
 @pytest.mark.parametrize("robot", ["franka-panda", "ur5", "xarm7", "z1"])
 def test_the_compiled_pose_and_jacobian_are_pinocchios(robot: str) -> None:
-    """The controller's compiled path (svcctl.core.fast.frame_pose_jacobian_kernel) against
+    """The controller's compiled path (svcctl.core.robot.kinematics.frame_pose_jacobian_kernel) against
     pinocchio's update / pose / jacobian, far outside the joint limits too (with pinocchio 4.1's
     wheels the bits are the same; the tolerance is round-off only)."""
     profile = load_robot_profile(robot)

@@ -1,37 +1,56 @@
-"""The numba fast path against its readable numpy references."""
+"""The compiled fast path against its readable numpy references, and the pairs naming each other.
+
+Every kernel sits at the end of its concept's module (issue 17); the pairs are found by walking
+the package, not listed by hand.
+"""
 
 from __future__ import annotations
 
+import importlib
+import inspect
+import pkgutil
+import re
+from types import ModuleType
+from typing import Any
+
+import numba
 import numpy as np
 import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.linalg import cho_solve
 
+import svcctl.core
 from svcctl.core.braking import discrete as braking
-from svcctl.core.braking.discrete import stop_duration
-from svcctl.core.braking.safe_bounds import braking_command, command_bounds
-from svcctl.core.control.qp import build_qp
-from svcctl.core.control.trajectory import Trajectory, TrapezoidSegment, back_and_forth
-from svcctl.core.fast import (
+from svcctl.core.braking.discrete import (
     accel_interval_1,
-    bounds_kernel,
     braking_accel_1,
-    braking_command_kernel,
-    monitor_periods_kernel,
-    pose_error_kernel,
-    qp_kernel,
-    rate_limit_kernel,
     release_accel_1,
     release_sum_1,
     rollout_periods_kernel,
+    stop_duration,
     stop_duration_1,
     stop_periods_1,
     stop_sum_1,
+)
+from svcctl.core.braking.safe_bounds import (
+    bounds_kernel,
+    braking_command,
+    braking_command_kernel,
+    command_bounds,
+)
+from svcctl.core.control.qp import build_qp, cholesky_kernel, cholesky_solve_kernel, qp_kernel
+from svcctl.core.control.trajectory import (
+    Trajectory,
+    TrapezoidSegment,
+    back_and_forth,
     trajectory_sample_kernel,
 )
-from svcctl.core.robot.kinematics import Pose, pose_error, revolute_chain_tables
+from svcctl.core.robot.kinematic import rate_limit_kernel
+from svcctl.core.robot.kinematics import Pose, pose_error, pose_error_kernel, revolute_chain_tables
 from svcctl.core.robot.profile import load_robot_profile
+from svcctl.core.run.monitor import monitor_periods_kernel
 
 LIM = load_robot_profile("franka-panda").arrays()
 DT = 1e-3
@@ -209,12 +228,12 @@ def test_rate_limit_kernel_enforces_jerk_acceleration_velocity() -> None:
 def test_ellipse_kernel_matches_the_numpy_active_set() -> None:
     from scipy.spatial import ConvexHull
 
-    from svcctl.core.fast import ellipse_dual_kernel
     from svcctl.core.perception.ellipse import (
         _INNER_TOL,
         _MAX_ITERATIONS,
         _NEWTON_DECREMENT_TOL,
         _dual_active_set,
+        ellipse_dual_kernel,
     )
 
     rng = np.random.default_rng(3)
@@ -274,7 +293,7 @@ def test_crop_kernel_matches_the_numpy_filter(dtype: type, decimation: int) -> N
 
 
 def test_decode_kernel_copies_and_marks_no_returns() -> None:
-    from svcctl.core.fast import decode_xyz_kernel
+    from svcctl.core.bags.pointcloud2 import decode_xyz_kernel
 
     rng = np.random.default_rng(5)
     c = random_cloud(rng, (30, 40), np.float32)
@@ -289,8 +308,7 @@ def test_decode_kernel_copies_and_marks_no_returns() -> None:
 
 
 def test_max_level_kernel_matches_the_ellipse_level() -> None:
-    from svcctl.core.fast import max_level_kernel
-    from svcctl.core.perception.ellipse import Ellipse
+    from svcctl.core.perception.ellipse import Ellipse, max_level_kernel
 
     rng = np.random.default_rng(2)
     for _ in range(200):
@@ -302,7 +320,7 @@ def test_max_level_kernel_matches_the_ellipse_level() -> None:
 @pytest.mark.parametrize("shift", [0, 1, 3])
 @pytest.mark.parametrize("point_step", [12, 15, 16])
 def test_decode_bytes_kernel_reads_any_alignment(shift: int, point_step: int) -> None:
-    from svcctl.core.fast import decode_xyz_bytes_kernel, decode_xyz_kernel
+    from svcctl.core.bags.pointcloud2 import decode_xyz_bytes_kernel, decode_xyz_kernel
 
     rng = np.random.default_rng(point_step + shift)
     h, w = 9, 14
@@ -343,3 +361,93 @@ def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
         ref = workspace_excess_m(q, qd, body, circle, DT)
         body.chain = revolute_chain_tables(body.model)
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12)
+
+
+def test_the_one_cholesky_matches_numpy_and_refuses_an_indefinite_matrix() -> None:
+    rng = np.random.default_rng(3)
+    for n in (1, 3, 7):
+        B = rng.normal(size=(n, n))
+        M = B @ B.T + 0.1 * np.eye(n)
+        L = np.zeros((n, n))
+        assert cholesky_kernel(M, L)
+        np.testing.assert_allclose(L, np.linalg.cholesky(M), atol=1e-12)
+        b, x = rng.normal(size=n), np.zeros(n)
+        cholesky_solve_kernel(L, b, x)
+        np.testing.assert_allclose(x, cho_solve((np.linalg.cholesky(M), True), b), atol=1e-10)
+    assert not cholesky_kernel(np.array([[1.0, 2.0], [2.0, 1.0]]), np.zeros((2, 2)))
+
+
+REF = re.compile(r":(?:func|meth|class):`~?([\w.]+)`")
+
+#: Kernels without a readable svcctl reference yet, with what their tests compare them with.
+#: control/links.py and run/links_monitor.py are issue 18's (being changed this session).
+WITHOUT_REFERENCE = {
+    "svcctl.core.control.controller.control_kernel": "composed of paired kernels; the "
+    "controller tests check its steps (test_controller, test_properties)",
+    "svcctl.core.control.qp.cholesky_kernel": "numpy's np.linalg.cholesky (above)",
+    "svcctl.core.control.qp.cholesky_solve_kernel": "scipy.linalg.cho_solve (above)",
+    "svcctl.core.perception.clustering.cell_components_kernel": "scipy.ndimage.label "
+    "(tests/core/perception/test_clustering.py)",
+    "svcctl.core.perception.ellipse.hull_prefilter_kernel": "qhull's hull "
+    "(tests/core/perception/test_ellipse.py)",
+}
+ISSUE_18 = ("svcctl.core.control.links.", "svcctl.core.run.links_monitor.")
+
+
+def _kernels() -> list[tuple[ModuleType, str, Any]]:
+    found = []
+    for info in pkgutil.walk_packages(svcctl.core.__path__, "svcctl.core."):
+        mod = importlib.import_module(info.name)
+        for name, obj in vars(mod).items():
+            if (
+                isinstance(obj, numba.core.registry.CPUDispatcher)
+                and obj.py_func.__module__ == mod.__name__
+                and not name.startswith("_")
+            ):
+                found.append((mod, name, obj))
+    return found
+
+
+def _resolve(ref: str, mod: ModuleType) -> Any:
+    parts = ref.split(".")
+    if parts[0] == "svcctl":
+        for i in range(len(parts), 1, -1):
+            try:
+                obj: Any = importlib.import_module(".".join(parts[:i]))
+            except ImportError:
+                continue
+            for p in parts[i:]:
+                obj = getattr(obj, p, None)
+            return obj
+        return None
+    obj = mod
+    for p in parts:
+        obj = getattr(obj, p, None)
+    return obj
+
+
+def test_every_kernel_and_its_reference_name_each_other() -> None:
+    kernels = _kernels()
+    assert len(kernels) > 30  # the walk found the package's kernels
+    unpaired = []
+    for mod, name, kernel in kernels:
+        full = f"{mod.__name__}.{name}"
+        if full in WITHOUT_REFERENCE or full.startswith(ISSUE_18):
+            continue
+        refs = [_resolve(r, mod) for r in REF.findall(kernel.py_func.__doc__ or "")]
+        refs = [
+            r for r in refs if callable(r) and not isinstance(r, numba.core.registry.CPUDispatcher)
+        ]
+        if not any(name in (inspect.getdoc(r) or "") for r in refs):
+            unpaired.append(full)
+    assert unpaired == []
+    assert set(WITHOUT_REFERENCE) <= {f"{m.__name__}.{n}" for m, n, _ in kernels}
+
+
+def test_no_module_is_named_for_a_technique() -> None:
+    """The kernels live with their concepts: no ``fast``/``kernels`` module groups them."""
+    names = {
+        info.name.rsplit(".", 1)[-1]
+        for info in pkgutil.walk_packages(svcctl.core.__path__, "svcctl.core.")
+    }
+    assert names & {"fast", "kernels", "numba_kernels", "jit_kernels"} == set()
