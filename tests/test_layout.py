@@ -147,3 +147,17 @@ def test_the_readme_layout_names_every_layer_and_nothing_else() -> None:
         or (p.suffix == ".py" and p.name != "__init__.py")
     }
     assert named == present
+
+
+def test_the_readme_equation_table_names_functions_and_kernels_that_exist() -> None:
+    import importlib
+
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("### Every equation in one place\n", 1)[1].split("\n#", 1)[0]
+    rows = [line for line in section.splitlines() if re.match(r"\| \d+ \|", line)]
+    assert [row.split("|")[1].strip() for row in rows] == ["3", "4", "5", "6", "7", "9", "10"]
+    for row in rows:
+        for cell in row.split("|")[3:5]:
+            for name in re.findall(r"`((?:[a-z_]+\.)+[a-z_0-9]+)`", cell):
+                module, _, attr = f"svcctl.core.{name}".rpartition(".")
+                assert callable(getattr(importlib.import_module(module), attr)), name

@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..compiled import jit
 from ..robot.profile import JointArrays, RobotProfile
 
 FloatArray = NDArray[np.float64]
@@ -48,6 +49,13 @@ def stopping_time(qd: ArrayLike, profile: RobotProfile | JointArrays) -> float:
     return float(np.max(stopping_times(qd, profile)))
 
 
+def time_to_collision(d_s: float, v_h: float) -> float:
+    """:math:`t_{col} = d_s / v_h` [s]: the time a person at the assumed separation ``d_s`` [m]
+    walking straight at ``v_h`` [m/s] needs to reach the workspace; an unknown separation (NaN)
+    fails closed to 0."""
+    return d_s / v_h if d_s == d_s else 0.0
+
+
 def available_stop_time(t_col: float, dt: float, t_acq: float) -> float:
     """Eq. 4: :math:`t'_{stop} = \\max(0, t_{col} - \\Delta t - t_{acq})` [s]."""
     if math.isnan(t_col):
@@ -63,11 +71,20 @@ def braking_velocity_limits(
     The largest speed of each joint from which Eq. 3 still stops within ``t_stop_available``:
     ``clip((t'_stop - 2.5 a_i / j_i) * a_i, 0, qd_max_i)``. The safe interval of Eq. 6 is
     ``[-qd_brake, qd_brake]``.
+
+    Compiled, one joint: :func:`braking_velocity_limit_1`.
     """
     lim = _limits(profile)
     t = 0.0 if math.isnan(t_stop_available) else t_stop_available
     out: FloatArray = np.clip((t - 2.5 * lim.qdd_max / lim.qddd_max) * lim.qdd_max, 0.0, lim.qd_max)
     return out
+
+
+@jit
+def braking_velocity_limit_1(t_stop_available: float, A: float, J: float, qd_max: float) -> float:
+    """:func:`braking_velocity_limits` (Eq. 5) for one joint [rad/s], as the controller's
+    compiled period applies it (``t_stop_available`` finite)."""
+    return min(max((t_stop_available - 2.5 * A / J) * A, 0.0), qd_max)
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from ..bags.failures import bag_error
 from ..bags.reader import BagSet, JointStateFrame, open_bags
-from ..braking.capability import braking_velocity_limits, stopping_times
+from ..braking.capability import available_stop_time, braking_velocity_limits, stopping_times
 from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from ..files.serialize import to_jsonable
 from ..perception.pipeline import Perception
@@ -344,7 +344,7 @@ def _check(
         qdd = np.zeros_like(qd)
     sep = estimate.at(cur.t_s)
     t_col = sep / v_h
-    qd_brake = braking_velocity_limits(max(0.0, t_col - dt), lim)
+    qd_brake = braking_velocity_limits(available_stop_time(t_col, dt, 0.0), lim)  # Eq. 4-5
     D = joint_braking_s(qd, np.clip(qdd, -lim.qdd_max, lim.qdd_max), lim, dt, t_col)
     result.joint_states += 1
     result.first_t_s = cur.t_s if result.first_t_s is None else result.first_t_s

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..braking.capability import available_stop_time, braking_velocity_limit_1, time_to_collision
 from ..braking.discrete import deadline_periods_1, stop_sum_1
 from ..braking.safe_bounds import bounds_kernel, braking_command_kernel, command_bounds
 from ..compiled import jit
@@ -59,6 +60,7 @@ from ..errors import SolverError
 from ..robot.kinematics import Kinematics, frame_pose_jacobian_kernel, pose_error_kernel
 from ..robot.profile import RobotProfile
 from .links import LinkBounds, PersonRegions, links_control_kernel
+from .objectives import feedback_twist_kernel, regularisation_velocity_1
 from .qp import BoxQP, BoxSolver, make_solver, qp_kernel
 from .trajectory import Trajectory, trajectory_sample_kernel
 
@@ -181,8 +183,8 @@ class Controller:
             self._sample_task()
             return self._step_links(R, p, J, q, qd, qdd, person, t_s)
         # Eq. 4 (t_acq is already in the aged separation); NaN fails closed to 0.
-        t_col = separation_m / cfg.v_h_m_s if separation_m == separation_m else 0.0
-        t_avail = max(0.0, t_col - dt)
+        t_col = time_to_collision(separation_m, cfg.v_h_m_s)
+        t_avail = available_stop_time(t_col, dt, 0.0)
         misprinted = cfg.sabotage == "misprinted-eq5"
         if misprinted:
             self._misprinted_box(qd, qdd, t_avail)
@@ -376,12 +378,11 @@ def control_kernel(
     ``band_from_box`` False the box is left as the caller filled it (sabotage modes).
     """
     n = q.shape[0]
-    pose_error_kernel(R, p, R_t, p_t, e)
-    for r in range(6):
-        v_fb[r] = k_p[r] * e[r]
+    pose_error_kernel(R, p, R_t, p_t, e)  # Eq. 7's x_traj - x
+    feedback_twist_kernel(k_p, e, v_fb)  # Eq. 7's feedback part
     for i in range(n):
-        qd_reg[i] = k_p_reg * (0.5 * (q_max[i] + q_min[i]) - q[i])
-        qd_brake[i] = min(max((t_avail - 2.5 * A[i] / Jk[i]) * A[i], 0.0), qd_max[i])
+        qd_reg[i] = regularisation_velocity_1(k_p_reg, q_min[i], q_max[i], q[i])  # Eq. 9
+        qd_brake[i] = braking_velocity_limit_1(t_avail, A[i], Jk[i], qd_max[i])  # Eq. 5
     t_left = math.inf
     if band_from_box:
         t_left = bounds_kernel(

@@ -19,9 +19,11 @@ from svcctl.core.braking.capability import (
     available_stop_time,
     braking_rollout,
     braking_rollouts,
+    braking_velocity_limit_1,
     braking_velocity_limits,
     stopping_time,
     stopping_times,
+    time_to_collision,
     worst_case_rollout,
 )
 from svcctl.core.robot.profile import JointArrays, RobotProfile, load_robot_profile
@@ -248,3 +250,17 @@ def test_constant_limits_braking_is_eq3_and_eq5(panda: RobotProfile) -> None:
     cap = ConstantLimitsBraking(lim)
     assert cap.stop_time_s(lim.qd_max) == stopping_time(lim.qd_max, lim)
     assert np.array_equal(cap.braking_limits(0.2), braking_velocity_limits(0.2, lim))
+
+
+def test_eq4_time_to_collision_fails_closed_and_eq5_kernel_matches() -> None:
+    assert time_to_collision(float("nan"), 1.6) == 0.0
+    assert time_to_collision(0.8, 1.6) == 0.5
+    assert available_stop_time(0.5, 0.001, 0.03) == max(0.0, 0.5 - 0.001 - 0.03)
+    lim = load_robot_profile("franka-panda").arrays()
+    for t in (0.0, 0.01, 0.1, 0.2, 0.5, 10.0):
+        ref = braking_velocity_limits(t, lim)
+        for i in range(lim.n):
+            assert (
+                braking_velocity_limit_1(t, lim.qdd_max[i], lim.qddd_max[i], lim.qd_max[i])
+                == ref[i]
+            )
