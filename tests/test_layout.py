@@ -93,7 +93,7 @@ def lint_imports(
 def test_the_import_contracts_hold() -> None:
     done = lint_imports(ROOT / "pyproject.toml", ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "Contracts: 3 kept, 0 broken." in done.stdout
+    assert "Contracts: 4 kept, 0 broken." in done.stdout
 
 
 def _tree_as_installed(dest: Path) -> Path:
@@ -124,7 +124,7 @@ def test_a_forbidden_import_inside_a_function_breaks_the_contracts(tmp_path: Pat
     out = done.stdout
     assert "svcctl.core.braking is not allowed to import svcctl.core.run" in out
     assert "svcctl.core.braking.capability -> svcctl.core.run.simulation" in out
-    assert "Contracts: 1 kept, 2 broken." in out
+    assert "Contracts: 2 kept, 2 broken." in out
 
 
 def test_the_untouched_copy_passes(tmp_path: Path) -> None:
