@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compiled import jit
+from ..robot.kinematic import one_period_reach, one_period_reach_1
 from .discrete import (
     accel_interval_1,
     braking_accel_1,
@@ -90,8 +91,7 @@ def command_bounds(
 
     Compiled: :func:`bounds_kernel`.
     """
-    reach_lo = qd + np.maximum(-A, qdd - J * dt) * dt
-    reach_hi = qd + np.minimum(A, qdd + J * dt) * dt
+    reach_lo, reach_hi = one_period_reach(qd, qdd, A, J, dt)
     # The velocity limit as a bound each joint can still release its acceleration before (the
     # limiter would clip a joint that reaches qd_max still accelerating).
     u = J * dt
@@ -211,8 +211,7 @@ def bounds_kernel(
     apply_safe = safe and math.isfinite(t_avail)
     t_left = -math.inf
     for i in range(n):
-        reach_lo = qd[i] + max(-A[i], qdd[i] - J[i] * dt) * dt
-        reach_hi = qd[i] + min(A[i], qdd[i] + J[i] * dt) * dt
+        reach_lo, reach_hi = one_period_reach_1(qd[i], qdd[i], A[i], J[i], dt)
         u = J[i] * dt
         # The velocity limit as a bound the joint can still release its acceleration before.
         v_hi = qd[i] - release_accel_1(qd_max[i] - qd[i], u, dt) * dt

@@ -57,6 +57,7 @@ from ..braking.safe_bounds import bounds_kernel, braking_command_kernel, command
 from ..compiled import jit
 from ..config.pipeline import ControllerConfig
 from ..errors import SolverError
+from ..robot.kinematic import one_period_reach
 from ..robot.kinematics import Kinematics, frame_pose_jacobian_kernel, pose_error_kernel
 from ..robot.profile import RobotProfile
 from .links import LinkBounds, PersonRegions, links_control_kernel
@@ -300,8 +301,7 @@ class Controller:
     def _pin_to_braking(self, qd: FloatArray, qdd: FloatArray) -> None:
         """Joints with no admissible command brake at their limit (their box is one point)."""
         lim, dt, p = self.lim, self.dt, self._pinned
-        reach_lo = qd + np.maximum(-lim.qdd_max, qdd - lim.qddd_max * dt) * dt
-        reach_hi = qd + np.minimum(lim.qdd_max, qdd + lim.qddd_max * dt) * dt
+        reach_lo, reach_hi = one_period_reach(qd, qdd, lim.qdd_max, lim.qddd_max, dt)
         brake = np.clip(self._braking_command(qd, qdd), reach_lo, reach_hi)
         for arr in (self._lo, self._hi, self._safe_lo, self._safe_hi):
             arr[p] = brake[p]

@@ -79,3 +79,22 @@ def rate_limit_kernel(
         qdd[i] = (v - qd[i]) / dt
         qd[i] = v
     return clipped
+
+
+def one_period_reach(
+    qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray, dt: float
+) -> tuple[FloatArray, FloatArray]:
+    """The velocities [rad/s] the rate limiter can reach in one period from (qd [rad/s], qdd
+    [rad/s^2]), per joint: ``qd + clip(qdd -+ J dt, -A, A) dt``, as (lowest, highest).
+
+    Compiled, one joint: :func:`one_period_reach_1`.
+    """
+    lo = qd + np.maximum(-A, qdd - J * dt) * dt
+    hi = qd + np.minimum(A, qdd + J * dt) * dt
+    return lo, hi
+
+
+@jit
+def one_period_reach_1(qd: float, qdd: float, A: float, J: float, dt: float) -> tuple[float, float]:
+    """:func:`one_period_reach` for one joint."""
+    return qd + max(-A, qdd - J * dt) * dt, qd + min(A, qdd + J * dt) * dt
