@@ -46,6 +46,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ..config.cell import points_in_polygon
 from ..config.scenario import ApproachScript, Fault, Gesture, HumanSpec, Waypoint
 from .spec import PATHS, CampaignSpec, FaultSpec, PeopleSpec
 
@@ -223,13 +224,11 @@ def _route_samples(pp: PersonParams) -> FloatArray:
 def _clear_of(points: FloatArray, polygon: FloatArray, clearance_m: float) -> NDArray[np.bool_]:
     """Per leading index of ``points`` (..., N, 2): every point outside ``polygon`` (M, 2) and
     at least ``clearance_m`` from its edges."""
+    flat = points.reshape(-1, 2)
+    inside = points_in_polygon(flat, polygon).reshape(points.shape[:-1])
     x, y = points[..., 0, None], points[..., 1, None]  # (..., N, 1)
     x0, y0 = polygon[:, 0], polygon[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        crosses = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / (y1 - y0) + x0)
-    inside = np.count_nonzero(crosses, axis=-1) % 2 == 1
-    ex, ey = x1 - x0, y1 - y0
+    ex, ey = np.roll(x0, -1) - x0, np.roll(y0, -1) - y0
     t = np.clip(((x - x0) * ex + (y - y0) * ey) / np.maximum(ex * ex + ey * ey, 1e-300), 0, 1)
     near = np.hypot(x - (x0 + t * ex), y - (y0 + t * ey)).min(axis=-1) < clearance_m
     return np.asarray(~(inside | near).any(axis=-1), dtype=np.bool_)

@@ -22,9 +22,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..files.loading import read_toml, resolve_path, validate
+
+
+def points_in_polygon(xy: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Even-odd rule: which of the points (N, 2) lie inside the simple polygon (V, 2) (a fence's
+    ``polygon_xy_m``; the grid's fenced cells, coverage's fence check and the campaign
+    generator's routes all use this one test)."""
+    x, y = xy[:, 0], xy[:, 1]
+    inside = np.zeros(x.shape, dtype=bool)
+    px, py = polygon[:, 0], polygon[:, 1]
+    j = len(px) - 1
+    for i in range(len(px)):
+        xi, yi, xj, yj = px[i], py[i], px[j], py[j]
+        crosses = (yi > y) != (yj > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = xi + (y - yi) * (xj - xi) / (yj - yi)
+        inside ^= crosses & (x < x_at)
+        j = i
+    return inside
 
 
 class Fence(BaseModel):

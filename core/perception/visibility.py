@@ -61,7 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ..config.cell import Fence
+from ..config.cell import Fence, points_in_polygon
 from ..robot.body import Capsules
 from ..robot.workspace import Circle
 
@@ -118,22 +118,6 @@ class VisibilityConfig(BaseModel):
         if not self.band_min_z_m < self.band_max_z_m:
             raise ValueError("band_min_z_m must be below band_max_z_m")
         return self
-
-
-def points_in_polygon(xy: FloatArray, polygon: FloatArray) -> NDArray[np.bool_]:
-    """Even-odd rule: which of the points (N, 2) lie inside the polygon (V, 2)."""
-    x, y = xy[:, 0], xy[:, 1]
-    inside = np.zeros(x.shape, dtype=bool)
-    px, py = polygon[:, 0], polygon[:, 1]
-    j = len(px) - 1
-    for i in range(len(px)):
-        xi, yi, xj, yj = px[i], py[i], px[j], py[j]
-        crosses = (yi > y) != (yj > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_at = xi + (y - yi) * (xj - xi) / (yj - yi)
-        inside ^= crosses & (x < x_at)
-        j = i
-    return inside
 
 
 @numba.njit(cache=True)

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..braking.capability import stopping_times
+from ..config.cell import points_in_polygon
 from ..config.pipeline import ResolvedPipeline
 from ..config.scenario import HumanSpec
 from .verdict import Assumption
@@ -233,16 +234,6 @@ def coverage_summary(people: list[Coverage]) -> dict[str, Any] | None:
     }
 
 
-def _inside_polygon(xy: FloatArray, poly: FloatArray) -> BoolArray:
-    """(T,) whether each point of ``xy`` (T, 2) is inside the simple polygon ``poly`` (K, 2)."""
-    x, y = xy[:, 0][:, None], xy[:, 1][:, None]
-    x0, y0 = poly[:, 0][None, :], poly[:, 1][None, :]
-    x1, y1 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        crosses = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / (y1 - y0) + x0)
-    return np.asarray(np.count_nonzero(crosses, axis=1) % 2 == 1, dtype=bool)
-
-
 def fence_assumptions(
     resolved: ResolvedPipeline, spec: HumanSpec, t_s: FloatArray, who: str = "the person"
 ) -> list[Assumption]:
@@ -262,7 +253,7 @@ def fence_assumptions(
     )
     out = []
     for fence in fences:
-        inside = _inside_polygon(xy, np.asarray(fence.polygon_xy_m, dtype=np.float64))
+        inside = points_in_polygon(xy, np.asarray(fence.polygon_xy_m, dtype=np.float64))
         if inside.any():
             idx = np.flatnonzero(inside)
             a, b = float(t[idx[0]]), float(t[idx[-1]])

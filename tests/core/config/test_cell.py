@@ -4,11 +4,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from svcctl.core.config.cell import load_cell
+from svcctl.core.config.cell import load_cell, points_in_polygon
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.errors import ProfileInvalid
+
+
+def test_points_in_polygon_even_odd() -> None:
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    pts = np.array([[0.5, 0.5], [1.5, 0.5], [-0.1, 0.2], [0.99, 0.01]])
+    assert points_in_polygon(pts, square).tolist() == [True, False, False, True]
+    # non-convex (an L), either winding: the notch is outside
+    ell = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]])
+    pts = np.array([[0.5, 1.5], [1.5, 1.5], [1.5, 0.5], [2.5, 0.5]])
+    for poly in (ell, ell[::-1]):
+        assert points_in_polygon(pts, poly).tolist() == [True, False, True, False]
 
 
 def test_the_bundled_cells() -> None:

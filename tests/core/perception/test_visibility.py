@@ -15,7 +15,6 @@ from svcctl.core.perception.visibility import (
     FreeSpaceGrid,
     VisibilityConfig,
     extend_by_body_depth,
-    points_in_polygon,
 )
 from svcctl.core.robot.workspace import Circle
 from svcctl.core.sensing.depth_camera import DepthCamera
@@ -25,12 +24,6 @@ from svcctl.core.sensing.synthetic import GroundTruth, RenderedSource, braking_s
 
 WS = Circle((0.28, 0.0), 0.46)
 Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
-
-
-def test_points_in_polygon_even_odd() -> None:
-    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    pts = np.array([[0.5, 0.5], [1.5, 0.5], [-0.1, 0.2], [0.99, 0.01]])
-    assert points_in_polygon(pts, square).tolist() == [True, False, False, True]
 
 
 def test_with_no_ray_the_floor_at_the_circle_may_hold_a_person() -> None:
