@@ -131,7 +131,10 @@ def simulate(
     if mcap is not None:
         write_mcap(mcap, resolved, outcome.run, report, mcap_rate)
     print_verdict(report["summary"])
-    console.print(summary_table(report, f"{resolved.config.name} ({resolved.sensor.name})"))
+    mounted = ", pose from the scenario" if resolved.sensor_mount else ""
+    console.print(
+        summary_table(report, f"{resolved.config.name} ({resolved.sensor.name}{mounted})")
+    )
     console.print(f"report: {out / 'report.json'}")
     if json_out:
         print_json(report)

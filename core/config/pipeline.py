@@ -205,6 +205,9 @@ class ResolvedPipeline:
     source: str
     placement: dict[str, Any] | None = None
     cell: CellProfile = field(default_factory=lambda: CellProfile(name="open-floor"))
+    #: where the sensor's pose comes from when the scenario mounts it
+    #: (``"scenario fault-x [sensor_mounts.kinect-v2]"``); None: the sensor profile's own
+    sensor_mount: str | None = None
 
 
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -390,6 +393,12 @@ def resolve_pipeline(
     robot = _load_part(load_robot_profile, cfg.robot, "robot", src)
     sensor = _load_part(load_sensor_profile, cfg.sensor, "sensor", src)
     scenario = _load_part(load_approach_script, cfg.scenario, "scenario", src)
+    mount = scenario.sensor_mounts.get(sensor.name)
+    mounted = None
+    if mount is not None:
+        # the scenario's cell has this sensor elsewhere: its pose, the profile's everything else
+        sensor = sensor.model_copy(update={"extrinsic": mount.extrinsic(sensor)})
+        mounted = f"scenario {scenario.name} [sensor_mounts.{sensor.name}]"
     cell = _load_part(load_cell, cfg.cell, "cell", src) if isinstance(cfg.cell, str) else cfg.cell
     if len(cfg.trajectory.q_init_rad or []) not in (0, robot.n):
         raise InputError(
@@ -404,4 +413,4 @@ def resolve_pipeline(
         cfg.trajectory, robot, file=str(path), margin_rad=cfg.controller.position_margin_rad
     )
     cfg = cfg.model_copy(update={"trajectory": trajectory})
-    return ResolvedPipeline(cfg, robot, sensor, scenario, str(path), placement, cell)
+    return ResolvedPipeline(cfg, robot, sensor, scenario, str(path), placement, cell, mounted)

@@ -17,6 +17,9 @@ xy = [2.0, 1.0]
 kind = "dropout"        # dropout | latency | nan_points | clutter | absorbing
 start_s = 5.0
 end_s = 6.0
+[sensor_mounts.kinect-v2] # where this cell has the sensor profile "kinect-v2" (optional)
+xyz_m = [2.2, 1.6, 1.6]   # its [extrinsic] for runs of this script, robot base frame [m]
+quat_xyzw = [0.284957, 0.758398, -0.548744, -0.206183]
 ```
 
 The person's position is piecewise linear between waypoints (held before the first and after
@@ -34,6 +37,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..files.loading import read_toml, resolve_path, validate
+from .sensor_profile import Extrinsic, SensorProfile, check_unit_quaternion
 
 FloatArray = NDArray[np.float64]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -108,6 +112,34 @@ class Fault(_Strict):
         return self.start_s <= t_s < self.end_s
 
 
+class SensorMount(_Strict):
+    """Where a script's cell has a sensor: that profile's ``[extrinsic]`` for runs of the
+    script (the sensor's intrinsics, rate, latency and Z_d stay the profile's)."""
+
+    xyz_m: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = Field(
+        description="sensor origin in the robot base frame [m]"
+    )
+    quat_xyzw: tuple[FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat] = Field(
+        description="sensor orientation in the robot base frame, unit quaternion (x, y, z, w)"
+    )
+    parent_frame: str | None = Field(
+        None, min_length=1, description="frame the pose is in; none: the profile's own"
+    )
+    source: str = Field("", description="why there (e.g. a tripod beside the cell)")
+
+    @model_validator(mode="after")
+    def _unit_quaternion(self) -> SensorMount:
+        check_unit_quaternion(self.quat_xyzw)
+        return self
+
+    def extrinsic(self, sensor: SensorProfile) -> Extrinsic:
+        """``sensor``'s extrinsic moved here (its parent frame unless this names one)."""
+        frame = self.parent_frame
+        if frame is None:
+            frame = sensor.extrinsic.parent_frame if sensor.extrinsic else "panda_link0"
+        return Extrinsic(parent_frame=frame, xyz_m=self.xyz_m, quat_xyzw=self.quat_xyzw)
+
+
 class ApproachScript(_Strict):
     name: str = Field(min_length=1)
     description: str = ""
@@ -121,6 +153,12 @@ class ApproachScript(_Strict):
         description="[[humans]]: more people, each a table like [human] (which is person 1)",
     )
     faults: list[Fault] = Field(default_factory=list)
+    sensor_mounts: dict[Annotated[str, Field(min_length=1)], SensorMount] = Field(
+        default_factory=dict,
+        description="[sensor_mounts.NAME]: where this script's cell has the sensor profile "
+        "named NAME (e.g. kinect-v2 on a tripod beside the cell); a run of the script with "
+        "that sensor uses this pose, any other sensor keeps its profile's",
+    )
 
     @property
     def people(self) -> list[HumanSpec]:

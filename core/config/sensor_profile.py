@@ -21,26 +21,34 @@ from ..files.loading import read_toml, resolve_path, validate
 FloatArray = NDArray[np.float64]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def check_unit_quaternion(quat_xyzw: tuple[float, float, float, float]) -> None:
+    """Raise ValueError unless ``quat_xyzw`` is a unit quaternion (within 1e-3)."""
+    norm = float(np.linalg.norm(quat_xyzw))
+    if not abs(norm - 1.0) <= 1e-3:
+        raise ValueError(f"quat_xyzw must be a unit quaternion, its norm is {norm:.6g}")
+
+
 class Extrinsic(_Strict):
     """Pose of the sensor frame in ``parent_frame`` (the robot base frame)."""
 
     parent_frame: str = Field("panda_link0", description="frame the pose is expressed in")
-    xyz_m: tuple[float, float, float] = Field(description="sensor origin in the parent frame [m]")
-    quat_xyzw: tuple[float, float, float, float] = Field(
+    xyz_m: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = Field(
+        description="sensor origin in the parent frame [m]"
+    )
+    quat_xyzw: tuple[FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat] = Field(
         description="sensor orientation in the parent frame, unit quaternion (x, y, z, w)"
     )
 
     @model_validator(mode="after")
     def _unit_quaternion(self) -> Extrinsic:
-        norm = float(np.linalg.norm(self.quat_xyzw))
-        if abs(norm - 1.0) > 1e-3:
-            raise ValueError(f"quat_xyzw must be a unit quaternion, its norm is {norm:.6g}")
+        check_unit_quaternion(self.quat_xyzw)
         return self
 
     def matrix(self) -> FloatArray:

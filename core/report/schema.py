@@ -82,6 +82,12 @@ class PipelineInfo(_Open):
     source: str = Field(description="the pipeline file")
     robot: str
     sensor: str
+    sensor_extrinsic: dict[str, Any] | None = Field(
+        None, description="the sensor's pose the run used (parent_frame, xyz_m, quat_xyzw)"
+    )
+    sensor_mount: str | None = Field(
+        None, description="the scenario that mounted the sensor there; null: its profile's pose"
+    )
     scenario: str
     mode: str
     dt_s: float = Field(description="control period [s]")

@@ -106,6 +106,12 @@ def build_report(
                 "source": resolved.source,
                 "robot": resolved.robot.name,
                 "sensor": resolved.sensor.name,
+                "sensor_extrinsic": (
+                    None
+                    if resolved.sensor.extrinsic is None
+                    else resolved.sensor.extrinsic.model_dump(mode="json")
+                ),
+                "sensor_mount": resolved.sensor_mount,
                 "scenario": resolved.scenario.name,
                 "mode": resolved.config.controller.mode,
                 "dt_s": resolved.config.controller.dt_s,

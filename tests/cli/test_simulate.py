@@ -88,3 +88,26 @@ def test_missing_pipeline_file_is_exit_2(
     rc = main(["simulate", str(tmp_path / "nope.toml")])
     assert rc == 2
     assert "nope.toml" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("mount", "message"),
+    [
+        ("quat_xyzw = [0.0, 0.0, 0.0, 2.0]", "sensor_mounts.kinect-v2: quat_xyzw must be a unit"),
+        ("quat_xyzw = [nan, 0.0, 0.0, 1.0]", "sensor_mounts.kinect-v2.quat_xyzw.0: Input should"),
+        ("quatxyzw = [0.0, 0.0, 0.0, 1.0]", "sensor_mounts.kinect-v2.quatxyzw: unknown key"),
+    ],
+)
+def test_a_bad_sensor_mount_is_exit_2_naming_the_file_and_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mount: str, message: str
+) -> None:
+    script = tmp_path / "mounted.toml"
+    script.write_text(
+        SHORT_SCRIPT + f"[sensor_mounts.kinect-v2]\nxyz_m = [2.2, 1.6, 1.6]\n{mount}\n"
+    )
+    rc = main(["simulate", "--scenario", str(script), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "Traceback" not in err
+    assert str(script) in err
+    assert message in err

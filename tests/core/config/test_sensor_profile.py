@@ -92,6 +92,15 @@ def test_non_unit_quaternion() -> None:
     ]
 
 
+def test_a_pose_with_nan_or_inf_is_rejected() -> None:
+    """A NaN quaternion has a NaN norm, which no tolerance test rejects by itself: the pose's
+    numbers must be finite."""
+    bad = minimal(extrinsic={"xyz_m": [0, float("inf"), 0], "quat_xyzw": [float("nan"), 0, 0, 1]})
+    with pytest.raises(ProfileInvalid) as exc:
+        parse_sensor_profile(bad, "q.toml")
+    assert {p.field for p in exc.value.problems} == {"extrinsic.xyz_m.1", "extrinsic.quat_xyzw.0"}
+
+
 def test_swapped_ranges(tmp_path: Path) -> None:
     text = (PROFILES / "laser-scanner.toml").read_text()
     text = text.replace("range_min_m = 0.05", "range_min_m = 10.0")

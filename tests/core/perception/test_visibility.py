@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
-from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.config.scenario import HumanSpec, Waypoint
 from svcctl.core.perception.pipeline import Perception, PerceptionConfig
 from svcctl.core.perception.visibility import (
@@ -119,13 +120,10 @@ def test_the_braking_start_distance_is_the_design_check_figure() -> None:
     assert d == pytest.approx(1.6 * (0.295 + 0.001 + 0.03), abs=1e-3)
 
 
-@pytest.mark.parametrize("sensor", ["kinect-v2", "laser-scanner"])
-def test_worst_overstatement_is_below_z_d_from_every_direction(sensor: str) -> None:
-    """Each bundled sensor: a person (cylinder and URDF human) facing the robot from every
-    direction the cell allows (12 bearings, 3 distances; behind the wall is fenced): what
-    perception measures never exceeds the truth by Z_d or more."""
-    r = resolve_pipeline(None, {"sensor": sensor})
-    z_d = r.sensor.position_uncertainty_m
+def _worst_overstatement(r: ResolvedPipeline) -> float:
+    """A person (cylinder and URDF human) facing the robot from every direction the cell
+    allows (12 bearings, 3 distances; behind the wall is fenced): the most that perception's
+    raw separation exceeds the truth [m]."""
     worst = -math.inf
     src = RenderedSource(r, None, WS, 0)
     for model in ("cylinder", "urdf"):
@@ -147,4 +145,37 @@ def test_worst_overstatement_is_below_z_d_from_every_direction(sensor: str) -> N
                 reading = src.read(1.0, Q)
                 truth = GroundTruth(human, WS, np.array([1.0])).samples[0]
                 worst = max(worst, reading.extra["raw_separation_m"] - truth)
-    assert worst < z_d, (sensor, worst, z_d)
+    return worst
+
+
+@pytest.mark.parametrize(
+    ("sensor", "scenario"),
+    [("kinect-v2", None), ("laser-scanner", None), ("kinect-v2", "fault-tripod-body-depth")],
+)
+def test_worst_overstatement_is_below_z_d_from_every_direction(
+    sensor: str, scenario: str | None
+) -> None:
+    """Each bundled sensor, and the Kinect on the tripod a shipped scenario mounts it on:
+    what perception measures never exceeds the truth by Z_d or more."""
+    over: dict[str, Any] = {"sensor": sensor}
+    if scenario is not None:
+        over["scenario"] = scenario
+    r = resolve_pipeline(None, over)
+    assert (r.sensor_mount is None) is (scenario is None)
+    z_d = r.sensor.position_uncertainty_m
+    worst = _worst_overstatement(r)
+    assert worst < z_d, (sensor, scenario, worst, z_d)
+
+
+def test_from_a_tripod_a_person_hides_their_depth_and_from_the_ceiling_they_cannot() -> None:
+    """The naive pipeline (no body depth, the floor behind a person counted seen): with the
+    Kinect on the tripod of fault-tripod-body-depth it overstates by far more than Z_d (the
+    person's back faces the camera, their front the robot); from the ceiling it does not
+    (every hidden part of a body points away from the robot)."""
+    naive = {"controller": {"sabotage": "no-body-depth"}}
+    tripod = resolve_pipeline(None, {"scenario": "fault-tripod-body-depth", **naive})
+    ceiling = resolve_pipeline(None, naive)
+    z_d = tripod.sensor.position_uncertainty_m
+    assert z_d == ceiling.sensor.position_uncertainty_m == 0.05
+    assert _worst_overstatement(tripod) > z_d + 0.05
+    assert _worst_overstatement(ceiling) < z_d

@@ -251,3 +251,47 @@ def test_ignoring_what_lies_behind_a_detected_person_is_caught_on_fault_behind_p
     )
     assert naive.monitor.violations > 1000
     assert not build_report(r2, naive, None)["summary"]["compliant"]
+
+
+def test_a_scenario_mounts_the_sensor_it_names_and_only_that_one() -> None:
+    """fault-tripod-body-depth puts kinect-v2 on a tripod: that profile's pose, nothing else of
+    it, changes; the laser keeps its own pose; the report says which pose the run used."""
+    bundled = resolve_pipeline(None).sensor
+    r = resolve_pipeline(None, {"scenario": "fault-tripod-body-depth"})
+    assert r.sensor.name == "kinect-v2"
+    assert r.sensor.extrinsic is not None
+    assert bundled.extrinsic is not None
+    assert r.sensor.extrinsic.xyz_m == (2.2, 0.0, 1.6)
+    assert r.sensor.extrinsic.parent_frame == bundled.extrinsic.parent_frame
+    assert r.sensor.model_dump(exclude={"extrinsic"}) == bundled.model_dump(exclude={"extrinsic"})
+    assert r.sensor_mount == "scenario fault-tripod-body-depth [sensor_mounts.kinect-v2]"
+    laser = resolve_pipeline(
+        None, {"scenario": "fault-tripod-body-depth", "sensor": "laser-scanner"}
+    )
+    assert laser.sensor_mount is None
+    assert laser.sensor == resolve_pipeline(None, {"sensor": "laser-scanner"}).sensor
+    assert resolve_pipeline(None).sensor_mount is None
+
+
+def test_ignoring_the_body_depth_is_caught_with_the_default_sensor_on_a_tripod() -> None:
+    """fault-tripod-body-depth: the Kinect v2 (default sensor, its Z_d 0.05 m) on a tripod in
+    front of the robot at 1.6 m; the person stands with their back to it, 0.03 m from the
+    circle. Intact: their body depth and the floor hidden behind them bring the robot to rest
+    while they are near: compliant. The naive pipeline (sabotage no-body-depth) takes the
+    visible back for the whole body, works on beside them, and is caught."""
+    r, run = _run_shipped("fault-tripod-body-depth")
+    assert r.sensor.name == "kinect-v2"
+    assert r.sensor_mount is not None
+    c = run.columns
+    near = c["separation_true_m"] < 0.1
+    assert near.sum() > 4000  # 4.3-9.0 s at the circle
+    qd = np.column_stack([c[f"qd_{i}"] for i in range(1, 8)])
+    assert np.abs(qd[near]).max() < 1e-3
+    assert np.abs(qd[c["t_s"] < 3.0]).max() > 0.3  # it works while the person is away
+    assert run.monitor.violations == 0
+    assert build_report(r, run, None)["summary"]["compliant"]
+    r2, naive = _run_shipped("fault-tripod-body-depth", controller={"sabotage": "no-body-depth"})
+    assert naive.monitor.violations > 1000
+    qd2 = np.column_stack([naive.columns[f"qd_{i}"] for i in range(1, 8)])
+    assert np.abs(qd2[naive.columns["separation_true_m"] < 0.1]).max() > 0.01  # works on
+    assert not build_report(r2, naive, None)["summary"]["compliant"]
