@@ -22,7 +22,10 @@ the limb reach :math:`C` (:mod:`svcctl.core.perception.pipeline`), and by
 :math:`v_h (t - t_m)` since capture (:mod:`svcctl.core.run.separation`'s rule, per piece). An
 empty fresh frame with nothing unobserved means nobody closer than ``clear_distance_m``; no
 data means a person touching every link (fail closed: every joint brakes to rest), and a frame
-without enough returns is no measurement (the last one keeps ageing).
+without enough returns is no measurement (the last one keeps ageing). Each valid measurement
+so grown contains everyone, so a link's clearance is the largest over the measurements kept
+(the latest and one older anchor; a seen person that contradicts the anchor drops it:
+:class:`LinkBounds`).
 
 **Robot.** Capsule :math:`k` (segment :math:`[a_k, b_k]`, radius :math:`r_k`) hangs on joint
 :math:`p(k)`; the joints that move it are :math:`\mathcal{C}(k)`, its support chain. For a point
@@ -139,7 +142,9 @@ class PersonRegions:
     reach C [m]; ``clear_m``: nobody is closer than this to any link (the sensor's reach) [m];
     ``ring_center_xy`` / ``ring_radius_m``: besides the pieces, a person may stand anywhere
     outside this disc (unobserved floor too far away to list piece by piece; inf: nowhere);
-    the last ``n_unobserved`` pieces are unobserved floor, the others people.
+    the last ``n_unobserved`` pieces are unobserved floor, the others people; ``error_m``:
+    the sensor's Z_d alone (how far a seen person's true body may be from its piece, the
+    tolerance of the consistency check of :class:`LinkBounds`; nan: ``z_d_m``) [m].
     """
 
     a: FloatArray
@@ -153,6 +158,7 @@ class PersonRegions:
     ring_center_xy: tuple[float, float] = (0.0, 0.0)
     ring_radius_m: float = math.inf
     n_unobserved: int = 0
+    error_m: float = math.nan
 
     def __post_init__(self) -> None:
         if self.g.shape != self.a.shape:  # people only: no second generator
@@ -204,8 +210,21 @@ class PersonRegions:
             np.concatenate([self.S, np.zeros((m, 2, 2))]), np.concatenate([self.r, floor.r]),
             self.captured_s, self.z_d_m, self.clear_m, np.vstack([self.g, floor.g]),
             floor.ring_center_xy, min(self.ring_radius_m, floor.ring_radius_m),
-            self.n_unobserved + m,
+            self.n_unobserved + m, self.error_m,
         )  # fmt: skip
+
+    def people_only(self) -> PersonRegions:
+        """The seen people's pieces alone (no unobserved floor, no ring)."""
+        n = len(self) - self.n_unobserved
+        return PersonRegions(
+            self.a[:n], self.b[:n], self.S[:n], self.r[:n], self.captured_s, self.z_d_m,
+            self.clear_m, self.g[:n], error_m=self.error_m,
+        )  # fmt: skip
+
+    @property
+    def error_bound_m(self) -> float:
+        """The sensor's Z_d [m] (``error_m``, or the whole margin when it is not given)."""
+        return self.z_d_m if math.isnan(self.error_m) else self.error_m
 
 
 @dataclass(frozen=True)
@@ -802,6 +821,8 @@ def links_control_kernel(
             if ok:
                 low = max(low, qd[i] + a_lo * dt)
                 high = min(high, qd[i] + a_hi * dt)
+            if ok and high < low <= high + 1e-12:
+                high = low  # a box tight within round-off (riding a bound exactly), as Eq. 5's
             if not ok or low > high:
                 pinned[i] = True
             if lim_hi or pinned[i]:
@@ -837,10 +858,26 @@ def links_control_kernel(
 
 
 class LinkBounds:
-    """Per-joint time budgets T_j of ``adaptive-links`` from the person and the robot's state.
+    r"""Per-joint time budgets T_j of ``adaptive-links`` from the person and the robot's state.
 
     :meth:`update` fills :attr:`T` (n,) [s] and :attr:`clearance` (K,) [m] and returns the
     smallest link clearance [m] (what the report logs as the separation).
+
+    **Several measurements** (issue 14's tightest bound, per link). Every valid measurement's
+    pieces, grown by its margin and by :math:`v_h` since its capture, contain everyone, so the
+    clearance of link k may be the largest over the measurements,
+    :math:`c_k = \max_m c_{k,m}` (the distance to an intersection is at least the distance to
+    each set): a noisy frame, or a shadow that suddenly covers the floor next to the robot, then
+    no longer makes the budgets drop faster than the person can walk (which left the rate
+    limiter no admissible command: a fallback). Besides the latest measurement one older
+    anchor is kept, the one that adds the most (the largest smallest-link clearance); one
+    dominated on every link is dropped. Only a *seen* person can contradict an anchor: when a
+    person piece of a new frame is closer to a link's envelope, by more than twice the sensor's
+    error bound Z_d, than the anchor's aged clearance (the person moved faster than
+    :math:`v_h`, or the error exceeded Z_d), the anchor is dropped (fail closed) and counted in
+    :attr:`contradictions`. Unobserved floor bounds the truth from below only (whoever can be in
+    newly hidden floor was in view, or in floor hidden then, at the anchor's capture), so it
+    never contradicts. No data, or an unknown time, still means zero clearance.
     """
 
     def __init__(
@@ -870,31 +907,82 @@ class LinkBounds:
             for i in range(limits.n)
         )  # fmt: skip
         self.enough_m = v_h_m_s * (t_full + 4.0 * dt_s)
+        #: the latest measurement and the older one kept beside it (class doc)
+        self.latest: PersonRegions | None = None
+        self.anchor: PersonRegions | None = None
+        #: anchors dropped because a seen person contradicted them
+        self.contradictions = 0
+        self._other = np.zeros(ch.k)
+
+    def aged_clearance(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, person: PersonRegions,
+        t_s: float, out: FloatArray,
+    ) -> FloatArray:  # fmt: skip
+        r"""Link clearances (K,) [m] from one measurement alone, less its margin and
+        :math:`v_h (t + \Delta t - t_m)`, into ``out``."""
+        ch, lim = self.chain, self.lim
+        aging = person.z_d_m + self.v_h * (t_s + self.dt - person.captured_s)
+        if not person.anywhere_near:
+            out[:] = person.clear_m
+        else:
+            (rcx, rcy), rr = person.ring_center_xy, person.ring_radius_m
+            envelope_kernel(
+                q, qd, qdd, lim.qdd_max, lim.qddd_max, lim.qd_max, self.dt, self.ignore_travel,
+                ch.qidx, ch.parent, ch.place_R, ch.place_p, ch.axis, ch.prismatic,
+                ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_r, ch.support, ch.lever,
+                person.a, person.b, person.S, person.r, person.g, rcx, rcy, rr,
+                self.enough_m + aging, self._dirs, *self._scratch, out,
+            )  # fmt: skip
+            np.minimum(out, person.clear_m, out=out)
+        out -= aging
+        return out
+
+    def _arrived(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, new: PersonRegions, t_s: float
+    ) -> None:
+        """A new measurement (its clearances are in :attr:`clearance`): pick the anchor."""
+        older = [m for m in (self.anchor, self.latest) if m is not None]
+        self.latest, self.anchor = new, None
+        older = [m for m in older if m.captured_s < new.captured_s]
+        if not older:
+            return
+        seen = new.people_only()
+        c_seen = None
+        if len(seen):
+            c_seen = self.aged_clearance(q, qd, qdd, seen, t_s, np.empty(self.chain.k))
+        tol = 2.0 * new.error_bound_m + self.v_h * 1e-9
+        best, best_gain = None, -math.inf
+        for m in older:
+            c_m = self.aged_clearance(q, qd, qdd, m, t_s, self._other)
+            # (a link clearer than enough_m limits no joint on either reading)
+            if c_seen is not None and bool(np.any((c_seen + tol < c_m) & (c_seen < self.enough_m))):
+                self.contradictions += 1  # a seen person where m said nobody could be
+                continue
+            if not bool(np.any(c_m > self.clearance)):
+                continue  # the new measurement is at least as tight on every link
+            gain = float(np.min(np.maximum(c_m, self.clearance)))
+            if gain > best_gain:
+                best, best_gain = m, gain
+        self.anchor = best
 
     def update(
         self, q: FloatArray, qd: FloatArray, qdd: FloatArray, person: PersonRegions | None,
         t_s: float,
     ) -> float:  # fmt: skip
         """The budgets for the command computed at ``t_s`` (reached at ``t_s + dt``)."""
-        ch, lim = self.chain, self.lim
         if person is None or not math.isfinite(t_s):  # no data yet: fail closed
             self.clearance[:] = 0.0
-        elif not person.anywhere_near:
-            self.clearance[:] = person.clear_m
+            self.latest = self.anchor = None
         else:
-            enough = self.enough_m + person.z_d_m + self.v_h * (t_s + self.dt - person.captured_s)
-            (rcx, rcy), rr = person.ring_center_xy, person.ring_radius_m
-            envelope_kernel(
-                q, qd, qdd, lim.qdd_max, lim.qddd_max, lim.qd_max, self.dt, self.ignore_travel,
-                ch.qidx, ch.parent, ch.place_R, ch.place_p, ch.axis, ch.prismatic,
-                ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_r, ch.support, ch.lever,
-                person.a, person.b, person.S, person.r, person.g, rcx, rcy, rr, enough,
-                self._dirs, *self._scratch, self.clearance,
-            )  # fmt: skip
-            np.minimum(self.clearance, person.clear_m, out=self.clearance)
-        if person is not None and math.isfinite(t_s):
-            self.clearance -= person.z_d_m + self.v_h * (t_s + self.dt - person.captured_s)
-        return float(joint_times_kernel(self.clearance, ch.support, self.v_h, self.dt, self.T))
+            self.aged_clearance(q, qd, qdd, person, t_s, self.clearance)
+            if person is not self.latest:
+                self._arrived(q, qd, qdd, person, t_s)
+            if self.anchor is not None:
+                c_a = self.aged_clearance(q, qd, qdd, self.anchor, t_s, self._other)
+                np.maximum(self.clearance, c_a, out=self.clearance)
+        return float(
+            joint_times_kernel(self.clearance, self.chain.support, self.v_h, self.dt, self.T)
+        )
 
 
 # --------------------------------------------------------------------------------------------

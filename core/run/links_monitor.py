@@ -1,30 +1,37 @@
 r"""The monitor's criterion for ``adaptive-links``: the links' swept volume against the true body.
 
 It does not trust the controller's envelope (:mod:`svcctl.core.control.links`: linearised zonotopes,
-a separating-axis search). At every period, from the robot's *actual* state
-:math:`(q, \dot q, \ddot q)`:
+a separating-axis search, continuous stops with a period's slack). At every period, from the
+robot's *actual* state :math:`(q, \dot q, \ddot q)`:
 
-1. every joint's explicit jerk-limited braking roll-out
-   (:func:`svcctl.core.braking.capability.braking_rollout`'s phases, as the circle criterion uses), lasting
-   :math:`D_j`; link k is at rest after :math:`D_k = \max_{j \in \mathcal{C}(k)} D_j`;
-2. the links along it: forward kinematics at the roll-out's samples :math:`\tau_s = s\,h`
-   (:math:`h` = one control period) and the exact floor distance :math:`d_k(\tau_s)` from each
-   posed capsule to the person's *true* body at that period (its capsules' floor projections:
-   segment-to-segment distance less both radii, the same column model as the paper's floor
-   projection);
-3. the person moving at :math:`v_h` from there. Between samples a point of link k moves at
-   most :math:`\mu_s = h \sum_j (|\dot q_j(\tau_s)| + a_j h)\,\ell_{jk}` (:math:`\ell_{jk}`:
-   :class:`svcctl.core.control.links.LinkChain`'s lever bound), so the period is a **violation** when
-   for some link k and sample with :math:`\tau_s < D_k`
+1. every joint's explicit braking roll-out, period by period through the rate limiter's own
+   arithmetic (:func:`svcctl.core.braking.discrete.braking_accel_1`, the step of the controller's braking
+   fallback, as the circle criterion rolls it out; positions
+   :math:`q' = q + (\dot q + \dot q')\,h/2` as :class:`svcctl.core.robot.kinematic.KinematicRobot`
+   integrates them), lasting :math:`D_j` (the larger of that roll-out's periods and the exact
+   count :func:`svcctl.core.braking.discrete.stop_periods_1`, times :math:`h`); link k is at rest after
+   :math:`D_k = \max_{j \in \mathcal{C}(k)} D_j`;
+2. the links along it: forward kinematics at every period :math:`\tau_s = s\,h` of the
+   roll-out (:math:`h` = the control period) and the exact floor distance :math:`d_k(\tau_s)`
+   from each posed capsule to the person's *true* body at that period (its capsules' floor
+   projections: segment-to-segment distance less both radii, the same column model as the
+   paper's floor projection);
+3. the person moving at :math:`v_h` from there. Within a period the acceleration is constant,
+   so a point of link k moves at most
+   :math:`\mu_s = h \sum_j \max(|\dot q_j(\tau_s)|, |\dot q_j(\tau_{s+1})|)\,\ell_{jk}`
+   (:math:`\ell_{jk}`: :class:`svcctl.core.control.links.LinkChain`'s lever bound) from its pose at
+   :math:`\tau_s`, and the period is a **violation** when for some link k and period with
+   :math:`\tau_s < D_k`
 
    .. math:: d_k(\tau_s) - \mu_s < v_h \min(\tau_s + h, D_k),
 
    i.e. the person could touch a link before it is at rest.
 
 Links that cannot be reached are skipped first, rigorously: if
-:math:`d_k(0) - \sum_j s_j \ell_{jk} \ge v_h D_k` (:math:`s_j`: the roll-out's path length) no
-point of the link gets within reach before it stops. A robot at rest is never a violation
-(the paper's criterion: stopped before the person arrives).
+:math:`d_k(0) - \sum_j s_j \ell_{jk} \ge v_h D_k` (:math:`s_j`: the roll-out's path length,
+:math:`\sum_s h (|\dot q_s| + |\dot q_{s+1}|)/2`) no point of the link gets within reach
+before it stops. A robot at rest is never a violation (the paper's criterion: stopped before
+the person arrives).
 """
 
 from __future__ import annotations
@@ -36,7 +43,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from ..control.links import LinkChain, capsule_ends_kernel, excursion_1, fk_kernel, link_chain
+from ..braking.discrete import ACCEL_TOLERANCE, REST_TOLERANCE, braking_accel_1, stop_periods_1
+from ..control.links import LinkChain, capsule_ends_kernel, fk_kernel, link_chain
 from ..robot.body import RobotBody
 from ..robot.profile import JointArrays
 from ..sensing.human import CylinderHuman, UrdfHuman
@@ -78,43 +86,37 @@ def segment_distance_2d(
 
 
 @numba.njit(cache=True)
-def rollout_state_1(v: float, a: float, A: float, J: float, tau: float) -> tuple[float, float]:
-    """(q(tau) - q(0) [rad], qd(tau) [rad/s]) on the time-optimal stop from (v, a) (the phases
-    of :func:`svcctl.core.braking.capability.braking_rollout`; at rest after the stop)."""
-    a = min(max(a, -A), A)
-    sign = 1.0
-    if v + a * abs(a) / (2.0 * J) < 0.0:
-        sign, v, a = -1.0, -v, -a
-    if v == 0.0 and a == 0.0:
-        return 0.0, 0.0
-    ap = math.sqrt(max(J * v + 0.5 * a * a, 0.0))
-    cruise = ap > A
-    p = 0.0
-    left = tau
-    for ph in range(3):
-        if cruise:
-            if ph == 0:
-                jk, t = -J, (a + A) / J
-            elif ph == 1:
-                jk, t = 0.0, max((v + 0.5 * a * a / J - A * A / J) / A, 0.0)
-            else:
-                jk, t = J, A / J
-        elif ph == 0:
-            jk, t = -J, (a + ap) / J
-        elif ph == 1:
-            jk, t = J, ap / J
-        else:
-            break
-        if not t > 0.0:
-            continue
-        st = min(t, left)
-        p += v * st + 0.5 * a * st * st + jk * st * st * st / 6.0
-        v += a * st + 0.5 * jk * st * st
-        a += jk * st
-        left -= st
-        if left <= 0.0:
-            return sign * p, sign * v
-    return sign * p, 0.0
+def at_rest_1(v: float, a: float, J: float, h: float) -> bool:
+    """The discrete joint is at rest: v = 0 and it can hold a = 0 next period
+    (:func:`svcctl.core.braking.discrete.at_rest`)."""
+    return abs(v) <= REST_TOLERANCE and abs(a) <= J * h + ACCEL_TOLERANCE
+
+
+@numba.njit(cache=True)
+def brake_step_1(v: float, a: float, A: float, J: float, h: float) -> tuple[float, float, float]:
+    """One period of the discrete time-optimal stop through the rate limiter's arithmetic:
+    (v', a', q' - q) [rad/s, rad/s^2, rad] (no motion at rest)."""
+    if at_rest_1(v, a, J, h):
+        return v, a, 0.0
+    u = J * h
+    c = v + braking_accel_1(v, a, A, J, h) * h
+    a_n = min(max(min(max((c - v) / h, a - u), a + u), -A), A)
+    v_n = v + a_n * h
+    return v_n, a_n, 0.5 * (v + v_n) * h
+
+
+@numba.njit(cache=True)
+def discrete_stop_1(v: float, a: float, A: float, J: float, h: float) -> tuple[int, float]:
+    """The discrete stop from (v, a): (periods to rest, path length int |qd| [rad]); the
+    periods are the larger of the roll-out's and :func:`svcctl.core.braking.discrete.stop_periods_1`'s."""
+    n = 0
+    path = 0.0
+    while not at_rest_1(v, a, J, h) and n < 100_000_000:
+        v_n, a, _ = brake_step_1(v, a, A, J, h)
+        path += 0.5 * (abs(v) + abs(v_n)) * h
+        v = v_n
+        n += 1
+    return n, path
 
 
 @numba.njit(cache=True)
@@ -162,12 +164,18 @@ def links_monitor_kernel(
     need = np.zeros(K, dtype=np.bool_)
     qs = np.empty(n)
     vs = np.empty(n)
+    acc = np.empty(n)
+    vn = np.empty(n)
+    an = np.empty(n)
+    dq = np.empty(n)
     for t in range(T):
         violation[t] = False
         worst_margin_m[t] = math.inf
         d_max = 0.0
         for i in range(n):
-            Dj[i], _, _, path[i] = excursion_1(qd[t, i], qdd[t, i], A[i], Jk[i])
+            periods, path[i] = discrete_stop_1(qd[t, i], qdd[t, i], A[i], Jk[i], h)
+            periods = max(periods, stop_periods_1(qd[t, i], qdd[t, i], A[i], Jk[i], h))
+            Dj[i] = periods * h
             d_max = max(d_max, Dj[i])
         stop_s[t] = d_max
         fk_kernel(q[t], qidx, parent, place_R, place_p, axis, prismatic, Rw, pw)
@@ -190,31 +198,33 @@ def links_monitor_kernel(
         ttc_s[t] = max(dmin, 0.0) / v_h
         if not any_need:
             continue
+        # every joint's stop in lockstep, one period at a time
+        for i in range(n):
+            qs[i], vs[i], acc[i] = q[t, i], qd[t, i], qdd[t, i]
         s = 0
         while s * h < horizon:
             tau = s * h
             if s > 0:
-                for i in range(n):
-                    dq, vs[i] = rollout_state_1(qd[t, i], qdd[t, i], A[i], Jk[i], tau)
-                    qs[i] = q[t, i] + dq
                 fk_kernel(qs, qidx, parent, place_R, place_p, axis, prismatic, Rw, pw)
                 _link_distances(Rw, pw, cap_joint, cap_a, cap_b, cap_r, ha[t], hb[t], hr, a, b, d)
-            else:
-                for i in range(n):
-                    vs[i] = qd[t, i]
+            for i in range(n):
+                vn[i], an[i], dq[i] = brake_step_1(vs[i], acc[i], A[i], Jk[i], h)
             for k in range(K):
                 if not need[k] or tau >= Dk[k]:
                     continue
                 mu = 0.0
                 for i in range(n):
                     if support[k, i]:
-                        mu += (abs(vs[i]) + A[i] * h) * h * lever[k, i]
+                        mu += max(abs(vs[i]), abs(vn[i])) * h * lever[k, i]
                 margin = d[k] - mu - v_h * min(tau + h, Dk[k])
                 worst_margin_m[t] = min(worst_margin_m[t], margin)
                 if margin < -tol:
                     violation[t] = True
             if violation[t]:
                 break
+            for i in range(n):
+                qs[i] += dq[i]
+                vs[i], acc[i] = vn[i], an[i]
             s += 1
 
 
@@ -227,19 +237,20 @@ def check_links_run(
     body: RobotBody,
     limits: JointArrays,
     v_h_m_s: float,
-    sample_s: float | None = None,
+    dt_s: float | None = None,
     chain: LinkChain | None = None,
 ) -> MonitorResult:
     """Judge every period (module doc): t_s (T,), q, qd, qdd (T, n) actual, the true body.
 
-    ``sample_s`` is the roll-out's sample step h (default: the run's period).
+    ``dt_s`` is the rate limiter's period h, the roll-out's step (default: the spacing of
+    ``t_s``).
     """
     T = len(t_s)
     n = limits.n
     ch = chain or link_chain(body, np.maximum(np.abs(limits.q_min), np.abs(limits.q_max)))
-    h = sample_s if sample_s is not None else (float(t_s[1] - t_s[0]) if T > 1 else 1e-3)
+    h = dt_s if dt_s is not None else (float(t_s[1] - t_s[0]) if T > 1 else 1e-3)
     if not (math.isfinite(h) and h > 0.0):
-        raise ValueError(f"the roll-out's sample step must be > 0 s, got {h}")
+        raise ValueError(f"the roll-out's period must be > 0 s, got {h}")
     violation = np.zeros(T, dtype=np.bool_)
     stop_s, ttc_s, margin = np.zeros(T), np.full(T, np.inf), np.full(T, np.inf)
     if T:

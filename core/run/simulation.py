@@ -470,7 +470,7 @@ def simulate(
         criterion = "links-swept-volume"
         mon = check_links_run(
             data[:, 0], data[:, i_q : i_q + n], qd_all, data[:, i_qdd : i_qdd + n],
-            human, RobotBody(robot_profile), lim, ccfg.v_h_m_s,
+            human, RobotBody(robot_profile), lim, ccfg.v_h_m_s, dt_s=dt,
         )  # fmt: skip
     elif links_mode and not replay:  # nobody: nothing can be touched
         criterion = "links-swept-volume"

@@ -186,14 +186,15 @@ class IdealSource:
         if self.regions:
             people = self.truth.people
             if not people:
-                extra["regions"] = PersonRegions.empty(t_capture_s, self.z_d + self.c, self.clear_m)
+                regions = PersonRegions.empty(t_capture_s, self.z_d + self.c, self.clear_m)
             else:
                 caps = [p.capsules(max(t_capture_s, 0.0)) for p in people]
-                extra["regions"] = PersonRegions.from_capsules(
+                regions = PersonRegions.from_capsules(
                     np.concatenate([c.a for c in caps]), np.concatenate([c.b for c in caps]),
                     np.concatenate([c.radius for c in caps]), t_capture_s, self.z_d + self.c,
                     self.clear_m,
                 )  # fmt: skip
+            extra["regions"] = dataclasses.replace(regions, error_m=self.z_d)
         return Reading(sep, extra)
 
 
@@ -447,6 +448,7 @@ def person_regions(
         regions = PersonRegions.from_ellipses(centers, shapes, captured_s, margin, clear_m)
     else:
         regions = PersonRegions.empty(captured_s, margin, clear_m)
+    regions = dataclasses.replace(regions, error_m=perception.position_uncertainty_m)
     grid = perception.free_space
     if grid is None:
         return regions

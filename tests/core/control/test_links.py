@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import ruckig_stop
+from support import capsule_end_speeds, ruckig_stop, ruckig_stop_trajectory
 
-from svcctl.core.braking.capability import braking_rollout
 from svcctl.core.control.links import (
     LinkBounds,
     PersonRegions,
@@ -27,8 +26,10 @@ from svcctl.core.control.links import (
 from svcctl.core.robot.body import RobotBody, segment_distances
 from svcctl.core.robot.profile import load_robot_profile
 from svcctl.core.run.links_monitor import (
+    at_rest_1,
+    brake_step_1,
     check_links_run,
-    rollout_state_1,
+    discrete_stop_1,
     segment_distance_2d,
 )
 
@@ -158,15 +159,9 @@ def test_lever_bounds_every_jacobian_column() -> None:
     rng = np.random.default_rng(1)
     for _ in range(30):
         q = rng.uniform(LIM.q_min, LIM.q_max)
-        c0 = BODY.capsules(q)
+        speeds = capsule_end_speeds(BODY, q)
         for i in range(LIM.n):
-            dq = np.zeros(LIM.n)
-            dq[i] = 1e-6
-            c1 = BODY.capsules(q + dq)
-            speed = (
-                np.maximum(np.linalg.norm(c1.a - c0.a, axis=1), np.linalg.norm(c1.b - c0.b, axis=1))
-                / 1e-6
-            )
+            speed = speeds[i]
             assert np.all(speed <= CHAIN.lever[:, i] + 1e-6)
             assert np.all(speed[~CHAIN.support[:, i]] < 1e-9)  # joints move only their links
 
@@ -183,13 +178,14 @@ def test_excursion_kernel_matches_reference_and_ruckig() -> None:
         duration, travel = ruckig_stop(v, a, A, J)
         assert got[0] == pytest.approx(duration, abs=1e-9)
         assert got[1] - 1e-12 <= travel <= got[2] + 1e-12
-        # lo/hi/path from a dense roll-out
-        ts = np.linspace(0.0, got[0], 1001)
-        qs = np.array([rollout_state_1(v, a, A, J, t)[0] for t in ts])
+        # lo/hi/path from Ruckig's trajectory sampled densely
+        traj = ruckig_stop_trajectory(v, a, A, J)
+        assert traj is not None
+        ts = np.linspace(0.0, traj.duration, 1001)
+        qs = np.array([traj.at_time(float(t))[0][0] for t in ts])
         assert got[1] == pytest.approx(min(qs.min(), 0.0), abs=1e-7)
         assert got[2] == pytest.approx(max(qs.max(), 0.0), abs=1e-7)
         assert got[3] == pytest.approx(np.abs(np.diff(qs)).sum(), abs=1e-6)
-        assert rollout_state_1(v, a, A, J, got[0])[0] == pytest.approx(travel, abs=1e-9)
 
 
 def test_excursion_is_monotone_in_the_state() -> None:
@@ -231,17 +227,33 @@ def test_envelope_clearance_bounds_the_swept_distance_from_below() -> None:
             ring = UnobservedFloor(z, z, z, np.zeros(0), (0.1, -0.1), float(rng.uniform(0.5, 1.0)))
             person = PersonRegions.empty(0.0, 0.0, math.inf).with_unobserved(ring)
         clearance = _kernel_clearance(q, qd, qdd, person)
-        rolls = [
-            braking_rollout(float(qd[i]), float(qdd[i]), float(LIM.qdd_max[i]),
-                            float(LIM.qddd_max[i]))
-            for i in range(LIM.n)
-        ]  # fmt: skip
-        horizon = max(r.duration_s for r in rolls) + DT
+        # the discrete robot's stop (what the rate limiter does), sampled at 8 of its periods
+        A, J = LIM.qdd_max, LIM.qddd_max
+        steps = max(discrete_stop_1(float(qd[i]), float(qdd[i]), float(A[i]), float(J[i]), DT)[0]
+                    for i in range(LIM.n))  # fmt: skip
+        assert steps > 10
+        samples = set(np.linspace(0, steps, 8).astype(int).tolist())
+        qs, v, acc = q.copy(), qd.copy(), qdd.copy()
+        for s in range(steps + 1):
+            if s in samples:
+                caps = BODY.capsules(qs)
+                for k in range(CHAIN.k):
+                    true = _floor_distance(caps.a[k : k + 1], caps.b[k : k + 1],
+                                           caps.radius[k : k + 1], person)  # fmt: skip
+                    assert clearance[k] <= true + 1e-6, (k, s)
+            for i in range(LIM.n):
+                v[i], acc[i], dq = brake_step_1(float(v[i]), float(acc[i]), float(A[i]),
+                                                float(J[i]), DT)  # fmt: skip
+                qs[i] += dq
+        assert all(at_rest_1(float(v[i]), float(acc[i]), float(J[i]), DT) for i in range(LIM.n))
+        # and Ruckig's continuous stop, at 8 instants
+        trajs = [ruckig_stop_trajectory(float(qd[i]), float(np.clip(qdd[i], -A[i], A[i])),
+                                        float(A[i]), float(J[i])) for i in range(LIM.n)]  # fmt: skip
+        horizon = max(tr.duration for tr in trajs if tr is not None) + DT
         for tau in np.linspace(0.0, horizon, 8):
             qs = q + np.array([
-                rollout_state_1(float(qd[i]), float(qdd[i]), float(LIM.qdd_max[i]),
-                                float(LIM.qddd_max[i]), float(tau))[0]
-                for i in range(LIM.n)
+                0.0 if tr is None else tr.at_time(min(float(tau), tr.duration))[0][0]
+                for tr in trajs
             ])  # fmt: skip
             caps = BODY.capsules(qs)
             for k in range(CHAIN.k):
@@ -283,6 +295,74 @@ def test_budgets_fail_closed_and_spare_far_links() -> None:
     lb.update(q, z, z, near, 0.0)
     assert lb.T.min() == lb.T[0] < 0.2
     assert np.all(np.diff(lb.T) >= -1e-12)  # joints nearer the hand move fewer links
+
+
+def _beside_hand(q: np.ndarray, gap_m: float, t_m: float, z_d: float) -> PersonRegions:
+    """A 0.2 m column whose floor disc edge is ``gap_m`` beyond the hand's capsule end (+x),
+    measured at ``t_m`` with error bound ``z_d``."""
+    import dataclasses
+
+    caps = BODY.capsules(q)
+    hand = caps.b[-3, :2]
+    x = hand[0] + float(caps.radius[-3]) + gap_m + 0.2
+    person = PersonRegions.from_capsules(
+        np.array([[x, hand[1], 0.0]]), np.array([[x, hand[1], 1.7]]), np.array([0.2]),
+        t_m, z_d, 4.0,
+    )  # fmt: skip
+    return dataclasses.replace(person, error_m=z_d)
+
+
+def test_the_tightest_bound_over_measurements_keeps_noise_and_shadows_from_dropping_it() -> None:
+    """Issue 14's rule per link: each measurement (grown by its margin and by v_h since its
+    capture) is a lower bound, so the largest one holds. A frame that reads closer within twice
+    the error bound, or a shadow on the floor beside the hand, cannot lower the clearance
+    faster than v_h; a seen person closer than that contradicts the anchor, which is dropped
+    (fail closed); no data is still zero clearance."""
+    lb = LinkBounds(BODY, LIM, 1.6, DT)
+    q = 0.5 * (LIM.q_min + LIM.q_max)
+    z = np.zeros(LIM.n)
+    z_d, frame = 0.05, 1.0 / 30.0
+    first = _beside_hand(q, 0.6, 0.0, z_d)
+    lb.update(q, z, z, first, frame)
+    alone = lambda m, t: lb.aged_clearance(q, z, z, m, t, np.empty(CHAIN.k))  # noqa: E731
+    np.testing.assert_allclose(lb.clearance, alone(first, frame))
+    # 1. noise: the next frame reads the person 10 cm closer (aged: 4.7 cm, < 2 Z_d): the
+    # first still bounds
+    noisy = _beside_hand(q, 0.50, frame, z_d)
+    lb.update(q, z, z, noisy, 2 * frame)
+    assert lb.anchor is first
+    assert lb.contradictions == 0
+    np.testing.assert_allclose(lb.clearance, np.maximum(alone(first, 2 * frame),
+                                                        alone(noisy, 2 * frame)))  # fmt: skip
+    assert lb.clearance.min() > alone(noisy, 2 * frame).min() + 0.01
+    # the bound still shrinks at v_h while the anchor holds
+    c0 = lb.clearance.min()
+    lb.update(q, z, z, noisy, 2 * frame + 0.01)
+    assert lb.clearance.min() == pytest.approx(c0 - 1.6 * 0.01)
+    # 2. a shadow: the floor right beside the hand is unobserved in the next frame (the
+    # person is seen where they were): it bounds the truth from below only, no contradiction
+    hand = BODY.capsules(q).b[-3, :2]
+    shadow = UnobservedFloor(
+        hand[None] + [[0.1, -0.05]], hand[None] + [[0.3, -0.05]], np.array([[0.0, 0.05]]),
+        np.array([0.03]), (0.0, 0.0), math.inf,
+    )  # fmt: skip
+    shaded = _beside_hand(q, 0.6, 2 * frame, z_d).with_unobserved(shadow)
+    lb.update(q, z, z, shaded, 3 * frame)
+    assert lb.contradictions == 0
+    assert lb.anchor is not None
+    assert alone(shaded, 3 * frame).min() < 0.1
+    assert lb.clearance.min() == pytest.approx(alone(first, 3 * frame).min())
+    # 3. a seen person 0.4 m closer than the anchor allows (faster than v_h): fail closed
+    jump = _beside_hand(q, 0.1, 3 * frame, z_d)
+    lb.update(q, z, z, jump, 4 * frame)
+    assert lb.contradictions >= 1
+    assert lb.anchor is None
+    np.testing.assert_allclose(lb.clearance, alone(jump, 4 * frame))
+    # 4. no data (or no time) still means zero clearance
+    lb.update(q, z, z, None, 5 * frame)
+    assert np.all(lb.T == 0.0)
+    assert lb.anchor is None
+    assert lb.latest is None
 
 
 # ------------------------------------------------------------------------------ monitor

@@ -25,7 +25,8 @@ from pathlib import Path
 import coal
 import numpy as np
 import pytest
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from ruckig import Trajectory
+from support import capsule_end_speeds, ruckig_stop_trajectory
 
 from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.robot.body import RobotBody
@@ -41,26 +42,6 @@ DURATION_S = 6.0
 N_FLAGGED = 20
 N_CLOSEST = 40
 SCREEN_STRIDE = 3
-
-
-def _stop(qd: float, qdd: float, a_max: float, j_max: float) -> Trajectory | None:
-    """Ruckig's time-optimal stop of one joint from (qd, qdd); None from rest."""
-    if qd == 0.0 and qdd == 0.0:
-        return None
-    otg = Ruckig(1)
-    inp = InputParameter(1)
-    inp.control_interface = ControlInterface.Velocity
-    inp.current_position = [0.0]
-    inp.current_velocity = [qd]
-    inp.current_acceleration = [float(np.clip(qdd, -a_max, a_max))]
-    inp.target_velocity = [0.0]
-    inp.target_acceleration = [0.0]
-    inp.max_velocity = [abs(qd) + 10.0]  # not binding in the velocity interface
-    inp.max_acceleration = [a_max]
-    inp.max_jerk = [j_max]
-    traj = Trajectory(1)
-    assert otg.calculate(inp, traj) == Result.Working
-    return traj
 
 
 def _capsule_pose(a: np.ndarray, b: np.ndarray) -> coal.Transform3s:
@@ -113,15 +94,7 @@ class _Oracle:
         lever = np.zeros((len(self.supports), lim.n))
         for _ in range(200):
             q = rng.uniform(lim.q_min, lim.q_max)
-            c0 = body.capsules(q)
-            for i in range(lim.n):
-                dq = np.zeros(lim.n)
-                dq[i] = 1e-6
-                c1 = body.capsules(q + dq)
-                v = np.maximum(
-                    np.linalg.norm(c1.a - c0.a, axis=1), np.linalg.norm(c1.b - c0.b, axis=1)
-                )
-                lever[:, i] = np.maximum(lever[:, i], 1.2 * v / 1e-6)
+            lever = np.maximum(lever, 1.2 * capsule_end_speeds(body, q).T)
         return lever
 
     def _column(self, t_s: float) -> tuple[coal.Capsule, coal.Transform3s]:
@@ -146,9 +119,10 @@ class _Oracle:
 
     def _stops(self, k: int) -> tuple[list[Trajectory | None], np.ndarray]:
         lim = self.lim
+        A = lim.qdd_max
         trajs = [
-            _stop(float(self.qd[k, i]), float(self.qdd[k, i]), float(lim.qdd_max[i]),
-                  float(lim.qddd_max[i]))
+            ruckig_stop_trajectory(float(self.qd[k, i]), float(np.clip(self.qdd[k, i], -A[i], A[i])),
+                                   float(A[i]), float(lim.qddd_max[i]))
             for i in range(lim.n)
         ]  # fmt: skip
         dur = np.array([0.0 if tr is None else tr.duration for tr in trajs])
