@@ -448,8 +448,10 @@ def simulate(
         if until_task_done and task_time is not None:
             finished_early = True
             break
-    if estimate.contradictions:  # frames closer than Z_d and v_h allow: taken, fail closed
-        events.append(Event(0.0, "measurements_contradicted", {"frames": estimate.contradictions}))
+    # frames closer than Z_d and v_h allow: taken, fail closed (adaptive-links: its own anchors)
+    contradicted = links.contradictions if links is not None else estimate.contradictions
+    if contradicted:
+        events.append(Event(0.0, "measurements_contradicted", {"frames": contradicted}))
     done = k if interrupted else (k + 1 if n_cycles else 0)
     data = data[:done]
     if progress is not None:

@@ -12,9 +12,14 @@ coal. The person is the column over their footprint (the paper's floor projectio
 capsule of the body's radius, vertical and 20 m tall, whose distance to a link is the floor
 distance. Period k is a violation when a link that still moves at sample time tau is closer
 than the person walks by then, less the link's motion until the next sample (the monitor's
-criterion, :mod:`svcctl.core.run.links_monitor`, restated). The independent verdict must equal the
-monitor's on every period it rolls out; the honest controller has none, the one that ignores
-its links' braking travel has some.
+criterion, :mod:`svcctl.core.run.links_monitor`, restated). The two stops differ by design: the
+monitor rolls out the discrete robot (the rate limiter's periods, which can end up to a period
+sooner than Ruckig's continuous stop; the motion within a period bounded by its end speeds),
+this test the continuous one. So the verdicts must agree wherever the independent margin is
+farther than ``BAND_M`` (1.5 periods of walking at v_h) from the criterion: a period the
+independent roll-out finds violated by more is flagged by the monitor, and a period the monitor
+flags is not clear by more here. The honest controller has no violation, the one that ignores
+its links' braking travel has some, beyond the band.
 """
 
 from __future__ import annotations
@@ -42,6 +47,8 @@ DURATION_S = 6.0
 N_FLAGGED = 20
 N_CLOSEST = 40
 SCREEN_STRIDE = 3
+#: Where the continuous and the discrete stop may judge differently [m] (module doc).
+BAND_M = 1.5 * 1.6 * 1e-3
 
 
 def _capsule_pose(a: np.ndarray, b: np.ndarray) -> coal.Transform3s:
@@ -187,10 +194,15 @@ def test_independent_rollout_agrees_with_the_monitor(sabotage: str, caught: bool
     closest = screened[np.argsort(screen, kind="stable")[:N_CLOSEST]]
     periods = np.union1d(closest, flagged[:: max(1, len(flagged) // N_FLAGGED)])
     tol = oracle.v_h * TIME_TOLERANCE_S
-    independent = {int(k): oracle.margin(int(k)) < -tol for k in periods}
-    monitor = {int(k): bool(run.monitor.violation[k]) for k in periods}
-    assert independent == monitor
-    assert any(independent.values()) is caught
+    margin = {int(k): oracle.margin(int(k)) for k in periods}
+    flagged_set = {int(k) for k in flagged}
+    for k, m in margin.items():
+        if m < -BAND_M:  # violated beyond the band: the monitor flags it
+            assert k in flagged_set, (k, m)
+        if k in flagged_set:  # flagged: not clear beyond the band
+            assert m < BAND_M, (k, m)
+    assert any(m < -BAND_M for m in margin.values()) is caught
+    assert any(m < -tol for m in margin.values()) is caught
     assert (run.monitor.violations > 0) is caught
     # the periods rolled out are the close ones: within a few centimetres of the criterion
     assert float(np.min(screen)) < 0.1
