@@ -791,7 +791,7 @@ def links_control_kernel(
     lo: FloatArray, hi: FloatArray, safe_lo: FloatArray, safe_hi: FloatArray,
     pinned: BoolArray, H: FloatArray, g: FloatArray, u: FloatArray,
 ) -> tuple[float, bool, bool, bool, float, bool]:  # fmt: skip
-    """:func:`svcctl.core.fast.control_kernel` with a time budget T_j per joint (the stop from
+    """:func:`svcctl.core.control.controller.control_kernel` with a time budget T_j per joint (the stop from
     the next state must end by T_j) instead of Eq. 4-5's one t'_stop. The band that drives the
     time scaling is ``clip((T_j - a_j / j_j) a_j, 0, qd_max_j)``. Same returns."""
     n = q.shape[0]
