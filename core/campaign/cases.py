@@ -34,8 +34,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config.pipeline import ResolvedPipeline, _deep_merge, resolve_pipeline
+from ..config.pipeline import ResolvedPipeline, _deep_merge, mount_sensor, resolve_pipeline
 from ..config.scenario import ApproachScript
+from ..config.sensor_profile import load_sensor_profile
 from ..errors import SvcctlError
 from ..report.writer import build_report
 from ..run.simulation import RunResult, nominal_reference, simulate
@@ -127,8 +128,18 @@ def case_pipeline(spec: CampaignSpec, job: CaseJob) -> ResolvedPipeline:
 
 
 def with_scenario(resolved: ResolvedPipeline, script: ApproachScript) -> ResolvedPipeline:
+    """``resolved`` running ``script`` instead of its own scenario. A sensor pose the base
+    scenario mounted (``[sensor_mounts]``) goes with that scenario: the case runs the sensor
+    as ``script`` mounts it (a generated script mounts nothing: the profile's own pose), which
+    is also what the case's written pipeline.toml + scenario.toml reproduce."""
     cfg = resolved.config.model_copy(update={"scenario": script.name})
-    return dataclasses.replace(resolved, config=cfg, scenario=script)
+    sensor = resolved.sensor
+    if resolved.sensor_mount is not None:
+        sensor = load_sensor_profile(resolved.config.sensor)
+    sensor, mounted = mount_sensor(sensor, script)
+    return dataclasses.replace(
+        resolved, config=cfg, scenario=script, sensor=sensor, sensor_mount=mounted
+    )
 
 
 def case_script(

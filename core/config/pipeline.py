@@ -351,6 +351,19 @@ def _blame_overrides(exc: InputError, sources: Mapping[str, str]) -> InputError:
     return InputError("; ".join(p.line() for p in problems), problems=problems)
 
 
+def mount_sensor(
+    sensor: SensorProfile, scenario: ApproachScript
+) -> tuple[SensorProfile, str | None]:
+    """The sensor as the scenario mounts it, and where its pose comes from (None: the
+    profile's own). The scenario's cell has this sensor elsewhere: its pose, the profile's
+    everything else. ``sensor`` is the profile as loaded (not already mounted)."""
+    mount = scenario.sensor_mounts.get(sensor.name)
+    if mount is None:
+        return sensor, None
+    mounted = sensor.model_copy(update={"extrinsic": mount.extrinsic(sensor)})
+    return mounted, f"scenario {scenario.name} [sensor_mounts.{sensor.name}]"
+
+
 def _load_part(loader: Any, ref: str, field_name: str, sources: Mapping[str, str]) -> Any:
     """Load a robot / sensor / scenario; a missing name given by an option names the option."""
     try:
@@ -393,12 +406,7 @@ def resolve_pipeline(
     robot = _load_part(load_robot_profile, cfg.robot, "robot", src)
     sensor = _load_part(load_sensor_profile, cfg.sensor, "sensor", src)
     scenario = _load_part(load_approach_script, cfg.scenario, "scenario", src)
-    mount = scenario.sensor_mounts.get(sensor.name)
-    mounted = None
-    if mount is not None:
-        # the scenario's cell has this sensor elsewhere: its pose, the profile's everything else
-        sensor = sensor.model_copy(update={"extrinsic": mount.extrinsic(sensor)})
-        mounted = f"scenario {scenario.name} [sensor_mounts.{sensor.name}]"
+    sensor, mounted = mount_sensor(sensor, scenario)
     cell = _load_part(load_cell, cfg.cell, "cell", src) if isinstance(cfg.cell, str) else cfg.cell
     if len(cfg.trajectory.q_init_rad or []) not in (0, robot.n):
         raise InputError(

@@ -17,13 +17,20 @@ import pyarrow.parquet as pq
 import pytest
 
 from svcctl.core.campaign.aggregate import write_case, write_report
-from svcctl.core.campaign.cases import campaign_job, run_case
+from svcctl.core.campaign.cases import (
+    campaign_job,
+    case_pipeline,
+    case_script,
+    run_case,
+    with_scenario,
+)
 from svcctl.core.campaign.engines import WORKER_ENVIRON, WORKER_UNSET, EngineConfig, Session
 from svcctl.core.campaign.runner import run_campaign
 from svcctl.core.campaign.spec import CampaignSpec
 from svcctl.core.campaign.store import COLUMNS, ResultStore
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.config.scenario import ApproachScript
+from svcctl.core.config.sensor_profile import load_sensor_profile
 from svcctl.core.errors import InputError
 from svcctl.core.report.writer import build_report
 from svcctl.core.run.simulation import run_pipeline
@@ -173,6 +180,30 @@ def test_a_campaign_of_two_people_per_case_runs_them_both() -> None:
     assert len(people) == 2
     assert row["fastest_m_s"] >= row["speed_m_s"]
     assert row["verdict"] in ("compliant", "not_compliant", "assumptions_broken", "inconclusive")
+
+
+def test_a_sensor_mount_stays_with_the_scenario_that_declares_it(tmp_path: Path) -> None:
+    """A base pipeline whose scenario mounts the sensor elsewhere (``[sensor_mounts]``): its
+    generated cases replace that scenario, so they run the profile's own pose, as the case's
+    written pipeline.toml + scenario.toml reproduce them; a script that mounts it gets its
+    mount."""
+    pipeline = tmp_path / "tripod.toml"
+    pipeline.write_text('name = "tripod"\nscenario = "fault-tripod-body-depth"\n')
+    spec = small_spec(sensors=["kinect-v2"], modes=["adaptive"], pipeline=str(pipeline))
+    job = campaign_job(spec, 0)
+    base = case_pipeline(spec, job)
+    profile = load_sensor_profile("kinect-v2")
+    assert base.sensor_mount is not None
+    assert base.sensor.extrinsic != profile.extrinsic
+    resolved, script, _ = case_script(spec, job)
+    assert not script.sensor_mounts
+    assert resolved.sensor_mount is None
+    assert resolved.sensor == profile
+    mounting = script.model_copy(update={"sensor_mounts": base.scenario.sensor_mounts})
+    again = with_scenario(resolved, mounting)
+    assert again.sensor == base.sensor
+    assert again.sensor_mount is not None
+    assert script.name in again.sensor_mount
 
 
 @pytest.mark.parametrize("engine", ["local", "dask"])
