@@ -386,8 +386,8 @@ WITHOUT_REFERENCE = {
     "controller tests check its steps (test_controller, test_properties)",
     "svcctl.core.control.qp.cholesky_kernel": "numpy's np.linalg.cholesky (above)",
     "svcctl.core.control.qp.cholesky_solve_kernel": "scipy.linalg.cho_solve (above)",
-    "svcctl.core.perception.clustering.cell_components_kernel": "scipy.ndimage.label "
-    "(tests/core/perception/test_clustering.py)",
+    "svcctl.core.perception.clustering.cell_components_kernel": "scipy.sparse.csgraph's "
+    "connected_components (tests/core/perception/test_clustering.py)",
     "svcctl.core.perception.ellipse.hull_prefilter_kernel": "qhull's hull "
     "(tests/core/perception/test_ellipse.py)",
 }
