@@ -4,11 +4,21 @@ from __future__ import annotations
 
 import pytest
 
+from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.robot.body import RobotBody
 from svcctl.core.robot.profile import load_robot_profile
+from svcctl.core.run.simulation import SimulationOutcome, run_pipeline
 
 
 @pytest.fixture(scope="session")
 def body() -> RobotBody:
     """The bundled Panda's body as capsules (perception's self-filter, the workspace circle)."""
     return RobotBody(load_robot_profile("franka-panda"))
+
+
+@pytest.fixture(scope="session")
+def default_run() -> SimulationOutcome:
+    """The bundled default pipeline's run (the paper's experiment), built once for every test
+    that reads it (tests/core/run/test_simulation.py, tests/core/report/test_paper_figures.py);
+    read-only."""
+    return run_pipeline(resolve_pipeline(None))

@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 
 from svcctl.core.config.pipeline import resolve_pipeline
-from svcctl.core.run.simulation import SimulationOutcome, run_pipeline
+from svcctl.core.run.simulation import SimulationOutcome
 
 DT, T_ACQ, PERIOD = 0.001, 0.03, 1.0 / 30.0
 
 
 @pytest.fixture(scope="module")
-def outcome() -> SimulationOutcome:
-    resolved = resolve_pipeline(None)
+def outcome(default_run: SimulationOutcome) -> SimulationOutcome:
+    resolved = resolve_pipeline(None)  # what the shared default run ran
     assert resolved.config.controller.mode == "adaptive"
     assert (resolved.config.controller.dt_s, resolved.sensor.t_acq_s) == (DT, T_ACQ)
-    return run_pipeline(resolved)
+    return default_run
 
 
 def test_the_default_run_is_compliant(outcome: SimulationOutcome) -> None:

@@ -14,7 +14,6 @@ from svcctl.core.run.simulation import (
     SimulationOutcome,
     nominal_reference,
     nominal_workspace_circle,
-    run_pipeline,
     simulate,
 )
 
@@ -26,8 +25,8 @@ def _qd(cols: dict[str, np.ndarray]) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def default() -> SimulationOutcome:
-    return run_pipeline(resolve_pipeline(None))
+def default(default_run: SimulationOutcome) -> SimulationOutcome:
+    return default_run
 
 
 def test_default_run_is_compliant_and_completes_slower_than_nominal(
