@@ -19,6 +19,7 @@ from pydantic import Field, model_validator
 from ..errors import InputError, Problem, ProfileInvalid
 from ..files.loading import looks_like_path, read_toml, resolve_path, validate
 from ..robot.profile import RobotProfile, load_robot_profile
+from .catalog import bundled_profiles
 from .cell import CellProfile, load_cell
 from .scenario import ApproachScript, load_approach_script
 from .sensor_profile import SensorProfile, load_sensor_profile
@@ -352,11 +353,32 @@ def _blame_overrides(exc: InputError, sources: Mapping[str, str]) -> InputError:
 
 
 def mount_sensor(
-    sensor: SensorProfile, scenario: ApproachScript
+    sensor: SensorProfile, scenario: ApproachScript, file: str | Path | None = None
 ) -> tuple[SensorProfile, str | None]:
     """The sensor as the scenario mounts it, and where its pose comes from (None: the
     profile's own). The scenario's cell has this sensor elsewhere: its pose, the profile's
-    everything else. ``sensor`` is the profile as loaded (not already mounted)."""
+    everything else. ``sensor`` is the profile as loaded (not already mounted).
+
+    Every mount must name a sensor: the run's own or a bundled profile. A mount under a name
+    no sensor has (a misspelt ``[sensor_mounts.kinectv2]``) would otherwise leave the sensor
+    where its profile puts it, silently, while the scenario's author believes it moved: an
+    input error (``file``: where the scenario came from; default its name)."""
+    others = set(scenario.sensor_mounts) - {sensor.name}
+    known = {sensor.name} | ({p.name for p in bundled_profiles()["sensors"]} if others else set())
+    unknown = sorted(others - known)
+    if unknown:
+        where = str(file) if file is not None else f"scenario {scenario.name}"
+        problems = [
+            Problem(
+                f"no sensor profile is named {key!r}: a mount names the sensor it moves "
+                f"(this run's sensor: {sensor.name!r}; bundled: "
+                f"{', '.join(sorted(known - {sensor.name}))})",
+                where,
+                f"sensor_mounts.{key}",
+            )
+            for key in unknown
+        ]
+        raise InputError("; ".join(p.line() for p in problems), problems=problems)
     mount = scenario.sensor_mounts.get(sensor.name)
     if mount is None:
         return sensor, None
@@ -406,7 +428,7 @@ def resolve_pipeline(
     robot = _load_part(load_robot_profile, cfg.robot, "robot", src)
     sensor = _load_part(load_sensor_profile, cfg.sensor, "sensor", src)
     scenario = _load_part(load_approach_script, cfg.scenario, "scenario", src)
-    sensor, mounted = mount_sensor(sensor, scenario)
+    sensor, mounted = mount_sensor(sensor, scenario, src.get("scenario", cfg.scenario))
     cell = _load_part(load_cell, cfg.cell, "cell", src) if isinstance(cfg.cell, str) else cfg.cell
     if len(cfg.trajectory.q_init_rad or []) not in (0, robot.n):
         raise InputError(

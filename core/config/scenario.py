@@ -18,8 +18,8 @@ kind = "dropout"        # dropout | latency | nan_points | clutter | absorbing
 start_s = 5.0
 end_s = 6.0
 [sensor_mounts.kinect-v2] # where this cell has the sensor profile "kinect-v2" (optional)
-xyz_m = [2.2, 1.6, 1.6]   # its [extrinsic] for runs of this script, robot base frame [m]
-quat_xyzw = [0.284957, 0.758398, -0.548744, -0.206183]
+xyz_m = [2.2, 0.0, 1.6]   # its [extrinsic] for runs of this script, robot base frame [m]
+quat_xyzw = [0.624631, 0.624631, -0.331415, -0.331415]  # looking at the robot (a tripod)
 ```
 
 The person's position is piecewise linear between waypoints (held before the first and after

@@ -111,3 +111,25 @@ def test_a_bad_sensor_mount_is_exit_2_naming_the_file_and_field(
     assert "Traceback" not in err
     assert str(script) in err
     assert message in err
+
+
+@pytest.mark.parametrize("sensor", ["kinect-v2", "laser-scanner"])
+def test_a_mount_under_a_name_no_sensor_has_is_exit_2_not_ignored(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], sensor: str
+) -> None:
+    """A misspelt mount would leave the sensor at its profile's pose while the scenario's
+    author believes it moved: refused, naming the mount, whichever sensor the run uses."""
+    script = tmp_path / "typo.toml"
+    script.write_text(
+        SHORT_SCRIPT + "[sensor_mounts.kinectv2]\nxyz_m = [2.2, 0.0, 1.6]\n"
+        "quat_xyzw = [0.624631, 0.624631, -0.331415, -0.331415]\n"
+    )
+    out = tmp_path / "o"
+    rc = main(["simulate", "--scenario", str(script), "--sensor", sensor, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "Traceback" not in err
+    assert str(script) in err
+    assert "sensor_mounts.kinectv2: no sensor profile is named 'kinectv2'" in err
+    assert f"this run's sensor: '{sensor}'" in err
+    assert not out.exists()
