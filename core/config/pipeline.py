@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
+from pydantic.json_schema import SkipJsonSchema
 
 from ..errors import InputError, Problem, ProfileInvalid
 from ..files.loading import looks_like_path, read_toml, resolve_path, validate
@@ -86,17 +87,17 @@ class ControllerConfig(_Strict):
         description="iso-ssm: robot speed toward the person at full task speed v_r [m/s], "
         "scaled with the speed override (default: the trajectory's cruise speed)",
     )
-    sabotage: Literal[
-        "none",
-        "ignore-bounds",
-        "misprinted-eq5",
-        "no-t-acq",
-        "ignore-unobserved",
-        "no-body-depth",
-        "forget-inside",
-        "ignore-link-travel",
-        "half-v-h",
-    ] = Field("none", description="deliberately broken controllers, for mutation tests only")
+    #: Not a setting: a pipeline file (or ``--set``) that gives it is refused with the reason.
+    #: Broken controllers (mutation tests) are built in code: svcctl.core.run.parts.
+    sabotage: SkipJsonSchema[None] = Field(None, exclude=True, repr=False)
+
+    @field_validator("sabotage", mode="before")
+    @classmethod
+    def _no_sabotage(cls, value: Any) -> None:
+        raise ValueError(
+            "not a setting: a pipeline cannot switch a safety rule off (the mutation tests "
+            "build their broken parts in code, svcctl.core.run.parts)"
+        )
 
 
 class WorkspaceConfig(_Strict):

@@ -53,7 +53,7 @@ from numpy.typing import NDArray
 
 from ..braking.capability import available_stop_time, braking_velocity_limit_1, time_to_collision
 from ..braking.discrete import deadline_periods_1, stop_sum_1
-from ..braking.safe_bounds import bounds_kernel, braking_command_kernel, command_bounds
+from ..braking.safe_bounds import bounds_kernel, braking_command_kernel
 from ..compiled import jit
 from ..config.pipeline import ControllerConfig
 from ..errors import SolverError
@@ -103,6 +103,10 @@ class StepResult:
 
 class Controller:
     """Eq. 7-10 with a reused QP workspace; ``tau`` is the trajectory clock [s]."""
+
+    #: False: the box of Eq. 10 comes from :meth:`fill_box` instead of Eq. 5-6 (a broken
+    #: controller of the mutation tests, tests/mutants.py; never a shipped one).
+    box_from_kernel = True
 
     def __init__(
         self,
@@ -155,9 +159,7 @@ class Controller:
         )  # fmt: skip
         #: the compiled period (controller_period_kernel) needs the compiled kinematics
         self._chain = kinematics._fast
-        self._safe = (
-            config.mode == "adaptive" and config.safe_bounds and config.sabotage != "ignore-bounds"
-        )
+        self._safe = config.mode == "adaptive" and config.safe_bounds
         self.time_scale = 1.0
         #: Solve the box QP even when the unconstrained optimum is inside (benchmarks only).
         self.always_solve = False
@@ -186,9 +188,9 @@ class Controller:
         # Eq. 4 (t_acq is already in the aged separation); NaN fails closed to 0.
         t_col = time_to_collision(separation_m, cfg.v_h_m_s)
         t_avail = available_stop_time(t_col, dt, 0.0)
-        misprinted = cfg.sabotage == "misprinted-eq5"
-        if misprinted:
-            self._misprinted_box(qd, qdd, t_avail)
+        own_box = self.box_from_kernel
+        if not own_box:
+            self.fill_box(qd, qdd, t_avail)
         s_override = math.nan
         safe, t_box = self._safe, t_avail
         if self.speed_override is not None:  # a baseline mode (baselines.py)
@@ -198,7 +200,7 @@ class Controller:
         qp = self._qp
         if self._chain is not None:  # the same period in one compiled call
             s, inside, binds, any_pinned, time_left, feasible = controller_period_kernel(
-                q, qd, qdd, self.tau, t_box, safe, not misprinted, s_override, self.time_scale,
+                q, qd, qdd, self.tau, t_box, safe, own_box, s_override, self.time_scale,
                 *self._chain, self.traj.table, self.traj.duration_s, self.traj.R, self._lim,
                 self.k_p, self._gains, self._p_traj, self._v_traj, self._e, self._v_fb,
                 self._ws, self._pinned, qp.H,
@@ -212,7 +214,7 @@ class Controller:
             R, p, self.traj.R, self._p_traj, self._v_traj, J, q, qd, qdd, t_box,
             lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max,
             self.k_p, self.k_p_reg, cfg.w_reg, dt, cfg.position_margin_rad, safe,
-            not misprinted, s_override, self.time_scale, dt / TIME_SCALE_RISE_S,
+            own_box, s_override, self.time_scale, dt / TIME_SCALE_RISE_S,
             self._e, self._v_fb, self._qd_reg, self._qd_brake,
             self._lo, self._hi, self._safe_lo, self._safe_hi, self._pinned,
             qp.H, qp.g, self._u,
@@ -313,18 +315,11 @@ class Controller:
         braking_command_kernel(qd, qdd, self.lim.qdd_max, self.lim.qddd_max, self.dt, out)
         return out
 
-    def _misprinted_box(self, qd: FloatArray, qdd: FloatArray, t_avail: float) -> None:
-        """Sabotage for mutation tests: the seed's Eq. 5 (2.5 / j), clipped naively."""
-        lim = self.lim
-        band = np.clip((t_avail - 2.5 / lim.qddd_max) * lim.qdd_max, 0.0, lim.qd_max)
-        b = command_bounds(
-            qd, qdd, np.inf, lim.qdd_max, lim.qddd_max, lim.qd_max, self.dt, safe=False
-        )
-        self._lo[:] = np.maximum(b.lower, -band)
-        self._hi[:] = np.minimum(b.upper, band)
-        self._safe_lo[:] = -band
-        self._safe_hi[:] = band
-        self._pinned[:] = False
+    def fill_box(self, qd: FloatArray, qdd: FloatArray, t_avail: float) -> None:
+        """With :attr:`box_from_kernel` False: fill the box (``_lo``, ``_hi``, ``_safe_lo``,
+        ``_safe_hi``, ``_pinned``) for ``t_avail`` [s]. Only broken controllers do
+        (tests/mutants.py); the shipped one takes Eq. 5-6 from the compiled kernel."""
+        raise NotImplementedError("the shipped controller takes its box from Eq. 5-6")
 
 
 # Compiled kernels: each transcribes the readable reference its docstring names.
@@ -375,7 +370,7 @@ def control_kernel(
 
     Returns (s, u inside the box, a safe bound binds, any joint pinned, max_i T_i, the box is
     not empty). With
-    ``band_from_box`` False the box is left as the caller filled it (sabotage modes).
+    ``band_from_box`` False the box is left as the caller filled it (``Controller.fill_box``).
     """
     n = q.shape[0]
     pose_error_kernel(R, p, R_t, p_t, e)  # Eq. 7's x_traj - x

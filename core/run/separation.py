@@ -52,12 +52,10 @@ class SeparationEstimate:
         self,
         v_h_m_s: float,
         clear_distance_m: float,
-        age_measurements: bool = True,
         z_d_m: float = 0.0,
     ) -> None:
         self.v_h = v_h_m_s
         self.clear_distance_m = clear_distance_m
-        self.age_measurements = age_measurements  # False only for a sabotaged controller
         self.z_d_m = z_d_m
         self.value_m = 0.0  # the anchor: the measurement giving the largest aged bound
         self.anchor_s = -math.inf
@@ -96,8 +94,6 @@ class SeparationEstimate:
         """The assumed separation d_s(t) [m]."""
         if not self.has_data:
             return 0.0
-        if not self.age_measurements:
-            return self.latest_m
         return max(0.0, self.value_m - self.v_h * (t_s - self.anchor_s))
 
     def age_s(self, t_s: float) -> float:

@@ -28,8 +28,7 @@ from ..braking.paths import braking_paths
 from ..config.pipeline import ResolvedPipeline
 from ..config.scenario import ApproachScript, HumanSpec
 from ..control.baselines import speed_override_for
-from ..control.controller import Controller
-from ..control.links import LinkBounds, PersonRegions
+from ..control.links import PersonRegions
 from ..control.trajectory import Trajectory, build_trajectory
 from ..robot.body import RobotBody
 from ..robot.kinematic import KinematicRobot
@@ -40,7 +39,6 @@ from ..sensing.synthetic import (
     GroundTruth,
     IdealSource,
     Reading,
-    RenderedSource,
     limb_reach_m,
     make_people,
 )
@@ -61,7 +59,7 @@ from .monitor import (
     with_containment,
     workspace_excess_m,
 )
-from .separation import SeparationEstimate
+from .parts import SHIPPED, RunParts
 from .verdict import Assumption
 
 FloatArray = NDArray[np.float64]
@@ -219,6 +217,7 @@ def simulate(
     duration_s: float | None = None,
     until_task_done: bool = False,
     sensor_period_s: float | None = None,
+    parts: RunParts = SHIPPED,
 ) -> RunResult:
     """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False).
 
@@ -226,7 +225,8 @@ def simulate(
     monitor checks against the measured separation. ``duration_s`` overrides the script's;
     ``until_task_done`` ends the run with the task (the nominal reference needs no more).
     ``sensor_period_s``: the stream's measured period [s] where it differs from the profile's
-    (a slower recording); only the ``sensor_stale`` threshold uses it.
+    (a slower recording); only the ``sensor_stale`` threshold uses it. ``parts``: what the
+    run is built from (:mod:`svcctl.core.run.parts`; mutation tests pass broken ones).
     """
     cfg = resolved.config
     ccfg = cfg.controller
@@ -249,10 +249,7 @@ def simulate(
     replay = stream is not None
     links_mode = ccfg.mode == "adaptive-links"
     links = (
-        LinkBounds(
-            RobotBody(robot_profile), lim, ccfg.v_h_m_s, dt,
-            ignore_travel=ccfg.sabotage == "ignore-link-travel",
-        )
+        parts.link_bounds(RobotBody(robot_profile), lim, ccfg.v_h_m_s, dt)
         if links_mode
         else None
     )  # fmt: skip
@@ -265,26 +262,16 @@ def simulate(
                 ccfg.clear_distance_m,
             )  # fmt: skip
         else:
-            source = RenderedSource(resolved, human, circle, cfg.seed)
+            source = parts.rendered_source(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
 
-    # The controller's v_h: the configured one, except for the sabotage that halves it (the
-    # monitor and the run's assumptions keep the configured v_h).
-    ctrl_cfg = (
-        ccfg.model_copy(update={"v_h_m_s": 0.5 * ccfg.v_h_m_s})
-        if ccfg.sabotage == "half-v-h"
-        else ccfg
-    )
-    controller = Controller(
-        robot_profile, kin, traj, ctrl_cfg, speed_override=speed_override_for(resolved, circle),
+    controller = parts.controller(
+        robot_profile, kin, traj, ccfg, speed_override=speed_override_for(resolved, circle),
         links=links,
     )  # fmt: skip
     robot = KinematicRobot(lim, q0, dt)
-    estimate = SeparationEstimate(
-        ctrl_cfg.v_h_m_s,
-        ccfg.clear_distance_m,
-        age_measurements=ccfg.sabotage != "no-t-acq",
-        z_d_m=sensor.position_uncertainty_m,
+    estimate = parts.separation(
+        ccfg.v_h_m_s, ccfg.clear_distance_m, z_d_m=sensor.position_uncertainty_m
     )
     n = lim.n
     names = [
@@ -772,12 +759,15 @@ def nominal_workspace_circle(
     return Circle(circle.center_xy, circle.radius_m + margin)
 
 
-def nominal_reference(resolved: ResolvedPipeline) -> tuple[RunResult, Circle]:
+def nominal_reference(
+    resolved: ResolvedPipeline, parts: RunParts = SHIPPED
+) -> tuple[RunResult, Circle]:
     """The pipeline's task with nobody around, until it is done, and the workspace circle from
     its configurations: the reference every run (simulate, replay, compare) is measured to."""
     nominal = simulate(
-        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True
-    )
+        resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0), until_task_done=True,
+        parts=parts,
+    )  # fmt: skip
     return nominal, nominal_workspace_circle(resolved, nominal)
 
 
@@ -795,8 +785,10 @@ def run_pipeline(
     *,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    parts: RunParts = SHIPPED,
 ) -> SimulationOutcome:
-    """The nominal task (nobody around: nominal task time, workspace samples), then the run."""
-    nominal, circle = nominal_reference(resolved)
-    run = simulate(resolved, circle=circle, progress=progress, should_stop=should_stop)
+    """The nominal task (nobody around: nominal task time, workspace samples), then the run,
+    both built from ``parts`` (:mod:`svcctl.core.run.parts`)."""
+    nominal, circle = nominal_reference(resolved, parts)
+    run = simulate(resolved, circle=circle, progress=progress, should_stop=should_stop, parts=parts)
     return SimulationOutcome(run, nominal, circle)

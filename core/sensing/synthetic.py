@@ -277,11 +277,10 @@ def visibility_settings(
     resolved: ResolvedPipeline, sensor: SensorProfile
 ) -> VisibilityConfig | None:
     """The unobserved-region rule of the pipeline (its cell's fences, its clear distance as the
-    grid's reach); None for ``perception.unobserved_region = false`` (pre-segmented clouds) and
-    the ``ignore-unobserved`` sabotage (mutation tests)."""
+    grid's reach); None for ``perception.unobserved_region = false`` (pre-segmented clouds)."""
     cfg = resolved.config
     p = cfg.perception
-    if cfg.controller.sabotage == "ignore-unobserved" or not p.unobserved_region:
+    if not p.unobserved_region:
         return None
     return VisibilityConfig(
         cell_m=p.unobserved_cell_m,
@@ -292,7 +291,6 @@ def visibility_settings(
         ray_stride=p.ray_stride if sensor.camera is not None else 1,
         fences=resolved.cell.fences,
         v_h_m_s=cfg.controller.v_h_m_s,
-        inside_memory=cfg.controller.sabotage != "forget-inside",
     )
 
 
@@ -312,7 +310,6 @@ def perception_settings(
         limb_reach_m=limb_reach_m(resolved),
         keep_small_clusters_within_m=braking_start_distance_m(resolved, sensor),
         body_depth_m=p.body_depth_m,
-        extend_footprints=resolved.config.controller.sabotage != "no-body-depth",
         visibility=visibility_settings(resolved, sensor),
         roi_min_xyz_m=p.roi_min_xyz_m,
         roi_max_xyz_m=p.roi_max_xyz_m,

@@ -60,13 +60,36 @@ def test_simulate_json_is_one_document_and_writes_the_report(
         assert col in header
 
 
-def test_a_sabotaged_controller_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    p = _pipeline(tmp_path, '[controller]\nsabotage = "ignore-bounds"\n[report]\nplots = false\n')
+def test_a_run_that_is_not_compliant_exits_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A person who runs in at 2.4 m/s (faster than v_h = 1.6 m/s) reaches the robot before
+    it can stop: violations, the assumption named, not compliant."""
+    p = _pipeline(tmp_path, "[report]\nplots = false\n")
+    fast = cylinder_script(
+        "fast-walk-in", 7.0, [(0.0, (3.0, 0.3)), (2.0, (3.0, 0.3)), (2.9, (0.8, 0.2))]
+    )
+    (tmp_path / "short.toml").write_text(fast)
     rc = main(["simulate", str(p), "--out", str(tmp_path / "o"), "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert rc == 1
     assert doc["summary"]["compliant"] is False
     assert doc["summary"]["violations"] > 0
+    assert any("faster than v_h" in a for a in doc["summary"]["assumption_violations"])
+
+
+def test_a_pipeline_cannot_switch_its_safety_off(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``sabotage`` is no setting (issue 17): exit 2, one line naming it, nothing run."""
+    p = _pipeline(tmp_path, '[controller]\nsabotage = "ignore-bounds"\n')
+    rc = main(["simulate", str(p), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "controller.sabotage: not a setting: a pipeline cannot switch a safety rule off" in err
+    assert err.count("\n") == 1
+    assert "Traceback" not in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_bad_pipeline_is_exit_2_naming_the_field(

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mutants import MUTANTS
 from support import capsule_end_speeds, ruckig_stop, ruckig_stop_trajectory
 
 from svcctl.core.control.links import (
@@ -32,6 +33,7 @@ from svcctl.core.run.links_monitor import (
     discrete_stop_1,
     segment_distance_2d,
 )
+from svcctl.core.run.parts import SHIPPED
 
 PROFILE = load_robot_profile("franka-panda")
 LIM = PROFILE.arrays()
@@ -401,9 +403,9 @@ def test_monitor_flags_a_moving_link_the_person_can_reach() -> None:
 # ------------------------------------------------------------------------------ mutation
 
 
-@pytest.mark.parametrize(("sabotage", "caught"), [("none", False), ("ignore-link-travel", True)])
+@pytest.mark.parametrize(("mutant", "caught"), [("none", False), ("ignore-link-travel", True)])
 def test_ignoring_the_links_braking_travel_is_caught_on_a_shipped_scenario(
-    sabotage: str, caught: bool
+    mutant: str, caught: bool
 ) -> None:
     """links-far-end with the ideal sensor: the arm runs toward the person at the task's end;
     an envelope without the links' braking travel lets them get too close."""
@@ -416,11 +418,11 @@ def test_ignoring_the_links_braking_travel_is_caught_on_a_shipped_scenario(
         {
             "sensor": "ideal",
             "scenario": str(script),
-            "controller": {"mode": "adaptive-links", "sabotage": sabotage},
+            "controller": {"mode": "adaptive-links"},
             "report": {"plots": False, "timeseries": False},
         },
     )
-    run = simulate(resolved, duration_s=7.0)
+    run = simulate(resolved, duration_s=7.0, parts=MUTANTS.get(mutant, SHIPPED))
     assert run.monitor_criterion == "links-swept-volume"
     assert (run.monitor.violations > 0) is caught
     assert run.assumption_violations == []
@@ -484,17 +486,18 @@ def test_a_person_the_camera_never_sees_is_braked_for_by_the_links(tmp_path: Pat
         + "[[faults]]\nkind = 'absorbing'\nstart_s = 0.0\nend_s = 4.5\n"
     )
     runs = {}
-    for sabotage in ("none", "ignore-unobserved"):
+    for mutant in ("none", "ignore-unobserved"):
         r = resolve_pipeline(
             None,
             {
                 "scenario": str(script),
-                "controller": {"mode": "adaptive-links", "sabotage": sabotage},
+                "controller": {"mode": "adaptive-links"},
                 "report": {"plots": False, "timeseries": False},
             },
         )
-        _, circle = nominal_reference(r)
-        runs[sabotage] = simulate(r, circle=circle)
+        parts = MUTANTS.get(mutant, SHIPPED)
+        _, circle = nominal_reference(r, parts)
+        runs[mutant] = simulate(r, circle=circle, parts=parts)
     honest, blind = runs["none"], runs["ignore-unobserved"]
     for run in (honest, blind):
         assert run.monitor_criterion == "links-swept-volume"

@@ -30,12 +30,14 @@ from pathlib import Path
 import coal
 import numpy as np
 import pytest
+from mutants import MUTANTS
 from ruckig import Trajectory
 from support import capsule_end_speeds, ruckig_stop_trajectory
 
 from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.robot.body import RobotBody
 from svcctl.core.run.monitor import TIME_TOLERANCE_S
+from svcctl.core.run.parts import SHIPPED
 from svcctl.core.run.simulation import RunResult, simulate
 from svcctl.core.sensing.synthetic import make_human
 
@@ -169,22 +171,22 @@ class _Oracle:
         return worst
 
 
-def _run(sabotage: str) -> tuple[RunResult, ResolvedPipeline]:
+def _run(mutant: str) -> tuple[RunResult, ResolvedPipeline]:
     resolved = resolve_pipeline(
         None,
         {
             "sensor": "ideal",
             "scenario": str(SCENARIO),
-            "controller": {"mode": "adaptive-links", "sabotage": sabotage},
+            "controller": {"mode": "adaptive-links"},
             "report": {"plots": False, "timeseries": False},
         },
     )
-    return simulate(resolved, duration_s=DURATION_S), resolved
+    return simulate(resolved, duration_s=DURATION_S, parts=MUTANTS.get(mutant, SHIPPED)), resolved
 
 
-@pytest.mark.parametrize(("sabotage", "caught"), [("none", False), ("ignore-link-travel", True)])
-def test_independent_rollout_agrees_with_the_monitor(sabotage: str, caught: bool) -> None:
-    run, resolved = _run(sabotage)
+@pytest.mark.parametrize(("mutant", "caught"), [("none", False), ("ignore-link-travel", True)])
+def test_independent_rollout_agrees_with_the_monitor(mutant: str, caught: bool) -> None:
+    run, resolved = _run(mutant)
     assert run.monitor_criterion == "links-swept-volume"
     oracle = _Oracle(run, resolved)
     screened = np.arange(0, len(oracle.t), SCREEN_STRIDE)

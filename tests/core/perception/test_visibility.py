@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mutants import NoBodyDepth
 
 from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.config.scenario import HumanSpec, Waypoint
@@ -120,12 +121,14 @@ def test_the_braking_start_distance_is_the_design_check_figure() -> None:
     assert d == pytest.approx(1.6 * (0.295 + 0.001 + 0.03), abs=1e-3)
 
 
-def _worst_overstatement(r: ResolvedPipeline) -> float:
+def _worst_overstatement(
+    r: ResolvedPipeline, source: type[RenderedSource] = RenderedSource
+) -> float:
     """A person (cylinder and URDF human) facing the robot from every direction the cell
     allows (12 bearings, 3 distances; behind the wall is fenced): the most that perception's
     raw separation exceeds the truth [m]."""
     worst = -math.inf
-    src = RenderedSource(r, None, WS, 0)
+    src = source(r, None, WS, 0)
     for model in ("cylinder", "urdf"):
         for bearing in range(0, 360, 30):
             u = np.array([math.cos(math.radians(bearing)), math.sin(math.radians(bearing))])
@@ -172,10 +175,9 @@ def test_from_a_tripod_a_person_hides_their_depth_and_from_the_ceiling_they_cann
     Kinect on the tripod of fault-tripod-body-depth it overstates by far more than Z_d (the
     person's back faces the camera, their front the robot); from the ceiling it does not
     (every hidden part of a body points away from the robot)."""
-    naive = {"controller": {"sabotage": "no-body-depth"}}
-    tripod = resolve_pipeline(None, {"scenario": "fault-tripod-body-depth", **naive})
-    ceiling = resolve_pipeline(None, naive)
+    tripod = resolve_pipeline(None, {"scenario": "fault-tripod-body-depth"})
+    ceiling = resolve_pipeline(None)
     z_d = tripod.sensor.position_uncertainty_m
     assert z_d == ceiling.sensor.position_uncertainty_m == 0.05
-    assert _worst_overstatement(tripod) > z_d + 0.05
-    assert _worst_overstatement(ceiling) < z_d
+    assert _worst_overstatement(tripod, NoBodyDepth) > z_d + 0.05
+    assert _worst_overstatement(ceiling, NoBodyDepth) < z_d

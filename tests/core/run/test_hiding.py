@@ -7,11 +7,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mutants import MUTANTS
 from support import cylinder_script
 
 from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
 from svcctl.core.config.scenario import HumanSpec
 from svcctl.core.report.writer import build_report
+from svcctl.core.run.parts import SHIPPED, RunParts
 from svcctl.core.run.simulation import RunResult, nominal_reference, simulate
 from svcctl.core.sensing.human import UrdfHuman
 from svcctl.core.sensing.synthetic import (
@@ -90,10 +92,12 @@ def test_a_person_waiting_in_the_scanners_blind_sector_is_braked_for(tmp_path: P
     assert run.assumption_violations == []
 
 
-def _run_shipped(scenario: str, **over: Any) -> tuple[ResolvedPipeline, RunResult]:
+def _run_shipped(
+    scenario: str, parts: RunParts = SHIPPED, **over: Any
+) -> tuple[ResolvedPipeline, RunResult]:
     r = resolve_pipeline(None, {"scenario": scenario, "report": {"plots": False}, **over})
-    _, circle = nominal_reference(r)
-    return r, simulate(r, circle=circle)
+    _, circle = nominal_reference(r, parts)
+    return r, simulate(r, circle=circle, parts=parts)
 
 
 def test_a_person_the_camera_gets_no_return_from_is_braked_for_and_the_mutation_is_caught() -> None:
@@ -109,7 +113,7 @@ def test_a_person_the_camera_gets_no_return_from_is_braked_for_and_the_mutation_
     assert run.monitor.violations == 0
     summary = build_report(r, run, None)["summary"]
     assert {a["kind"] for a in summary["assumptions"]} == {"coverage"}  # never detected
-    r2, blind = _run_shipped("fault-dark-clothes", controller={"sabotage": "ignore-unobserved"})
+    r2, blind = _run_shipped("fault-dark-clothes", MUTANTS["ignore-unobserved"])
     assert blind.monitor.violations > 100
     assert not build_report(r2, blind, None)["summary"]["compliant"]
 
@@ -225,7 +229,7 @@ def test_a_person_hidden_inside_the_circle_is_remembered_until_seen_gone(mode: s
     back = c["t_s"] > 10.0  # they left the circle at 6.6 s and the camera's view by 9 s
     assert np.abs(qd[back]).max() > 0.2  # working again once they were seen gone
     r2, blind = _run_shipped(
-        "fault-hidden-inside", controller={"mode": mode, "sabotage": "forget-inside"}
+        "fault-hidden-inside", MUTANTS["forget-inside"], controller={"mode": mode}
     )
     assert blind.monitor.violations > 100
     assert not build_report(r2, blind, None)["summary"]["compliant"]
@@ -247,7 +251,7 @@ def test_ignoring_what_lies_behind_a_detected_person_is_caught_on_fault_behind_p
     summary = build_report(r, run, None)["summary"]
     assert {a["kind"] for a in summary["assumptions"]} == {"coverage"}  # B, hidden by A
     r2, naive = _run_shipped(
-        "fault-behind-person", sensor="laser-scanner", controller={"sabotage": "no-body-depth"}
+        "fault-behind-person", MUTANTS["no-body-depth"], sensor="laser-scanner"
     )
     assert naive.monitor.violations > 1000
     assert not build_report(r2, naive, None)["summary"]["compliant"]
@@ -290,7 +294,7 @@ def test_ignoring_the_body_depth_is_caught_with_the_default_sensor_on_a_tripod()
     assert np.abs(qd[c["t_s"] < 3.0]).max() > 0.3  # it works while the person is away
     assert run.monitor.violations == 0
     assert build_report(r, run, None)["summary"]["compliant"]
-    r2, naive = _run_shipped("fault-tripod-body-depth", controller={"sabotage": "no-body-depth"})
+    r2, naive = _run_shipped("fault-tripod-body-depth", MUTANTS["no-body-depth"])
     assert naive.monitor.violations > 1000
     qd2 = np.column_stack([naive.columns[f"qd_{i}"] for i in range(1, 8)])
     assert np.abs(qd2[naive.columns["separation_true_m"] < 0.1]).max() > 0.01  # works on

@@ -1,9 +1,10 @@
-"""Mutation check (issue #7): every sabotaged controller is caught on a shipped scenario.
+"""Mutation check (issue #7): every broken controller is caught on a shipped scenario.
 
-``ControllerConfig.sabotage`` breaks the controller on purpose; the independent monitor must
-then call the run non-compliant, while the intact controller passes the same run.
+Each mutant of tests/mutants.py (a run built from a broken part, :mod:`svcctl.core.run.parts`)
+breaks one rule on purpose; the independent monitor must then call the run non-compliant,
+while the intact controller passes the same run.
 
-Where each sabotage is caught, and why not elsewhere (measured with seed 0):
+Where each mutant is caught, and why not elsewhere (measured with seed 0):
 
 - ``ignore-bounds``: the QP box loses Eq. 5-6, but the time scaling still slows the task's
   feed-forward by Eq. 5's band, so the robot still slows; it is caught when the person reaches
@@ -38,11 +39,15 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mutants import MUTANTS
 from support import BUNDLED_PANDA
 
 from svcctl.core.config.pipeline import ResolvedPipeline, resolve_pipeline
+from svcctl.core.config.scenario import load_approach_script
+from svcctl.core.files.loading import bundled_names
 from svcctl.core.report.writer import build_report
 from svcctl.core.robot.workspace import Circle
+from svcctl.core.run.parts import SHIPPED, RunParts
 from svcctl.core.run.simulation import RunResult, nominal_reference, run_pipeline, simulate
 
 N = 7
@@ -54,15 +59,15 @@ def _circle() -> Circle:
     return nominal_reference(resolve_pipeline(None, {"sensor": "ideal"}))[1]
 
 
+def _parts(mutant: str) -> RunParts:
+    return SHIPPED if mutant == "none" else MUTANTS[mutant]
+
+
 @functools.cache
-def _run(scenario: str, sensor: str, sabotage: str) -> tuple[ResolvedPipeline, RunResult]:
-    over: dict[str, Any] = {
-        "scenario": scenario,
-        "sensor": sensor,
-        "controller": {"sabotage": sabotage},
-    }
+def _run(scenario: str, sensor: str, mutant: str) -> tuple[ResolvedPipeline, RunResult]:
+    over: dict[str, Any] = {"scenario": scenario, "sensor": sensor}
     r = resolve_pipeline(None, over)
-    return r, simulate(r, circle=_circle())
+    return r, simulate(r, circle=_circle(), parts=_parts(mutant))
 
 
 def _compliant(r: ResolvedPipeline, run: RunResult) -> bool:
@@ -80,24 +85,41 @@ CAUGHT = [
 ]
 
 
-@pytest.mark.parametrize(("sabotage", "scenario", "sensor"), CAUGHT)
-def test_each_sabotage_is_caught_where_the_intact_controller_passes(
-    sabotage: str, scenario: str, sensor: str
+@pytest.mark.parametrize(("mutant", "scenario", "sensor"), CAUGHT)
+def test_each_mutant_is_caught_where_the_intact_controller_passes(
+    mutant: str, scenario: str, sensor: str
 ) -> None:
     r0, intact = _run(scenario, sensor, "none")
     assert intact.monitor.violations == 0
     assert _compliant(r0, intact)
-    r, broken = _run(scenario, sensor, sabotage)
+    r, broken = _run(scenario, sensor, mutant)
     assert broken.complete
-    assert broken.monitor.violations > 0, f"{sabotage} not caught on {scenario} ({sensor})"
+    assert broken.monitor.violations > 0, f"{mutant} not caught on {scenario} ({sensor})"
     assert not _compliant(r, broken)
     assert any(e.kind == "violation" for e in broken.events)
     assert broken.assumption_violations == []  # the run's assumptions held: the controller failed
 
 
-def test_every_sabotage_mode_is_covered() -> None:
-    modes = {"ignore-bounds", "misprinted-eq5", "no-t-acq", "half-v-h"}
-    assert {c[0] for c in CAUGHT} == modes
+_NAME = r"[a-z0-9]+(?:-[a-z0-9]+)+"  # a mutant's name has a hyphen ("that sabotage is" no)
+
+
+def _named_in_recordings() -> dict[str, str]:
+    """Every mutant a shipped script's ``expect`` names ("sabotage NAME"), with the script."""
+    named: dict[str, str] = {}
+    for script in bundled_names("svcctl.recordings"):
+        expect = load_approach_script(script).expect
+        for m in re.finditer(rf"sabotages? ({_NAME}(?: and {_NAME})*)", expect):
+            for name in m.group(1).split(" and "):
+                named[name] = script
+    return named
+
+
+def test_every_mutant_is_caught_here_or_where_a_shipped_script_says() -> None:
+    """The sets come from the code: the mutants of tests/mutants.py, the scripts' texts."""
+    named = _named_in_recordings()
+    assert set(named) <= set(MUTANTS), {k: v for k, v in named.items() if k not in MUTANTS}
+    assert set(MUTANTS) == {c[0] for c in CAUGHT} | set(named)
+    assert set(named) >= {"no-body-depth", "ignore-link-travel", "forget-inside"}  # read right
 
 
 def _band_excess(r: ResolvedPipeline, run: RunResult) -> float:
@@ -129,18 +151,13 @@ def test_the_kinect_catches_the_misprint_on_a_sheet_where_it_matters(tmp_path: P
     robot = tmp_path / "panda-jerk500.toml"
     robot.write_text(text)
     verdicts = {}
-    for sabotage in ("none", "misprinted-eq5"):
+    for mutant in ("none", "misprinted-eq5"):
         r = resolve_pipeline(
             None,
-            {
-                "robot": str(robot),
-                "sensor": "kinect-v2",
-                "scenario": "fault-vh-straight-in",
-                "controller": {"sabotage": sabotage},
-            },
+            {"robot": str(robot), "sensor": "kinect-v2", "scenario": "fault-vh-straight-in"},
         )
-        run = run_pipeline(r).run
-        verdicts[sabotage] = (run.monitor.violations, _compliant(r, run), run.assumption_violations)
+        run = run_pipeline(r, parts=_parts(mutant)).run
+        verdicts[mutant] = (run.monitor.violations, _compliant(r, run), run.assumption_violations)
     assert verdicts["none"] == (0, True, [])
     violations, compliant, assumptions = verdicts["misprinted-eq5"]
     assert violations > 0

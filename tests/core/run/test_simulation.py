@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mutants import MUTANTS
 from support import BUNDLED_PANDA
 
 from svcctl.core.config.pipeline import resolve_pipeline
@@ -106,8 +107,7 @@ def test_the_monitor_catches_a_controller_that_ignores_the_bounds(
     default: SimulationOutcome,
 ) -> None:
     sabotaged = simulate(
-        resolve_pipeline(None, {"controller": {"sabotage": "ignore-bounds"}}),
-        circle=default.circle,
+        resolve_pipeline(None), circle=default.circle, parts=MUTANTS["ignore-bounds"]
     )
     assert sabotaged.monitor.violations > 0
     assert sabotaged.monitor.first_violation_s is not None
