@@ -120,7 +120,7 @@ def braking_rollout(qd: float, qdd: float, a_max: float, j_max: float) -> Brakin
     if ``v_r < 0`` the mirrored problem is solved. This is what Ruckig returns for a
     velocity-interface stop (the tests check it to 1e-9 s).
 
-    Compiled: :func:`svcctl.core.run.links_monitor.rollout_state_1`.
+    Compiled (the duration): :func:`svcctl.core.braking.discrete.stop_duration_1`.
     """
     A, J = float(a_max), float(j_max)
     v0 = float(qd)

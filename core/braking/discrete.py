@@ -3,7 +3,8 @@ r"""The discrete robot's stop: what the rate limiter lets a joint do, period by 
 The continuous model (:mod:`.capability`, Eq. 3-6) stops a joint along a jerk-limited profile;
 the kinematic robot (:mod:`svcctl.core.robot.kinematic`) holds each period's acceleration
 constant, so its stop takes a whole number of periods. Here, per joint: the duration of the
-continuous time-optimal stop from a state (v, a) (:func:`stop_duration`), the exact number of
+continuous time-optimal stop from a state (v, a) (:func:`stop_duration_1`, compiled: the stop
+itself is :func:`svcctl.core.braking.capability.braking_rollout`), the exact number of
 periods the discrete robot needs to rest (:func:`discrete_stop_periods`), the time-optimal
 braking step (:func:`discrete_braking_accel`), the accelerations the next period may take and
 still stop in time (:func:`next_accel_interval`), and the roll-out (:func:`discrete_rollout`).
@@ -295,40 +296,21 @@ def discrete_worst_stop_s(qd_max: float, A: float, j: float, dt: float) -> tuple
         n += 1
 
 
-def stop_duration(qd: FloatArray, qdd: FloatArray, A: FloatArray, J: FloatArray) -> FloatArray:
-    """Duration [s] of the time-optimal stop from (qd [rad/s], qdd [rad/s^2]), per joint.
-
-    Vectorised closed form of :func:`svcctl.core.braking.capability.braking_rollout` (same case split:
-    mirror when releasing the acceleration at once would cross zero; cruise at -a when the
-    deceleration peak ``a_p = sqrt(j qd + qdd^2 / 2)`` would exceed ``a``).
-
-    Compiled: :func:`stop_duration_1`.
-    """
-    a = np.clip(qdd, -A, A)
-    v_release = qd + a * np.abs(a) / (2.0 * J)
-    sign = np.where(v_release < 0.0, -1.0, 1.0)
-    v, a = sign * qd, sign * a
-    ap = np.sqrt(np.maximum(J * v + 0.5 * a * a, 0.0))
-    cruise = ap > A
-    t_cruise = (a + A) / J + (v + 0.5 * a * a / J - A * A / J) / A + A / J
-    t_short = (a + 2.0 * ap) / J
-    out: FloatArray = np.where(cruise, t_cruise, t_short)
-    return out
-
-
 # Compiled kernels: each transcribes the readable reference its docstring names.
 
 
 @jit
 def stop_duration_1(v: float, a: float, A: float, J: float) -> float:
-    """:func:`svcctl.core.braking.discrete.stop_duration` for one joint [s]."""
+    """The ``duration_s`` of :func:`svcctl.core.braking.capability.braking_rollout` [s], one
+    joint: the same case split and the same operations (its phases summed, none negative)."""
     a = min(max(a, -A), A)
     if v + a * abs(a) / (2.0 * J) < 0.0:
         v, a = -v, -a
     ap = math.sqrt(max(J * v + 0.5 * a * a, 0.0))
-    if ap > A:
-        return (a + A) / J + (v + 0.5 * a * a / J - A * A / J) / A + A / J
-    return (a + 2.0 * ap) / J
+    if ap <= A:
+        return max((a + ap) / J, 0.0) + max(ap / J, 0.0)
+    t_const = (v + 0.5 * a * a / J - A * A / J) / A
+    return max((a + A) / J, 0.0) + max(t_const, 0.0) + max(A / J, 0.0)
 
 
 @jit

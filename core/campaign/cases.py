@@ -15,7 +15,7 @@ The row's safety margin is the monitor's slack, its smallest value over the run:
 .. math:: m = \min_k \left( t_{col,k} - D_k \right), \qquad t_{col,k} = d_{true,k} / v_h,
 
 with :math:`D_k` the duration of the time-optimal jerk-limited stop from the actual state
-(:func:`svcctl.core.braking.discrete.stop_duration`); :math:`m < 0` is a violation. Once the person
+(:func:`svcctl.core.braking.capability.braking_rollout`); :math:`m < 0` is a violation. Once the person
 stands at (or in) the workspace circle the slack of a robot at rest is exactly 0, so the row
 also has ``min_margin_moving_s``, the same minimum over the periods in which the robot still
 needed time to stop (:math:`D_k > 0`).

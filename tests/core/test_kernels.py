@@ -23,13 +23,13 @@ from scipy.linalg import cho_solve
 
 import svcctl.core
 from svcctl.core.braking import discrete as braking
+from svcctl.core.braking.capability import braking_rollout
 from svcctl.core.braking.discrete import (
     accel_interval_1,
     braking_accel_1,
     release_accel_1,
     release_sum_1,
     rollout_periods_kernel,
-    stop_duration,
     stop_duration_1,
     stop_periods_1,
     stop_sum_1,
@@ -59,13 +59,9 @@ unit = st.floats(-1, 1)
 
 @settings(max_examples=500, deadline=None)
 @given(v=st.floats(-3, 3), a=unit, i=st.integers(0, 6))
-def test_stop_duration_kernel_matches_numpy(v: float, a: float, i: int) -> None:
-    A, J = LIM.qdd_max[i : i + 1], LIM.qddd_max[i : i + 1]
-    acc = a * A[0]
-    assert (
-        stop_duration_1(v, acc, A[0], J[0])
-        == stop_duration(np.array([v]), np.array([acc]), A, J)[0]
-    )
+def test_stop_duration_kernel_is_the_rollouts_duration(v: float, a: float, i: int) -> None:
+    A, J = float(LIM.qdd_max[i]), float(LIM.qddd_max[i])
+    assert stop_duration_1(v, a * A, A, J) == braking_rollout(v, a * A, A, J).duration_s
 
 
 @settings(max_examples=200, deadline=None)

@@ -13,7 +13,7 @@ from svcctl.core.braking.discrete import (
     discrete_deadline_periods,
     discrete_stop_periods,
     next_accel_interval,
-    stop_duration,
+    stop_duration_1,
     stop_periods_1,
 )
 from svcctl.core.braking.safe_bounds import braking_command, command_bounds
@@ -29,7 +29,7 @@ def test_stop_duration_is_the_rollout_duration() -> None:
         A, J = rng.uniform(1, 20, 7), rng.uniform(100, 10000, 7)
         v, a = rng.uniform(-3, 3, 7), rng.uniform(-1, 1, 7) * A
         want = [braking_rollout(v[i], a[i], A[i], J[i]).duration_s for i in range(7)]
-        np.testing.assert_allclose(stop_duration(v, a, A, J), want, atol=1e-12)
+        assert [stop_duration_1(v[i], a[i], A[i], J[i]) for i in range(7)] == want
 
 
 #: Random limit sheets: the property campaign's ranges (issue 14).
