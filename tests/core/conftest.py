@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
+from support import cylinder_script
 
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.robot.body import RobotBody
@@ -14,6 +17,15 @@ from svcctl.core.run.simulation import SimulationOutcome, run_pipeline
 def body() -> RobotBody:
     """The bundled Panda's body as capsules (perception's self-filter, the workspace circle)."""
     return RobotBody(load_robot_profile("franka-panda"))
+
+
+@pytest.fixture
+def short_script(tmp_path: Path) -> str:
+    """A 1.5 s approach to 0.9 m (a cylinder person): short runs that still brake
+    (tests/core/test_api.py, tests/core/report/test_mcap.py)."""
+    script = tmp_path / "walk.toml"
+    script.write_text(cylinder_script("walk", 1.5, [(0.0, (1.2, 0.3)), (1.0, (0.9, 0.3))]))
+    return str(script)
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import cylinder_script
 
 import svcctl
 from svcctl.cli.main import main
@@ -19,14 +18,6 @@ from svcctl.core.errors import InputError
 
 REPO = Path(__file__).resolve().parents[2]
 QUICK = {"trajectory.repeat": 1}
-
-
-@pytest.fixture
-def short_script(tmp_path: Path) -> str:
-    """A 1.5 s approach to 0.9 m: short runs that still brake."""
-    script = tmp_path / "walk.toml"
-    script.write_text(cylinder_script("walk", 1.5, [(0.0, (1.2, 0.3)), (1.0, (0.9, 0.3))]))
-    return str(script)
 
 
 def readme_example() -> str:

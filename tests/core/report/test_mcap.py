@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from support import cylinder_script
 
 import svcctl
 from svcctl.cli.main import main
@@ -46,13 +45,6 @@ def read_back(path: Path) -> tuple[dict[str, tuple[str, int]], dict[str, list[An
         for _, channel, _, msg in reader.iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append(msg)
     return channels, decoded
-
-
-@pytest.fixture
-def short_script(tmp_path: Path) -> str:
-    script = tmp_path / "walk.toml"
-    script.write_text(cylinder_script("walk", 1.0, [(0.0, (1.2, 0.3)), (1.0, (0.9, 0.3))]))
-    return str(script)
 
 
 def test_simulate_mcap_channels_schemas_and_contents(
