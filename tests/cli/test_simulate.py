@@ -78,29 +78,18 @@ def test_a_run_that_is_not_compliant_exits_1(
     assert any("faster than v_h" in a for a in doc["summary"]["assumption_violations"])
 
 
-def test_a_pipeline_cannot_switch_its_safety_off(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """``sabotage`` is no setting (issue 17): exit 2, one line naming it, nothing run."""
-    p = _pipeline(tmp_path, '[controller]\nsabotage = "ignore-bounds"\n')
-    rc = main(["simulate", str(p), "--out", str(tmp_path / "o")])
-    err = capsys.readouterr().err
-    assert rc == 2
-    assert "controller.sabotage: not a setting: a pipeline cannot switch a safety rule off" in err
-    assert err.count("\n") == 1
-    assert "Traceback" not in err
-    assert not (tmp_path / "o").exists()
-
-
 def test_bad_pipeline_is_exit_2_naming_the_field(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    p = _pipeline(tmp_path, "[controller]\nv_h_m_s = -1.0\nbogus = 3\n")
+    p = _pipeline(tmp_path, '[controller]\nv_h_m_s = -1.0\nbogus = 3\nsabotage = "ignore-bounds"\n')
     rc = main(["simulate", str(p), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2
     assert "controller.v_h_m_s" in err
     assert "controller.bogus: unknown key" in err
+    # no pipeline can switch a safety rule off (issue 17: mutation tests build broken parts)
+    assert "controller.sabotage: not a setting: a pipeline cannot switch a safety rule off" in err
+    assert err.count("\n") == 3  # one line per problem
     assert "Traceback" not in err
     assert not (tmp_path / "o").exists()
 
