@@ -86,7 +86,8 @@ def feedback_gain_cap(qdd_max: FloatArray, qddd_max: FloatArray, dt_s: float) ->
 
 @dataclass(slots=True)
 class StepResult:
-    """What one controller period produced (arrays are owned by the caller)."""
+    """What one controller period produced; :meth:`Controller.step` refills the same one each
+    period (``command`` is a new array each period, the other arrays are the controller's)."""
 
     command: FloatArray  # next joint velocity [rad/s], (n,)
     qd_brake: FloatArray  # Eq. 5 band [rad/s], (n,)
@@ -161,6 +162,10 @@ class Controller:
         self._chain = kinematics._fast
         self._safe = config.mode == "adaptive" and config.safe_bounds
         self.time_scale = 1.0
+        # The one result, refilled every period (its arrays are the controller's own).
+        self._result = StepResult(
+            np.zeros(n), self._qd_brake, self._lo, self._hi, 0.0, 0.0, 1.0, 0.0, 0.0, False, None
+        )
         #: Solve the box QP even when the unconstrained optimum is inside (benchmarks only).
         self.always_solve = False
 
@@ -173,7 +178,8 @@ class Controller:
         person: PersonRegions | None = None,
         t_s: float = math.nan,
     ) -> StepResult:
-        """One period (module docstring). The arrays of the result are reused next period.
+        """One period (module docstring). The result and its arrays (except ``command``) are
+        refilled next period: read them before the next call.
 
         ``adaptive-links`` uses ``person`` (the last measurement's regions, None before any)
         at time ``t_s`` instead of ``separation_m``.
@@ -263,19 +269,16 @@ class Controller:
         self.tau = min(self.tau + s * dt, self.traj.duration_s)
         e, f, v = self._e, self._v_fb, self._v_lin
         e0, e1, e2, f0, f1, f2, t0, t1, t2 = e[0], e[1], e[2], f[0], f[1], f[2], v[0], v[1], v[2]
-        return StepResult(
-            command=command,
-            qd_brake=self._qd_brake,
-            lower=self._lo,
-            upper=self._hi,
-            t_col_s=t_col,
-            t_stop_available_s=t_avail,
-            time_scale=s,
-            tracking_error_m=math.sqrt(e0 * e0 + e1 * e1 + e2 * e2),
-            v_des_m_s=math.hypot(f0 + s * t0, f1 + s * t1, f2 + s * t2),
-            safe_bound_binds=bool(binds),
-            fallback=fallback,
-        )
+        out = self._result
+        out.command = command
+        out.t_col_s = t_col
+        out.t_stop_available_s = t_avail
+        out.time_scale = s
+        out.tracking_error_m = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        out.v_des_m_s = math.hypot(f0 + s * t0, f1 + s * t1, f2 + s * t2)
+        out.safe_bound_binds = bool(binds)
+        out.fallback = fallback
+        return out
 
     def _step_links(
         self, R: FloatArray, p: FloatArray, J: FloatArray, q: FloatArray, qd: FloatArray,

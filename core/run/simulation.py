@@ -137,6 +137,41 @@ class ScheduledSensor:
             )
         return out
 
+    def schedule(self, t_end_s: float) -> SensorSchedule | None:
+        """Every capture by ``t_end_s`` [s] at once, before the run, when nothing about the
+        readings depends on the robot (an :class:`IdealSource` without regions) and no
+        ``dropout`` or ``latency`` fault changes the schedule; None otherwise (then
+        :meth:`due`). The same captures and values as :meth:`due` would return, in order."""
+        src = self.source
+        if self._dropouts or self._latencies or self._j != 0:
+            return None
+        if not isinstance(src, IdealSource) or not src.depends_on_time_only:
+            return None
+        captured = []
+        j = 0
+        t_cap = j * self.period - self.t_acq
+        while t_cap <= t_end_s + 1e-12:
+            captured.append(t_cap)
+            j += 1
+            t_cap = j * self.period - self.t_acq
+        readings = src.readings(captured)
+        return SensorSchedule(
+            captured, [t + self.t_acq for t in captured], readings.separation_m,
+            readings.raw_separation_m, readings.people,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SensorSchedule:
+    """:meth:`ScheduledSensor.schedule`: per capture (in order), captured and delivered [s],
+    the separation [m] (after Z_d and C), the raw one and the people count of its extra."""
+
+    captured_s: list[float]
+    delivered_s: list[float]
+    separation_m: list[float]
+    raw_separation_m: list[float]
+    people: list[int]
+
 
 @dataclass
 class Event:
@@ -264,6 +299,10 @@ def simulate(
         else:
             source = parts.rendered_source(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
+    # The ideal sensor's readings depend on time alone: taken ahead, used as they are delivered.
+    schedule = stream.schedule((n_cycles - 1) * dt) if isinstance(stream, ScheduledSensor) else None
+    n_sched = len(schedule.captured_s) if schedule is not None else 0
+    j_sched = 0  # the next scheduled capture not yet delivered
 
     controller = parts.controller(
         robot_profile, kin, traj, ccfg, speed_override=speed_override_for(resolved, circle),
@@ -336,43 +375,54 @@ def simulate(
             interrupted = True
             break
         # 1. sensor: captures due by now, used once delivered (t_acq, or latency, later).
-        pending.extend(stream.due(t, robot.q))
-        if len(pending) > 1 and pending[-1].delivered_s < pending[-2].delivered_s:
-            pending = deque(sorted(pending, key=lambda m: m.delivered_s))
-        while pending and pending[0].delivered_s <= t + 1e-12:
-            m = pending.popleft()
-            if not m.valid:  # no data is not "nobody": keep ageing the last measurement
-                if not invalid:
-                    invalid = True
-                    events.append(Event(t, "sensor_invalid", _invalid_detail(m)))
-                continue
-            if invalid:
-                invalid = False
-                events.append(Event(t, "sensor_valid"))
-            estimate.update(m.separation_m, m.captured_s, bounded=m.extra.get("from_person", True))
-            last_extra = m.extra
-            cells = int(m.extra.get("inside_cells", 0))
-            if (cells > 0) != inside:  # issue 13: someone may be hidden inside the circle
-                inside = cells > 0
-                detail = {"captured_s": round(m.captured_s, 6), "cells": cells}
-                events.append(
-                    Event(t, "person_may_be_inside" if inside else "inside_clear", detail)
+        if schedule is not None:  # the same measurements, known ahead: valid, none inside
+            while j_sched < n_sched and schedule.delivered_s[j_sched] <= t + 1e-12:
+                estimate.update(schedule.separation_m[j_sched], schedule.captured_s[j_sched])
+                j_sched += 1
+        else:
+            pending.extend(stream.due(t, robot.q))
+            if len(pending) > 1 and pending[-1].delivered_s < pending[-2].delivered_s:
+                pending = deque(sorted(pending, key=lambda m: m.delivered_s))
+            while pending and pending[0].delivered_s <= t + 1e-12:
+                m = pending.popleft()
+                if not m.valid:  # no data is not "nobody": keep ageing the last measurement
+                    if not invalid:
+                        invalid = True
+                        events.append(Event(t, "sensor_invalid", _invalid_detail(m)))
+                    continue
+                if invalid:
+                    invalid = False
+                    events.append(Event(t, "sensor_valid"))
+                estimate.update(
+                    m.separation_m, m.captured_s, bounded=m.extra.get("from_person", True)
                 )
-            detected.append(
-                float(m.extra.get("person_separation_m", m.extra.get("raw_separation_m", math.nan)))
-            )
+                last_extra = m.extra
+                cells = int(m.extra.get("inside_cells", 0))
+                if (cells > 0) != inside:  # issue 13: someone may be hidden inside the circle
+                    inside = cells > 0
+                    detail = {"captured_s": round(m.captured_s, 6), "cells": cells}
+                    events.append(
+                        Event(t, "person_may_be_inside" if inside else "inside_clear", detail)
+                    )
+                detected.append(
+                    float(
+                        m.extra.get(
+                            "person_separation_m", m.extra.get("raw_separation_m", math.nan)
+                        )
+                    )
+                )
 
-            if links_mode:
-                regions = _newer_regions(regions, m.extra.get("regions"))
-            used.append(
-                (
-                    m.captured_s,
-                    m.delivered_s,
-                    m.separation_m,
-                    float(m.extra.get("raw_separation_m", math.nan)),
-                    truth.at(m.captured_s) if not replay else math.nan,
+                if links_mode:
+                    regions = _newer_regions(regions, m.extra.get("regions"))
+                used.append(
+                    (
+                        m.captured_s,
+                        m.delivered_s,
+                        m.separation_m,
+                        float(m.extra.get("raw_separation_m", math.nan)),
+                        truth.at(m.captured_s) if not replay else math.nan,
+                    )
                 )
-            )
         age = estimate.age_s(t)
         if age > stale_after and not stale:
             stale = True
@@ -419,7 +469,10 @@ def simulate(
         row[i_err + 2] = out.v_des_m_s
         row[i_err + 3] = controller.tau / traj.duration_s
         row[i_err + 4] = age
-        if last_extra:
+        if schedule is not None:
+            if j_sched:  # an ideal reading's extra has the people count only
+                row[i_err + 5] = schedule.people[j_sched - 1]
+        elif last_extra:
             row[i_err + 5] = last_extra.get("people", math.nan)
             row[i_err + 6] = last_extra.get("closest_x_m", math.nan)
             row[i_err + 7] = last_extra.get("closest_y_m", math.nan)
@@ -440,6 +493,20 @@ def simulate(
     if contradicted:
         events.append(Event(0.0, "measurements_contradicted", {"frames": contradicted}))
     done = k if interrupted else (k + 1 if n_cycles else 0)
+    if schedule is not None:  # the measurements used, as the loop above records them
+        sc, m_used = schedule, j_sched
+        raw = sc.raw_separation_m[:m_used]  # an ideal reading's raw separation is the truth
+        used = list(
+            zip(
+                sc.captured_s[:m_used],
+                sc.delivered_s[:m_used],
+                sc.separation_m[:m_used],
+                raw,
+                raw,
+                strict=True,
+            )
+        )
+        detected = raw
     data = data[:done]
     if progress is not None:
         progress(done, n_cycles)

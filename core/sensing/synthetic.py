@@ -181,7 +181,7 @@ class IdealSource:
 
     def read(self, t_capture_s: float, q: FloatArray) -> Reading:
         d = self.truth.at(t_capture_s)
-        sep = max(0.0, d - self.z_d - self.c) if math.isfinite(d) else math.inf
+        sep = self._separation(d)
         extra: dict[str, Any] = {"raw_separation_m": d, "people": int(math.isfinite(d))}
         if self.regions:
             people = self.truth.people
@@ -196,6 +196,36 @@ class IdealSource:
                 )  # fmt: skip
             extra["regions"] = dataclasses.replace(regions, error_m=self.z_d)
         return Reading(sep, extra)
+
+    def _separation(self, d: float) -> float:
+        """The reading of a true separation ``d`` [m]: less Z_d and C, at least 0 (inf: nobody)."""
+        return max(0.0, d - self.z_d - self.c) if math.isfinite(d) else math.inf
+
+    @property
+    def depends_on_time_only(self) -> bool:
+        """True when :meth:`read` ignores the robot (no ``regions``): then :meth:`readings`
+        gives every capture's reading ahead of the run."""
+        return not self.regions
+
+    def readings(self, t_capture_s: Sequence[float]) -> IdealReadings:
+        """:meth:`read` at every capture time (no ``regions``), without the per-capture
+        objects: the same values, for the simulation's precomputed schedule."""
+        if self.regions:
+            raise ValueError("readings: the regions depend on the robot; use read")
+        raw = [self.truth.at(t) for t in t_capture_s]
+        return IdealReadings(
+            [self._separation(d) for d in raw], raw, [int(math.isfinite(d)) for d in raw]
+        )
+
+
+@dataclass(frozen=True)
+class IdealReadings:
+    """:meth:`IdealSource.readings`: per capture, the separation [m] (after Z_d and C), the
+    raw one (the truth, ``extra["raw_separation_m"]``) and ``extra["people"]``."""
+
+    separation_m: list[float]
+    raw_separation_m: list[float]
+    people: list[int]
 
 
 #: ISO 13855:2010's intrusion distance C for a person detected as a whole body (detection
