@@ -11,8 +11,8 @@
   kinematics and ``qpsolvers.solve_qp`` with no bounds at all, the floor of any implementation
   that solves a QP each period; ``speedup_vs_plain`` = plain / controller step (medians);
 - ``loop_period_us``: one whole simulated period of ``svcctl simulate`` with the ideal sensor
-  (sensor schedule, separation, controller, kinematic robot, events, logging), timed period by
-  period over the default run;
+  (sensor schedule, separation, controller, kinematic robot, events, logging), the mean over
+  each block of 1000 periods of the default run (median and p99 over the blocks);
 - ``case_s``: one default-scenario case with the ideal sensor in a warm process: the nominal
   reference run, the run and its report document (no plots, no CSV, nothing written);
 - ``perception_ms``: a 512x424 organized Kinect v2 cloud with 30% NaN (person, robot, floor)
@@ -218,23 +218,27 @@ def minimal_timing(resolved: ResolvedPipeline, states: RecordedStates, n: int) -
 
 
 def loop_timing(resolved: ResolvedPipeline, duration_s: float | None) -> Timing:
-    """One whole simulated period with the ideal sensor, period by period.
+    """One whole simulated period with the ideal sensor, block by block.
 
-    ``simulate`` asks ``should_stop`` once at the start of every period; the time between two
-    calls is one period (sensor schedule, separation, controller, robot, events, logging).
+    ``simulate`` reports progress after every 1000th period; the time between two reports over
+    the periods between them is the mean period of that block (sensor schedule, separation,
+    controller, robot, events, logging: everything the loop does). Median and 99th percentile
+    over the blocks (26 in the default run). Per-period stamps would need a Python call every
+    period, which the loop's compiled common path (``common_periods_kernel``) does not make.
     """
     r = resolve_pipeline(resolved.source, {"sensor": "ideal"})
     circle = Circle((0.28, 0.0), 0.46)
     simulate(r, circle=circle, with_person=False, duration_s=1.0)  # compile and warm up
-    stamps: list[float] = []
+    stamps: list[tuple[int, float]] = []
     clock = time.perf_counter
 
-    def tick() -> bool:
-        stamps.append(clock())
-        return False
+    def report(done: int, _total: int) -> None:
+        stamps.append((done, clock()))
 
-    simulate(r, circle=circle, duration_s=duration_s, should_stop=tick)
-    periods = np.diff(np.array(stamps)) * 1e6
+    simulate(r, circle=circle, duration_s=duration_s, progress=report)
+    k, t = np.array(stamps, dtype=np.float64).T
+    keep = np.diff(k) > 0
+    periods = (np.diff(t)[keep] / np.diff(k)[keep]) * 1e6
     return Timing(float(np.median(periods)), float(np.percentile(periods, 99)))
 
 

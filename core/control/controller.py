@@ -51,18 +51,44 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..braking.capability import available_stop_time, braking_velocity_limit_1, time_to_collision
-from ..braking.discrete import deadline_periods_1, stop_sum_1
-from ..braking.safe_bounds import bounds_kernel, braking_command_kernel
+from ..braking.capability import (
+    available_stop_time,
+    braking_velocity_limit_1,
+    braking_velocity_limits,
+    time_to_collision,
+)
+from ..braking.discrete import (
+    deadline_periods_1,
+    discrete_deadline_periods,
+    discrete_stop_sum,
+    stop_sum_1,
+)
+from ..braking.safe_bounds import (
+    CommandBounds,
+    bounds_kernel,
+    braking_command_kernel,
+    command_bounds,
+)
 from ..compiled import jit
 from ..config.pipeline import ControllerConfig
 from ..errors import SolverError
 from ..robot.kinematic import one_period_reach
-from ..robot.kinematics import Kinematics, frame_pose_jacobian_kernel, pose_error_kernel
-from ..robot.profile import RobotProfile
+from ..robot.kinematics import (
+    Kinematics,
+    Pose,
+    frame_pose_jacobian_kernel,
+    pose_error,
+    pose_error_kernel,
+)
+from ..robot.profile import JointArrays, RobotProfile
 from .links import LinkBounds, PersonRegions, links_control_kernel
-from .objectives import feedback_twist_kernel, regularisation_velocity_1
-from .qp import BoxQP, BoxSolver, make_solver, qp_kernel
+from .objectives import (
+    desired_twist,
+    feedback_twist_kernel,
+    regularisation_velocity,
+    regularisation_velocity_1,
+)
+from .qp import BoxQP, BoxSolver, build_qp, make_solver, qp_kernel
 from .trajectory import Trajectory, trajectory_sample_kernel
 
 FloatArray = NDArray[np.float64]
@@ -169,6 +195,27 @@ class Controller:
         #: Solve the box QP even when the unconstrained optimum is inside (benchmarks only).
         self.always_solve = False
 
+    def compiled_step_args(self) -> tuple[Any, ...] | None:
+        """What :func:`common_step_kernel` needs besides the state (the controller's tables and
+        workspaces, in its order), or None when :meth:`step` needs Python on every period
+        (``adaptive-links``, a baseline's speed override, a robot the compiled kinematics
+        cannot handle, ``always_solve``, or a class other than this one: a subclass may
+        change any method, the compiled period transcribes these)."""
+        if (
+            self._chain is None
+            or self.links is not None
+            or self.speed_override is not None
+            or type(self) is not Controller
+            or not self.box_from_kernel
+            or self.always_solve
+        ):
+            return None
+        return (
+            *self._chain, self.traj.table, self.traj.duration_s, self.traj.R, self._lim,
+            self.k_p, self._gains, self._p_traj, self._v_traj, self._e, self._v_fb, self._ws,
+            self._pinned, self._qp.H,
+        )  # fmt: skip
+
     def step(
         self,
         q: FloatArray,
@@ -184,7 +231,9 @@ class Controller:
         ``adaptive-links`` uses ``person`` (the last measurement's regions, None before any)
         at time ``t_s`` instead of ``separation_m``.
 
-        Compiled: :func:`controller_period_kernel`.
+        Compiled: :func:`controller_period_kernel`; the common path (no pinned joint, a
+        feasible box holding the unconstrained optimum) with Eq. 4 and the clock, for the
+        simulation's compiled loop: :func:`common_step_kernel`.
         """
         cfg, lim, dt = self.cfg, self.lim, self.dt
         if self.links is not None:
@@ -325,6 +374,73 @@ class Controller:
         raise NotImplementedError("the shipped controller takes its box from Eq. 5-6")
 
 
+@dataclass(frozen=True)
+class ControlPeriod:
+    """:func:`control_period`: one period's time scale, box, QP and unconstrained optimum."""
+
+    s: float  # time scale in [0, 1]
+    inside: bool  # u lies in the box (and the box is not empty)
+    binds: bool  # a safe bound binds: s < 1, or u outside the person-dependent bounds
+    e: FloatArray  # Eq. 7's pose error x_traj - x (6,)
+    v_fb: FloatArray  # Eq. 7's feedback part diag(k_p) e (6,)
+    qd_reg: FloatArray  # Eq. 9 [rad/s] (n,)
+    qd_brake: FloatArray  # Eq. 5's band [rad/s] (n,)
+    bounds: CommandBounds  # the executable box of Eq. 10 (position limits included)
+    qp: BoxQP  # Eq. 10 in standard form with v_des = v_fb + s v_traj
+    u: FloatArray  # its unconstrained optimum -H^-1 g [rad/s] (n,)
+
+
+def control_period(
+    R: FloatArray, p: FloatArray, R_t: FloatArray, p_t: FloatArray, v_traj: FloatArray,
+    J: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray, t_avail: float,
+    lim: JointArrays, k_p: FloatArray, k_p_reg: float, w_reg: float, dt: float, margin: float,
+    safe: bool, s_prev: float, s_rise: float, s_override: float = math.nan,
+) -> ControlPeriod:  # fmt: skip
+    """One controller period without the rare paths, in numpy (module docstring, steps 1-5 up
+    to the box QP): the pose (R (3, 3), p (3,)) against the task's (R_t, p_t) and its twist
+    ``v_traj`` (6,), J (6, n); Eq. 7's pose error and feedback, Eq. 9, Eq. 5's band, the
+    executable box (:func:`svcctl.core.braking.safe_bounds.command_bounds`), the time scaling
+    and Eq. 10's unconstrained optimum. Eq. 10's minimiser is linear in v_des, so it splits into
+    ``u_fb`` (feedback and regularisation) and ``u_ff`` (the task's feed-forward twist):
+    ``s = max(0, min(1, min_i b_i / |u_ff,i|, s_prev + s_rise))`` with b_i the smaller of the
+    band and the steady speed from which the discrete joint rests within the box's deadline
+    (``s_override`` replaces the band's share when not NaN: the baselines), and
+    ``u = u_fb + s u_ff``.
+
+    Compiled: :func:`control_kernel` (which leaves the pinned joints' box to the caller).
+    """
+    A, Jk = lim.qdd_max, lim.qddd_max
+    e = pose_error(Pose(R_t, p_t), Pose(R, p))
+    v_fb = desired_twist(k_p, e, 0.0, v_traj)
+    qd_reg = regularisation_velocity(k_p_reg, lim.q_min, lim.q_max, q)
+    qd_brake = braking_velocity_limits(t_avail, lim)
+    bounds = command_bounds(
+        qd, qdd, t_avail, A, Jk, lim.qd_max, dt, q, lim.q_min, lim.q_max, margin, safe
+    )
+    qd_scale = qd_brake.copy()
+    if safe and math.isfinite(t_avail):  # the box's deadline: below the band when a/j is long
+        for i in range(lim.n):
+            periods = discrete_deadline_periods(max(t_avail, 0.0), A[i], Jk[i], dt)
+            steady = -dt * discrete_stop_sum(0.0, periods, A[i], Jk[i] * dt)
+            qd_scale[i] = min(qd_scale[i], max(steady, 0.0))
+    n = lim.n
+    H = 2.0 * (J.T @ J + w_reg * np.eye(n))  # Eq. 10 (n, n)
+    u_fb = np.linalg.solve(H, 2.0 * (J.T @ v_fb + w_reg * qd_reg))
+    u_ff = np.linalg.solve(H, 2.0 * (J.T @ v_traj))
+    if math.isnan(s_override):
+        need = np.abs(u_ff)
+        shares = qd_scale[need > 1e-12] / need[need > 1e-12]
+        s_band = float(shares.min()) if shares.size else math.inf
+    else:
+        s_band = s_override
+    s = max(min(1.0, s_band, s_prev + s_rise), 0.0)
+    u = u_fb + s * u_ff
+    qp = build_qp(J, v_fb + s * v_traj, qd_reg, w_reg, bounds.lower, bounds.upper)
+    inside = bounds.feasible and bool(np.all((bounds.lower <= u) & (u <= bounds.upper)))
+    binds = s < 1.0 or bool(np.any((u > bounds.safe_upper) | (u < bounds.safe_lower)))
+    return ControlPeriod(s, inside, binds, e, v_fb, qd_reg, qd_brake, bounds, qp, u)
+
+
 # Compiled kernels: each transcribes the readable reference its docstring names.
 
 
@@ -369,7 +485,8 @@ def control_kernel(
     u: FloatArray,
 ) -> tuple[float, bool, bool, bool, float, bool]:
     """One controller period without the rare paths: pose error (Eq. 7), Eq. 9, Eq. 5, the
-    executable braking box, Eq. 10 unconstrained and the time scaling.
+    executable braking box, Eq. 10 unconstrained and the time scaling
+    (:func:`control_period`, the numpy reference).
 
     Returns (s, u inside the box, a safe bound binds, any joint pinned, max_i T_i, the box is
     not empty). With
@@ -436,3 +553,62 @@ def controller_period_kernel(
         safe, band_from_box, s_override, s_prev, gains[4],
         e, v_fb, ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], pinned, H, ws[7], ws[6],
     )  # fmt: skip
+
+
+@jit
+def common_step_kernel(
+    q: FloatArray, qd: FloatArray, qdd: FloatArray, separation_m: float, v_h: float, dt: float,
+    safe: bool, tau: float, s_prev: float, args: Any, v_des_xyz: FloatArray,
+) -> tuple[bool, float, float, float, bool, float, float]:  # fmt: skip
+    """:meth:`svcctl.core.control.controller.Controller.step` in the modes its
+    :meth:`~svcctl.core.control.controller.Controller.compiled_step_args` allows, when the
+    period takes the common path: Eq. 4 (:func:`time_to_collision`,
+    :func:`available_stop_time` with t_acq 0), :func:`controller_period_kernel`, and, when no
+    joint is pinned, the box is feasible and the unconstrained optimum ``u`` (``ws[6]``) is
+    inside it, ``_finish``'s clock and tracking error. ``args``: ``compiled_step_args()``.
+
+    Returns (common path, s, t_col [s], t'_stop [s], a safe bound binds, tracking error [m],
+    the new clock tau [s]) and the linear part of v_des into ``v_des_xyz`` (3,) (its norm,
+    ``v_des_m_s``, is Python's ``math.hypot``: the caller takes it). Not the common path: the
+    controller's state is untouched (``tau``, ``time_scale``) and :meth:`Controller.step`
+    redoes the period (the kernel's outputs are all rewritten by it)."""
+    R_joint, p_joint, axis, R_frame, p_frame, table, duration, R_t = (
+        args[0],
+        args[1],
+        args[2],
+        args[3],
+        args[4],
+        args[5],
+        args[6],
+        args[7],
+    )
+    lim, k_p, gains, p_t, v_traj, e, v_fb, ws, pinned, H = (
+        args[8],
+        args[9],
+        args[10],
+        args[11],
+        args[12],
+        args[13],
+        args[14],
+        args[15],
+        args[16],
+        args[17],
+    )
+    t_col = separation_m / v_h if separation_m == separation_m else 0.0  # time_to_collision
+    t_avail = 0.0
+    if not math.isnan(t_col):  # available_stop_time(t_col, dt, 0.0): Python's max(0.0, x)
+        x = t_col - dt - 0.0
+        t_avail = x if x > 0.0 else 0.0
+    s, inside, binds, any_pinned, _time_left, feasible = controller_period_kernel(
+        q, qd, qdd, tau, t_avail, safe, True, math.nan, s_prev, R_joint, p_joint, axis,
+        R_frame, p_frame, table, duration, R_t, lim, k_p, gains, p_t, v_traj, e, v_fb, ws,
+        pinned, H,
+    )  # fmt: skip
+    if any_pinned or not feasible or not inside:
+        return False, s, t_col, t_avail, binds, 0.0, tau
+    advanced = tau + s * dt  # min(tau + s dt, duration): Python's min keeps the first on ties
+    tau_new = duration if duration < advanced else advanced
+    tracking = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    for i in range(3):
+        v_des_xyz[i] = v_fb[i] + s * v_traj[i]
+    return True, s, t_col, t_avail, binds, tracking, tau_new

@@ -188,15 +188,33 @@ def make_solver(name: str, n: int) -> BoxSolver:
     return QpsolversBoxSolver(name)
 
 
+def cholesky_factor(M: FloatArray) -> FloatArray | None:
+    """The lower factor L (n, n) of ``M = L L^T``, or None when ``M`` (n, n) is not positive
+    definite: numpy's ``np.linalg.cholesky``, which the compiled path's one Cholesky
+    transcribes row by row. Compiled: :func:`cholesky_kernel`."""
+    try:
+        L = np.asarray(np.linalg.cholesky(M), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        return None
+    return L
+
+
+def cholesky_solve(L: FloatArray, b: FloatArray) -> FloatArray:
+    """``x = (L L^T)^{-1} b`` (n,) with a lower factor ``L`` (:func:`cholesky_factor`): the
+    forward solve ``L y = b``, then the back solve ``L^T x = y``.
+    Compiled: :func:`cholesky_solve_kernel`."""
+    return np.asarray(np.linalg.solve(L.T, np.linalg.solve(L, b)), dtype=np.float64)
+
+
 # Compiled kernels: each transcribes the readable reference its docstring names.
 
 
 @jit
 def cholesky_kernel(M: FloatArray, L: FloatArray) -> bool:
     """``M = L L^T`` (n, n), the lower factor written into ``L`` (zeros above the diagonal on
-    entry); False when ``M`` is not positive definite. The reference is numpy's
-    ``np.linalg.cholesky`` (tests/core/test_kernels.py); :func:`cholesky_solve_kernel` solves
-    with the factor. The one Cholesky of the compiled path: Eq. 10's optimum
+    entry); False when ``M`` is not positive definite. The reference is
+    :func:`cholesky_factor` (numpy's ``np.linalg.cholesky``); :func:`cholesky_solve_kernel`
+    solves with the factor. The one Cholesky of the compiled path: Eq. 10's optimum
     (:func:`qp_kernel`) and the active-set polish (:func:`polish_kernel`) share it."""
     n = M.shape[0]
     for i in range(n):
@@ -216,7 +234,7 @@ def cholesky_kernel(M: FloatArray, L: FloatArray) -> bool:
 @jit
 def cholesky_solve_kernel(L: FloatArray, b: FloatArray, x: FloatArray) -> None:
     """``x = (L L^T)^{-1} b`` (n,) with :func:`cholesky_kernel`'s factor: forward, then back
-    substitution in place (reference: ``scipy.linalg.cho_solve``)."""
+    substitution in place (reference: :func:`cholesky_solve`)."""
     n = b.shape[0]
     for i in range(n):
         acc = b[i]

@@ -25,13 +25,15 @@ from numpy.typing import NDArray
 
 from ..braking.capability import stopping_times
 from ..braking.paths import braking_paths
+from ..compiled import jit
 from ..config.pipeline import ResolvedPipeline
 from ..config.scenario import ApproachScript, HumanSpec
 from ..control.baselines import speed_override_for
+from ..control.controller import Controller, common_step_kernel
 from ..control.links import PersonRegions
 from ..control.trajectory import Trajectory, build_trajectory
 from ..robot.body import RobotBody
-from ..robot.kinematic import KinematicRobot
+from ..robot.kinematic import CLIP_TOLERANCE, KinematicRobot, rate_limit_kernel
 from ..robot.kinematics import Kinematics, Pose
 from ..robot.workspace import Circle, workspace_circle_auto
 from ..sensing.synthetic import (
@@ -137,6 +139,11 @@ class ScheduledSensor:
             )
         return out
 
+    @property
+    def next_capture_s(self) -> float:
+        """When :meth:`due` next has a capture to take [s]."""
+        return self._next_s
+
     def schedule(self, t_end_s: float) -> SensorSchedule | None:
         """Every capture by ``t_end_s`` [s] at once, before the run, when nothing about the
         readings depends on the robot (an :class:`IdealSource` without regions) and no
@@ -154,23 +161,33 @@ class ScheduledSensor:
             captured.append(t_cap)
             j += 1
             t_cap = j * self.period - self.t_acq
-        readings = src.readings(captured)
+        cap = np.array(captured, dtype=np.float64)
+        readings = src.readings(cap)
         return SensorSchedule(
-            captured, [t + self.t_acq for t in captured], readings.separation_m,
-            readings.raw_separation_m, readings.people,
+            np.array([t + self.t_acq for t in captured], dtype=np.float64), cap,
+            readings.separation_m, readings.people, readings.raw_separation_m,
         )  # fmt: skip
 
 
 @dataclass(frozen=True)
 class SensorSchedule:
-    """:meth:`ScheduledSensor.schedule`: per capture (in order), captured and delivered [s],
-    the separation [m] (after Z_d and C), the raw one and the people count of its extra."""
+    """:meth:`ScheduledSensor.schedule`: per capture (M,), in order, delivered and captured
+    [s], the separation [m] (after Z_d and C), the people count of its extra and the raw
+    separation (the truth at capture)."""
 
-    captured_s: list[float]
-    delivered_s: list[float]
-    separation_m: list[float]
-    raw_separation_m: list[float]
-    people: list[int]
+    delivered_s: FloatArray
+    captured_s: FloatArray
+    separation_m: FloatArray
+    people: FloatArray
+    raw_separation_m: FloatArray
+
+    def used(self, m: int) -> FloatArray:
+        """The first ``m`` as :attr:`RunResult.measurements` rows (M, 5) (the truth at capture
+        is the raw separation)."""
+        raw = self.raw_separation_m[:m]
+        return np.column_stack(
+            [self.captured_s[:m], self.delivered_s[:m], self.separation_m[:m], raw, raw]
+        ).reshape(-1, 5)
 
 
 @dataclass
@@ -241,6 +258,84 @@ def _invalid_detail(m: Measurement) -> dict[str, Any]:
     return out
 
 
+class CompiledPeriods:
+    """The loop's common periods, many per call (:func:`common_periods_kernel`), for a run
+    whose controller allows it (:meth:`Controller.compiled_step_args`) and whose sensor is a
+    :class:`ScheduledSensor`; the loop runs every other period itself. Holds the kernel's
+    arguments and writes its state back into the controller, the estimate and the robot."""
+
+    def __init__(
+        self, controller: Controller, ctl_args: tuple[Any, ...], robot: KinematicRobot,
+        estimate: SeparationEstimate, schedule: SensorSchedule | None, data: FloatArray,
+        i_qd: int, i_err: int, q_samples: FloatArray, stale_after: float,
+        report_progress: bool,
+    ) -> None:  # fmt: skip
+        self.controller, self.ctl_args, self.robot, self.estimate = (
+            controller,
+            ctl_args,
+            robot,
+            estimate,
+        )
+        self.sched = (
+            np.vstack([schedule.delivered_s, schedule.captured_s, schedule.separation_m,
+                       schedule.people])
+            if schedule is not None
+            else np.zeros((4, 0))
+        )  # fmt: skip
+        self.scheduled = schedule is not None
+        self.data, self.i_qd, self.i_err, self.q_samples = data, i_qd, i_err, q_samples
+        self.stale_after = stale_after
+        self.report_progress = report_progress
+        self.est_cfg = np.array(
+            [estimate.v_h, estimate.clear_distance_m, float(estimate.age_measurements),
+             estimate.z_d_m]
+        )  # fmt: skip
+        self.v_des_xyz = np.zeros((data.shape[0], 3))
+        self.rows = np.zeros(data.shape[0], dtype=np.bool_)  # the rows done compiled
+        self.fs = np.zeros(9)
+        self.ints = np.zeros(2, dtype=np.int64)
+        self.flags = np.zeros(7, dtype=np.bool_)
+        self.extra = np.full(3, math.nan)
+
+    def run(
+        self, k: int, j_sched: int, last_bind_t: float, braking: bool, stopped: bool,
+        stale: bool, task_done: bool, t_sensor_s: float, last_extra: dict[str, Any],
+    ) -> tuple[int, int, float, int]:  # fmt: skip
+        """Periods from ``k`` on: returns (the next period for the loop, the next scheduled
+        capture, the last binding bound's time, why it returned)."""
+        ctl, est, robot = self.controller, self.estimate, self.robot
+        fs, flags = self.fs, self.flags
+        fs[:] = (
+            ctl.tau, ctl.time_scale, last_bind_t, est.value_m, est.anchor_s, est.captured_s,
+            est.latest_m, float(est.has_data), float(est.contradictions),
+        )  # fmt: skip
+        self.ints[:] = (j_sched, 0)
+        flags[:] = (braking, stopped, stale, task_done, self.report_progress, bool(last_extra),
+                    self.scheduled)  # fmt: skip
+        if last_extra:
+            self.extra[:] = (
+                last_extra.get("people", math.nan), last_extra.get("closest_x_m", math.nan),
+                last_extra.get("closest_y_m", math.nan),
+            )  # fmt: skip
+        k_next, why = common_periods_kernel(
+            k, self.data.shape[0], ctl.dt, t_sensor_s, self.sched, fs, self.ints, flags,
+            self.est_cfg, self.stale_after, self.extra, robot.q, robot.qd, robot.qdd,
+            ctl.cfg.v_h_m_s, ctl._safe, self.ctl_args, self.data, self.i_qd, self.i_err,
+            self.q_samples, self.v_des_xyz, self.rows,
+        )  # fmt: skip
+        ctl.tau, ctl.time_scale = float(fs[TAU]), float(fs[TIME_SCALE])
+        est.value_m, est.anchor_s = float(fs[EST_VALUE]), float(fs[EST_ANCHOR])
+        est.captured_s, est.latest_m = float(fs[EST_CAPTURED]), float(fs[EST_LATEST])
+        est.has_data, est.contradictions = bool(fs[EST_HAS]), int(fs[EST_CONTRADICTIONS])
+        robot.clipped_cycles += int(self.ints[CLIPPED])
+        return int(k_next), int(self.ints[J_SCHED]), float(fs[LAST_BIND_S]), int(why)
+
+    def finish(self, data: FloatArray, i_vdes: int) -> None:
+        """The rows done compiled: |v_des| with Python's ``math.hypot`` (as Controller.step)."""
+        rows = np.flatnonzero(self.rows[: data.shape[0]])
+        data[rows, i_vdes] = [math.hypot(*v) for v in self.v_des_xyz[rows].tolist()]
+
+
 def simulate(
     resolved: ResolvedPipeline,
     *,
@@ -262,6 +357,12 @@ def simulate(
     ``sensor_period_s``: the stream's measured period [s] where it differs from the profile's
     (a slower recording); only the ``sensor_stale`` threshold uses it. ``parts``: what the
     run is built from (:mod:`svcctl.core.run.parts`; mutation tests pass broken ones).
+
+    The loop below is the reference; its periods that need no Python object (no capture or
+    delivery to handle except the ideal sensor's schedule, no event, the controller's common
+    path) run compiled, many per call: :func:`common_periods_kernel` (:class:`CompiledPeriods`;
+    not with ``should_stop``, which is asked every period, nor with parts other than the
+    shipped controller and separation estimate, whose methods it transcribes).
     """
     cfg = resolved.config
     ccfg = cfg.controller
@@ -302,6 +403,13 @@ def simulate(
     # The ideal sensor's readings depend on time alone: taken ahead, used as they are delivered.
     schedule = stream.schedule((n_cycles - 1) * dt) if isinstance(stream, ScheduledSensor) else None
     n_sched = len(schedule.captured_s) if schedule is not None else 0
+    # the loop's own reads of the schedule, on Python floats
+    sched_delivered, sched_captured, sched_sep, sched_people = (
+        (schedule.delivered_s.tolist(), schedule.captured_s.tolist(),
+         schedule.separation_m.tolist(), schedule.people.tolist())
+        if schedule is not None
+        else ([], [], [], [])
+    )  # fmt: skip
     j_sched = 0  # the next scheduled capture not yet delivered
 
     controller = parts.controller(
@@ -363,21 +471,54 @@ def simulate(
     stopped = False
     task_time: float | None = None
     stale_after = 2.0 * period + t_acq + 1e-9
-    q_samples: list[FloatArray] = []
+    q_samples = np.empty(((n_cycles + 49) // 50, n))  # q every 50 periods
     used: list[tuple[float, float, float, float, float]] = []
     detected: list[float] = []  # per used measurement: nearest detected person [m] (coverage)
     last_extra: dict[str, Any] = {}
+    # The periods that need no Python object run compiled, many per call (the same bits).
+    ctl_args = controller.compiled_step_args()
+    compiled = (
+        CompiledPeriods(
+            controller, ctl_args, robot, estimate, schedule, data, i_qd, i_err, q_samples,
+            stale_after, progress is not None,
+        )
+        if ctl_args is not None
+        and isinstance(stream, ScheduledSensor)
+        and not links_mode
+        and should_stop is None
+        else None
+    )  # fmt: skip
+    skip_to = 0  # periods before this were run compiled
+    python_at = -1  # the period the compiled path handed back
     k = 0
     interrupted = finished_early = False
     for k in range(n_cycles):
+        if k < skip_to:
+            continue
         t = k * dt
         if should_stop is not None and should_stop():
             interrupted = True
             break
+        if compiled is not None and k != python_at:
+            assert isinstance(stream, ScheduledSensor)
+            t_sensor = math.inf if schedule is not None else stream.next_capture_s
+            if pending:
+                t_sensor = min(t_sensor, pending[0].delivered_s)
+            if t_sensor > t + 1e-12:  # else the sensor needs this period (the kernel's test)
+                skip_to, j_sched, last_bind_t, why = compiled.run(
+                    k, j_sched, last_bind_t, braking, stopped, stale, task_time is not None,
+                    t_sensor, last_extra,
+                )  # fmt: skip
+                if why == PROGRESS_DUE and progress is not None:
+                    progress(skip_to - 1, n_cycles)
+                if why == PYTHON_PERIOD:
+                    python_at = skip_to
+                if skip_to > k:
+                    continue
         # 1. sensor: captures due by now, used once delivered (t_acq, or latency, later).
         if schedule is not None:  # the same measurements, known ahead: valid, none inside
-            while j_sched < n_sched and schedule.delivered_s[j_sched] <= t + 1e-12:
-                estimate.update(schedule.separation_m[j_sched], schedule.captured_s[j_sched])
+            while j_sched < n_sched and sched_delivered[j_sched] <= t + 1e-12:
+                estimate.update(sched_sep[j_sched], sched_captured[j_sched])
                 j_sched += 1
         else:
             pending.extend(stream.due(t, robot.q))
@@ -471,7 +612,7 @@ def simulate(
         row[i_err + 4] = age
         if schedule is not None:
             if j_sched:  # an ideal reading's extra has the people count only
-                row[i_err + 5] = schedule.people[j_sched - 1]
+                row[i_err + 5] = sched_people[j_sched - 1]
         elif last_extra:
             row[i_err + 5] = last_extra.get("people", math.nan)
             row[i_err + 6] = last_extra.get("closest_x_m", math.nan)
@@ -480,7 +621,7 @@ def simulate(
             task_time = t + dt
             events.append(Event(t + dt, "task_done"))
         if k % 50 == 0:
-            q_samples.append(q.copy())
+            q_samples[k // 50] = q
         # 3. robot
         robot.step(out.command)
         if progress is not None and k % 1000 == 0:
@@ -493,20 +634,14 @@ def simulate(
     if contradicted:
         events.append(Event(0.0, "measurements_contradicted", {"frames": contradicted}))
     done = k if interrupted else (k + 1 if n_cycles else 0)
+    if compiled is not None:
+        compiled.finish(data[:done], i_err + 2)
     if schedule is not None:  # the measurements used, as the loop above records them
-        sc, m_used = schedule, j_sched
-        raw = sc.raw_separation_m[:m_used]  # an ideal reading's raw separation is the truth
-        used = list(
-            zip(
-                sc.captured_s[:m_used],
-                sc.delivered_s[:m_used],
-                sc.separation_m[:m_used],
-                raw,
-                raw,
-                strict=True,
-            )
-        )
-        detected = raw
+        used_m = schedule.used(j_sched)
+        detected_m = schedule.raw_separation_m[:j_sched]
+    else:
+        used_m = np.array(used, dtype=np.float64).reshape(-1, 5)
+        detected_m = np.asarray(detected, dtype=np.float64)
     data = data[:done]
     if progress is not None:
         progress(done, n_cycles)
@@ -559,19 +694,18 @@ def simulate(
         resolved,
         spec,
         truth,
-        np.array(used, dtype=np.float64).reshape(-1, 5),
+        used_m,
         done,
     )
     covs: list[Coverage] = []
     if specs and not replay:
-        used_m = np.array(used, dtype=np.float64).reshape(-1, 5)
         body_true = truth.torso_each_at(used_m[:, 0])  # (P, M): the person model's bodies
         start_m = braking_start_distance_m(resolved)
         for i, person in enumerate(specs):
             who = "the person" if len(specs) == 1 else f"person {i + 1}"
             cov_i = coverage(
                 used_m[:, 0],
-                np.asarray(detected, dtype=np.float64),
+                detected_m,
                 body_true[i],
                 in_view(resolved, person, used_m[:, 0]),
                 z_d_m=sensor.position_uncertainty_m,
@@ -609,8 +743,8 @@ def simulate(
         assumptions=assumptions,
         coverage=covs[0] if covs else None,
         coverages=covs,
-        q_samples=np.array(q_samples) if q_samples else q0[None, :],
-        measurements=np.array(used, dtype=np.float64).reshape(-1, 5),
+        q_samples=q_samples[: (done + 49) // 50].copy() if done else q0[None, :],
+        measurements=used_m,
         monitor_criterion=criterion,
     )
 
@@ -859,3 +993,168 @@ def run_pipeline(
     nominal, circle = nominal_reference(resolved, parts)
     run = simulate(resolved, circle=circle, progress=progress, should_stop=should_stop, parts=parts)
     return SimulationOutcome(run, nominal, circle)
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+#: :func:`common_periods_kernel`'s float state (in and out), by index: the trajectory clock
+#: and time scale, the last binding bound's time, then the separation estimate's fields.
+TAU, TIME_SCALE, LAST_BIND_S, EST_VALUE, EST_ANCHOR, EST_CAPTURED, EST_LATEST, EST_HAS = range(8)
+EST_CONTRADICTIONS = 8
+#: ... its int state: the next scheduled capture, the clipped periods.
+J_SCHED, CLIPPED = 0, 1
+#: ... its flags (in): braking, stopped, stale, task done, report progress, a last extra to log,
+#: the measurements come from the schedule.
+BRAKING, STOPPED, STALE, TASK_DONE, REPORT_PROGRESS, HAS_EXTRA, SCHEDULED = range(7)
+#: Why it returned: every period done; the loop in Python must run period k; progress is due.
+ALL_DONE, PYTHON_PERIOD, PROGRESS_DUE = 0, 1, 2
+
+
+@jit
+def common_periods_kernel(
+    k0: int, n_cycles: int, dt: float, t_sensor_s: float, sched: FloatArray, fs: FloatArray,
+    ints: Any, flags: Any, est_cfg: FloatArray, stale_after: float, extra: FloatArray,
+    q: FloatArray, qd: FloatArray, qdd: FloatArray, ctl_v_h: float, safe: bool, ctl_args: Any,
+    data: FloatArray, i_qd: int, i_err: int, q_samples: FloatArray, v_des_xyz: FloatArray,
+    compiled_rows: Any,
+) -> tuple[int, int]:  # fmt: skip
+    """:func:`svcctl.core.run.simulation.simulate`'s loop from period ``k0`` for as long as
+    its periods take the common path, which needs no Python object: no sensor capture or
+    delivery due except the scheduled ones (``sched`` (4, M): delivered, captured,
+    separation, people; :meth:`ScheduledSensor.schedule`) and none before ``t_sensor_s``, no
+    event, the controller's common path (:func:`common_step_kernel`). Per period, as the
+    loop: the scheduled measurements delivered by now (:class:`SeparationEstimate`'s update
+    and d_s(t)), the controller, the row, the q sample, the rate limiter
+    (:func:`rate_limit_kernel`). The first period that needs more is left untouched for the
+    loop (returns (k, PYTHON_PERIOD)); after a period with ``k % 1000 == 0`` it returns
+    (k + 1, PROGRESS_DUE) when progress is reported. ``fs``, ``ints`` hold the state (in and
+    out, indices above), ``est_cfg`` = v_h, clear distance, ageing (1/0), Z_d of the
+    estimate; ``v_des_xyz`` (T, 3) the linear part of v_des of each row done here
+    (``compiled_rows``), whose norm the loop takes with Python's ``math.hypot``."""
+    n = q.shape[0]
+    lim, duration, ws = ctl_args[8], ctl_args[6], ctl_args[15]
+    tau, s_prev, last_bind = fs[TAU], fs[TIME_SCALE], fs[LAST_BIND_S]
+    value, anchor, captured = fs[EST_VALUE], fs[EST_ANCHOR], fs[EST_CAPTURED]
+    latest, has, contradictions = fs[EST_LATEST], fs[EST_HAS] > 0.5, fs[EST_CONTRADICTIONS]
+    j, clipped = ints[J_SCHED], ints[CLIPPED]
+    braking, stopped, stale = flags[BRAKING], flags[STOPPED], flags[STALE]
+    v_h, clear, ageing, z_d = est_cfg[0], est_cfg[1], est_cfg[2] > 0.5, est_cfg[3]
+    n_sched = sched.shape[1] if flags[SCHEDULED] else 0
+    xyz = np.empty(3)
+    k = k0
+    why = ALL_DONE
+    while k < n_cycles:
+        t = k * dt
+        if t_sensor_s <= t + 1e-12:  # a capture or delivery the loop takes
+            why = PYTHON_PERIOD
+            break
+        # 1. the scheduled measurements delivered by now (SeparationEstimate.update, bounded)
+        jj, e_value, e_anchor, e_captured, e_latest, e_has, e_contra = (
+            j,
+            value,
+            anchor,
+            captured,
+            latest,
+            has,
+            contradictions,
+        )
+        while jj < n_sched and sched[0, jj] <= t + 1e-12:
+            sep_m, cap_s = sched[2, jj], sched[1, jj]
+            jj += 1
+            if cap_s < e_captured:
+                continue
+            if math.isnan(sep_m):
+                sep_m = 0.0
+            m = clear if clear < sep_m else sep_m  # Python's min(sep_m, clear)
+            m = m if m > 0.0 else 0.0  # max(0.0, m)
+            e_captured, e_latest = cap_s, m
+            if not e_has:
+                e_value, e_anchor, e_has = m, cap_s, True
+                continue
+            aged = e_value - v_h * (cap_s - e_anchor)
+            if m >= aged:
+                e_value, e_anchor = m, cap_s
+            elif m + 2.0 * z_d < aged:
+                e_value, e_anchor = m, cap_s
+                e_contra += 1.0
+        age = t - e_captured
+        if (age > stale_after and not stale) or (stale and age <= stale_after):
+            why = PYTHON_PERIOD  # a sensor_stale / sensor_fresh event
+            break
+        if not e_has:  # SeparationEstimate.at
+            sep = 0.0
+        elif not ageing:
+            sep = e_latest
+        else:
+            x = e_value - v_h * (t - e_anchor)
+            sep = x if x > 0.0 else 0.0
+        # 2. controller
+        ok, s, t_col, t_avail, binds, tracking, tau_new = common_step_kernel(
+            q, qd, qdd, sep, ctl_v_h, dt, safe, tau, s_prev, ctl_args, xyz
+        )
+        if not ok:
+            why = PYTHON_PERIOD
+            break
+        bind_t = t if (binds or s < 1.0) else last_bind
+        event = (binds and not braking) or (braking and t - bind_t >= RELEASE_HOLD_S)
+        if not event and (braking or stopped):
+            lo_qd, hi_qd, nan = math.inf, -math.inf, False
+            for i in range(n):
+                nan = nan or math.isnan(qd[i])
+                lo_qd = qd[i] if qd[i] < lo_qd else lo_qd
+                hi_qd = qd[i] if qd[i] > hi_qd else hi_qd
+            speed = math.nan if nan else (hi_qd if hi_qd > -lo_qd else -lo_qd)
+            event = (braking and speed < REST_SPEED and not stopped and s == 0.0) or (
+                stopped and speed > RESUME_SPEED
+            )
+        if event or (not flags[TASK_DONE] and tau_new >= duration):
+            why = PYTHON_PERIOD
+            break
+        # the period is the loop's: its row, its q sample, the robot
+        row = data[k]
+        row[0], row[1], row[3], row[4] = t, sep, t_col, t_avail
+        for i in range(n):
+            row[i_qd + i] = qd[i]
+            row[i_qd + n + i] = qdd[i]
+            row[i_qd + 2 * n + i] = ws[1, i]  # qd_brake
+            row[i_qd + 3 * n + i] = ws[6, i]  # the command: u
+            row[i_qd + 4 * n + i] = q[i]
+        row[i_err], row[i_err + 1], row[i_err + 3], row[i_err + 4] = (
+            tracking,
+            s,
+            tau_new / duration,
+            age,
+        )
+        if n_sched:
+            if jj:
+                row[i_err + 5] = sched[3, jj - 1]
+        elif flags[HAS_EXTRA]:
+            row[i_err + 5], row[i_err + 6], row[i_err + 7] = extra[0], extra[1], extra[2]
+        v_des_xyz[k, 0], v_des_xyz[k, 1], v_des_xyz[k, 2] = xyz[0], xyz[1], xyz[2]
+        compiled_rows[k] = True
+        if k % 50 == 0:
+            q_samples[k // 50] = q
+        if rate_limit_kernel(ws[6], q, qd, qdd, lim[2], lim[3], lim[4], dt, CLIP_TOLERANCE):
+            clipped += 1
+        tau, s_prev, last_bind, j = tau_new, s, bind_t, jj
+        value, anchor, captured, latest, has, contradictions = (
+            e_value,
+            e_anchor,
+            e_captured,
+            e_latest,
+            e_has,
+            e_contra,
+        )
+        k += 1
+        if flags[REPORT_PROGRESS] and (k - 1) % 1000 == 0:
+            why = PROGRESS_DUE
+            break
+    fs[TAU], fs[TIME_SCALE], fs[LAST_BIND_S] = tau, s_prev, last_bind
+    fs[EST_VALUE], fs[EST_ANCHOR], fs[EST_CAPTURED] = value, anchor, captured
+    fs[EST_LATEST], fs[EST_HAS], fs[EST_CONTRADICTIONS] = (
+        latest,
+        1.0 if has else 0.0,
+        contradictions,
+    )
+    ints[J_SCHED], ints[CLIPPED] = j, clipped
+    return k, why

@@ -124,6 +124,22 @@ class GroundTruth:
                 return self._sample_list[k]
         return float(self._eval(np.array([t_s]))[0])
 
+    def at_times(self, t_s: FloatArray) -> FloatArray:
+        """:meth:`at` at every time of ``t_s`` [s] (the same values: a control period's sample
+        where the time is one, the others evaluated one by one)."""
+        t = np.asarray(t_s, dtype=np.float64)
+        out = np.empty(t.shape)
+        hit = np.zeros(t.shape, dtype=np.bool_)
+        if self.t_s.size > 1:
+            k = np.rint((t - self.t_s[0]) / self._dt)  # Python's round: half to even
+            hit = (k >= 0) & (k < self.t_s.size)
+            idx = np.where(hit, k, 0).astype(np.int64)
+            hit &= np.abs(self.t_s[idx] - t) < 1e-9
+            out[hit] = self.samples[idx[hit]]
+        for i in np.flatnonzero(~hit):
+            out[i] = self.at(float(t[i]))
+        return out
+
     def torso_each_at(self, t_s: FloatArray) -> FloatArray:
         """(P, T) each person's trunk-and-head clearance [m] at times ``t_s`` (the person
         model's body; the limbs are within C of it)."""
@@ -207,25 +223,27 @@ class IdealSource:
         gives every capture's reading ahead of the run."""
         return not self.regions
 
-    def readings(self, t_capture_s: Sequence[float]) -> IdealReadings:
-        """:meth:`read` at every capture time (no ``regions``), without the per-capture
-        objects: the same values, for the simulation's precomputed schedule."""
+    def readings(self, t_capture_s: FloatArray) -> IdealReadings:
+        """:meth:`read` at every capture time (no ``regions``), as arrays: the same values
+        (:meth:`GroundTruth.at_times`, then :meth:`_separation`'s arithmetic), for the
+        simulation's precomputed schedule."""
         if self.regions:
             raise ValueError("readings: the regions depend on the robot; use read")
-        raw = [self.truth.at(t) for t in t_capture_s]
-        return IdealReadings(
-            [self._separation(d) for d in raw], raw, [int(math.isfinite(d)) for d in raw]
-        )
+        raw = self.truth.at_times(t_capture_s)
+        finite = np.isfinite(raw)
+        x = raw - self.z_d - self.c
+        sep = np.where(finite, np.where(x > 0.0, x, 0.0), math.inf)  # Python's max(0.0, x)
+        return IdealReadings(sep, raw, finite.astype(np.float64))
 
 
 @dataclass(frozen=True)
 class IdealReadings:
     """:meth:`IdealSource.readings`: per capture, the separation [m] (after Z_d and C), the
-    raw one (the truth, ``extra["raw_separation_m"]``) and ``extra["people"]``."""
+    raw one (the truth, ``extra["raw_separation_m"]``) and ``extra["people"]`` (M,)."""
 
-    separation_m: list[float]
-    raw_separation_m: list[float]
-    people: list[int]
+    separation_m: FloatArray
+    raw_separation_m: FloatArray
+    people: FloatArray
 
 
 #: ISO 13855:2010's intrusion distance C for a person detected as a whole body (detection

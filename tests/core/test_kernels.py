@@ -40,7 +40,15 @@ from svcctl.core.braking.safe_bounds import (
     braking_command_kernel,
     command_bounds,
 )
-from svcctl.core.control.qp import build_qp, cholesky_kernel, cholesky_solve_kernel, qp_kernel
+from svcctl.core.control.controller import control_kernel, control_period
+from svcctl.core.control.qp import (
+    build_qp,
+    cholesky_factor,
+    cholesky_kernel,
+    cholesky_solve,
+    cholesky_solve_kernel,
+    qp_kernel,
+)
 from svcctl.core.control.trajectory import (
     Trajectory,
     TrapezoidSegment,
@@ -48,7 +56,14 @@ from svcctl.core.control.trajectory import (
     trajectory_sample_kernel,
 )
 from svcctl.core.robot.kinematic import rate_limit_kernel
-from svcctl.core.robot.kinematics import Pose, pose_error, pose_error_kernel, revolute_chain_tables
+from svcctl.core.robot.kinematics import (
+    Kinematics,
+    Pose,
+    pose_error,
+    pose_error_kernel,
+    revolute_chain_tables,
+    rpy_matrix,
+)
 from svcctl.core.robot.profile import load_robot_profile
 from svcctl.core.run.monitor import monitor_periods_kernel
 
@@ -171,6 +186,54 @@ def test_qp_kernel_is_the_unconstrained_optimum_with_time_scaling() -> None:
         need = np.abs(u_ff)
         assert s == pytest.approx(min(1.0, float(np.min(band / need))), rel=1e-9)
         assert inside == bool(np.all(np.abs(u) <= 10.0))
+
+
+def test_control_kernel_is_the_numpy_control_period() -> None:
+    """control_kernel against control_period on random states of the Panda, near and far."""
+    profile = load_robot_profile("franka-panda")
+    kin = Kinematics(profile)
+    rng = np.random.default_rng(7)
+    k_p = np.array([20.0, 20.0, 20.0, 40.0, 40.0, 40.0])
+    seen_binds = seen_inside = 0
+    for _ in range(300):
+        q = LIM.q_min + rng.uniform(0.05, 0.95, 7) * (LIM.q_max - LIM.q_min)
+        qd = rng.uniform(-0.9, 0.9, 7) * LIM.qd_max * rng.choice([0.01, 0.3, 1.0])
+        qdd = rng.uniform(-1.0, 1.0, 7) * LIM.qdd_max * rng.choice([0.0, 0.1, 1.0])
+        t_avail = float(rng.choice([np.inf, rng.uniform(0.0, 0.6)]))
+        R, p, J = (np.array(x) for x in kin.update_pose_jacobian(q))
+        R_t = R @ rpy_matrix(tuple(rng.normal(scale=0.02, size=3)))
+        p_t, v_traj = p + rng.normal(scale=0.01, size=3), rng.normal(scale=0.3, size=6)
+        s_prev = float(rng.uniform(0.0, 1.0))
+        args = (LIM, k_p, 5.0, 1e-7, DT, 0.01, True, s_prev, 0.005)
+        ref = control_period(R, p, R_t, p_t, v_traj, J, q, qd, qdd, t_avail, *args)
+        if rng.uniform() < 0.5:  # a robot already moving at the optimum: u inside its box
+            qd, qdd = np.clip(ref.u, -0.9 * LIM.qd_max, 0.9 * LIM.qd_max), np.zeros(7)
+            ref = control_period(R, p, R_t, p_t, v_traj, J, q, qd, qdd, t_avail, *args)
+        e, v_fb = np.zeros(6), np.zeros(6)
+        out = [np.zeros(7) for _ in range(8)]  # qd_reg, qd_brake, lo, hi, safe lo/hi, g, u
+        pinned, H = np.zeros(7, dtype=np.bool_), np.zeros((7, 7))
+        s, inside, binds, any_pinned, _, feasible = control_kernel(
+            R, p, R_t, p_t, v_traj, J, q, qd, qdd, t_avail, LIM.q_min, LIM.q_max, LIM.qd_max,
+            LIM.qdd_max, LIM.qddd_max, k_p, 5.0, 1e-7, DT, 0.01, True, True, np.nan, s_prev,
+            0.005, e, v_fb, out[0], out[1], out[2], out[3], out[4], out[5], pinned, H, out[6],
+            out[7],
+        )  # fmt: skip
+        np.testing.assert_array_equal(pinned, ref.bounds.pinned)
+        if any_pinned:  # the kernel leaves those joints' box to the caller
+            continue
+        assert s == pytest.approx(ref.s, abs=1e-9)
+        assert (inside, binds, feasible) == (ref.inside, ref.binds, ref.bounds.feasible)
+        seen_binds += binds
+        seen_inside += inside
+        for got, want in [
+            (e, ref.e), (v_fb, ref.v_fb), (out[0], ref.qd_reg), (out[1], ref.qd_brake),
+            (out[2], ref.bounds.lower), (out[3], ref.bounds.upper), (H, ref.qp.H),
+            (out[6], ref.qp.g),
+        ]:  # fmt: skip
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(out[7], ref.u, rtol=1e-7, atol=1e-7)
+    assert seen_binds > 30  # the states do reach the bounds
+    assert seen_inside > 10  # and hold the optimum inside the box
 
 
 def test_pose_error_kernel_matches_pinocchio() -> None:
@@ -359,18 +422,24 @@ def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12)
 
 
-def test_the_one_cholesky_matches_numpy_and_refuses_an_indefinite_matrix() -> None:
+def test_the_one_cholesky_matches_its_references_and_refuses_an_indefinite_matrix() -> None:
     rng = np.random.default_rng(3)
     for n in (1, 3, 7):
         B = rng.normal(size=(n, n))
         M = B @ B.T + 0.1 * np.eye(n)
         L = np.zeros((n, n))
         assert cholesky_kernel(M, L)
-        np.testing.assert_allclose(L, np.linalg.cholesky(M), atol=1e-12)
+        ref = cholesky_factor(M)
+        assert ref is not None
+        np.testing.assert_allclose(L, ref, atol=1e-12)
         b, x = rng.normal(size=n), np.zeros(n)
         cholesky_solve_kernel(L, b, x)
-        np.testing.assert_allclose(x, cho_solve((np.linalg.cholesky(M), True), b), atol=1e-10)
-    assert not cholesky_kernel(np.array([[1.0, 2.0], [2.0, 1.0]]), np.zeros((2, 2)))
+        np.testing.assert_allclose(x, cholesky_solve(ref, b), atol=1e-10)
+        np.testing.assert_allclose(x, cho_solve((ref, True), b), atol=1e-10)  # and scipy's
+        np.testing.assert_allclose(M @ x, b, atol=1e-9)
+    indefinite = np.array([[1.0, 2.0], [2.0, 1.0]])
+    assert not cholesky_kernel(indefinite, np.zeros((2, 2)))
+    assert cholesky_factor(indefinite) is None
 
 
 REF = re.compile(r":(?:func|meth|class):`~?([\w.]+)`")
@@ -378,10 +447,6 @@ REF = re.compile(r":(?:func|meth|class):`~?([\w.]+)`")
 #: Kernels without a readable svcctl reference yet, with what their tests compare them with.
 #: control/links.py and run/links_monitor.py are issue 18's (being changed this session).
 WITHOUT_REFERENCE = {
-    "svcctl.core.control.controller.control_kernel": "composed of paired kernels; the "
-    "controller tests check its steps (test_controller, test_properties)",
-    "svcctl.core.control.qp.cholesky_kernel": "numpy's np.linalg.cholesky (above)",
-    "svcctl.core.control.qp.cholesky_solve_kernel": "scipy.linalg.cho_solve (above)",
     "svcctl.core.perception.clustering.cell_components_kernel": "scipy.sparse.csgraph's "
     "connected_components (tests/core/perception/test_clustering.py)",
     "svcctl.core.perception.ellipse.hull_prefilter_kernel": "qhull's hull "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from support import BUNDLED_PANDA
 
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.run.simulation import (
+    RunResult,
     SimulationOutcome,
     nominal_reference,
     nominal_workspace_circle,
@@ -159,3 +161,57 @@ def test_the_workspace_circle_holds_the_robot_after_a_hard_stop(tmp_path: Path) 
     assert float(run.monitor.workspace_excess_m.max()) <= 0.0
     before = simulate(r, circle=bare)
     assert before.monitor.breaches > 0  # the test can fail: the bare circle is left
+
+
+def _assert_same_run(fast: RunResult, ref: RunResult) -> None:
+    """Bit for bit: every column, event, measurement, sample and count."""
+    assert fast.columns.keys() == ref.columns.keys()
+    for name in ref.columns:
+        assert fast.columns[name].tobytes() == ref.columns[name].tobytes(), name
+    assert [e.as_dict() for e in fast.events] == [e.as_dict() for e in ref.events]
+    assert fast.measurements.tobytes() == ref.measurements.tobytes()
+    assert fast.q_samples.tobytes() == ref.q_samples.tobytes()
+    assert fast.monitor.violation.tobytes() == ref.monitor.violation.tobytes()
+    assert (fast.cycles, fast.clipped_cycles, fast.fallbacks, fast.complete) == (
+        ref.cycles, ref.clipped_cycles, ref.fallbacks, ref.complete,
+    )  # fmt: skip
+    assert (fast.task_time_s, fast.task_completion, fast.assumption_violations) == (
+        ref.task_time_s, ref.task_completion, ref.assumption_violations,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("overrides", "kw"),
+    [
+        # the paper's walk-in with the ideal sensor: braking, stops, restarts, QP periods
+        ({"sensor": "ideal"}, {}),
+        # the nominal reference of the default pipeline: an ideal source at the Kinect's 30 Hz
+        ({}, {"with_person": False, "until_task_done": True}),
+        # rendered Kinect frames: the compiled periods between captures and deliveries
+        ({}, {"duration_s": 2.0}),
+        # a dropout fault: no schedule ahead, the ideal source read capture by capture
+        ({"sensor": "ideal", "scenario": "fault-dropout"}, {"duration_s": 6.0}),
+        # a controller that ignores the bounds, and one that forgets the measurement's age
+        ({"sensor": "ideal", "controller": {"sabotage": "ignore-bounds"}}, {"duration_s": 8.0}),
+        ({"sensor": "ideal", "controller": {"sabotage": "no-t-acq"}}, {"duration_s": 8.0}),
+    ],
+)
+def test_the_compiled_periods_are_the_loop_bit_for_bit(
+    overrides: dict[str, Any], kw: dict[str, Any], default_run: SimulationOutcome
+) -> None:
+    """simulate's common periods run compiled (common_periods_kernel); asking ``should_stop``
+    every period keeps the whole run in the Python loop, the reference."""
+    r = resolve_pipeline(None, overrides)
+    circle = default_run.circle
+    calls: tuple[list[tuple[int, int]], list[tuple[int, int]]] = ([], [])
+    fast = simulate(r, circle=circle, progress=lambda d, t: calls[0].append((d, t)), **kw)
+    ref = simulate(
+        r, circle=circle, progress=lambda d, t: calls[1].append((d, t)),
+        should_stop=lambda: False, **kw,
+    )  # fmt: skip
+    _assert_same_run(fast, ref)
+    assert calls[0] == calls[1]
+    if overrides == {"sensor": "ideal"}:  # the scenario does exercise the loop's events
+        kinds = {e.kind for e in ref.events}
+        assert {"braking_began", "stopped", "resumed", "braking_released"} <= kinds
+        assert np.any(ref.columns["time_scale"] == 0.0)
