@@ -18,7 +18,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,6 +72,9 @@ REST_SPEED = 1e-3
 RESUME_SPEED = 2e-2
 #: A braking episode ends after this long without a binding safe bound [s].
 RELEASE_HOLD_S = 0.25
+#: After compiled calls that ran no period, the loop runs up to this many periods itself
+#: before it tries again (only speed depends on it: both paths give the same bits).
+MAX_BACKOFF = 16
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,18 @@ class MeasurementStream(Protocol):
 
     def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
         """Every measurement captured by ``t_s`` not yet returned (q: the robot, now)."""
+        ...
+
+
+@runtime_checkable
+class TimedStream(Protocol):
+    """A stream that knows when it next has something: the loop's compiled periods
+    (:class:`CompiledPeriods`) run until then without asking it."""
+
+    def due(self, t_s: float, q: FloatArray) -> list[Measurement]: ...
+
+    def next_due_s(self) -> float:
+        """The earliest time [s] :meth:`due` may return a measurement (inf: never)."""
         ...
 
 
@@ -139,9 +154,8 @@ class ScheduledSensor:
             )
         return out
 
-    @property
-    def next_capture_s(self) -> float:
-        """When :meth:`due` next has a capture to take [s]."""
+    def next_due_s(self) -> float:
+        """When :meth:`due` next has a capture to take [s] (:class:`TimedStream`)."""
         return self._next_s
 
     def schedule(self, t_end_s: float) -> SensorSchedule | None:
@@ -260,8 +274,9 @@ def _invalid_detail(m: Measurement) -> dict[str, Any]:
 
 class CompiledPeriods:
     """The loop's common periods, many per call (:func:`common_periods_kernel`), for a run
-    whose controller allows it (:meth:`Controller.compiled_step_args`) and whose sensor is a
-    :class:`ScheduledSensor`; the loop runs every other period itself. Holds the kernel's
+    whose controller allows it (:meth:`Controller.compiled_step_args`) and whose stream says
+    when it next has something (:class:`TimedStream`: a :class:`ScheduledSensor`); the loop
+    runs every other period itself. Holds the kernel's
     arguments and writes its state back into the controller, the estimate and the robot."""
 
     def __init__(
@@ -476,6 +491,7 @@ def simulate(
     detected: list[float] = []  # per used measurement: nearest detected person [m] (coverage)
     last_extra: dict[str, Any] = {}
     # The periods that need no Python object run compiled, many per call (the same bits).
+    timed = stream if isinstance(stream, TimedStream) else None
     ctl_args = controller.compiled_step_args()
     compiled = (
         CompiledPeriods(
@@ -483,13 +499,14 @@ def simulate(
             stale_after, progress is not None,
         )
         if ctl_args is not None
-        and isinstance(stream, ScheduledSensor)
+        and timed is not None
         and not links_mode
         and should_stop is None
         else None
     )  # fmt: skip
     skip_to = 0  # periods before this were run compiled
-    python_at = -1  # the period the compiled path handed back
+    python_at = -1  # the periods up to this one stay in the loop (the compiled path's back-off)
+    backoff = 1  # after a call that ran no period, the loop keeps the next ones (doubling)
     k = 0
     interrupted = finished_early = False
     for k in range(n_cycles):
@@ -499,9 +516,9 @@ def simulate(
         if should_stop is not None and should_stop():
             interrupted = True
             break
-        if compiled is not None and k != python_at:
-            assert isinstance(stream, ScheduledSensor)
-            t_sensor = math.inf if schedule is not None else stream.next_capture_s
+        if compiled is not None and k > python_at:
+            assert timed is not None
+            t_sensor = math.inf if schedule is not None else timed.next_due_s()
             if pending:
                 t_sensor = min(t_sensor, pending[0].delivered_s)
             if t_sensor > t + 1e-12:  # else the sensor needs this period (the kernel's test)
@@ -512,7 +529,9 @@ def simulate(
                 if why == PROGRESS_DUE and progress is not None:
                     progress(skip_to - 1, n_cycles)
                 if why == PYTHON_PERIOD:
-                    python_at = skip_to
+                    # a stretch of periods that need the loop (QP solves while braking): back off
+                    backoff = 1 if skip_to > k else min(2 * backoff, MAX_BACKOFF)
+                    python_at = skip_to + (backoff - 1 if skip_to == k else 0)
                 if skip_to > k:
                     continue
         # 1. sensor: captures due by now, used once delivered (t_acq, or latency, later).

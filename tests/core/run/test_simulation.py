@@ -12,13 +12,16 @@ from mutants import MUTANTS
 from support import BUNDLED_PANDA
 
 from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.robot.workspace import Circle
 from svcctl.core.run.simulation import (
     RunResult,
+    ScheduledSensor,
     SimulationOutcome,
     nominal_reference,
     nominal_workspace_circle,
     simulate,
 )
+from svcctl.core.sensing.synthetic import GroundTruth, IdealSource, make_people
 
 N = 7
 
@@ -215,3 +218,36 @@ def test_the_compiled_periods_are_the_loop_bit_for_bit(
         kinds = {e.kind for e in ref.events}
         assert {"braking_began", "stopped", "resumed", "braking_released"} <= kinds
         assert np.any(ref.columns["time_scale"] == 0.0)
+
+
+@pytest.mark.parametrize("sensor", ["ideal", "kinect-v2"])
+def test_the_ideal_schedule_is_what_due_returns_capture_by_capture(sensor: str) -> None:
+    """ScheduledSensor.schedule (every reading ahead, vectorised) against due() period by period
+    with the same ideal source: the same captures, deliveries and readings, bit for bit."""
+    r = resolve_pipeline(None, {"sensor": sensor})
+    circle = Circle((0.28, 0.0), 0.46)
+    t = np.arange(6000) * 1e-3
+    truth = GroundTruth(make_people(r.scenario.people), circle, t)
+    source = IdealSource(truth, 0.02, 0.85)  # with a Z_d and a limb reach
+    ahead = ScheduledSensor(source, r.sensor.period_s, r.sensor.t_acq_s, r.scenario)
+    schedule = ahead.schedule(float(t[-1]))
+    assert schedule is not None
+    stepped = ScheduledSensor(source, r.sensor.period_s, r.sensor.t_acq_s, r.scenario)
+    got = [m for tk in t.tolist() for m in stepped.due(tk, np.zeros(7))]
+    assert len(got) == schedule.captured_s.size > 100
+    rows = np.array(
+        [(m.delivered_s, m.captured_s, m.separation_m, m.extra["people"],
+          m.extra["raw_separation_m"]) for m in got]
+    )  # fmt: skip
+    want = np.vstack(
+        [schedule.delivered_s, schedule.captured_s, schedule.separation_m, schedule.people,
+         schedule.raw_separation_m]
+    ).T  # fmt: skip
+    assert rows.tobytes() == want.tobytes()
+    assert np.isfinite(rows[:, 2]).any()  # the person is in the scene
+    assert rows[0, 1] == -r.sensor.t_acq_s  # the first capture t_acq before the run
+    # a schedule fault or a source that depends on the robot: no schedule
+    regions = IdealSource(truth, 0.02, 0.85, regions=True)
+    assert ScheduledSensor(regions, 1e-3, 0.0, r.scenario).schedule(1.0) is None
+    dropout = resolve_pipeline(None, {"scenario": "fault-dropout"}).scenario
+    assert ScheduledSensor(source, 1e-3, 0.0, dropout).schedule(1.0) is None
