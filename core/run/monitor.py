@@ -170,6 +170,23 @@ def body_excess_m(body: RobotBody, q: FloatArray, circle: Circle) -> float:
     return float((np.maximum(da, db) + caps.radius).max() - circle.radius_m)
 
 
+def body_excess_rows(body: RobotBody, q: FloatArray, circle: Circle) -> FloatArray:
+    """:func:`body_excess_m` at every row of q (M, n) [m] (M,), the same values: compiled
+    (:func:`workspace_excess_kernel` with no row skipped) for a body it handles."""
+    q = np.asarray(q, dtype=np.float64).reshape(-1, body.n)
+    if body.chain is None or q.shape[0] == 0:
+        return np.array([body_excess_m(body, x, circle) for x in q], dtype=np.float64)
+    out = np.zeros(q.shape[0])
+    R_joint, p_joint, axis = body.chain
+    workspace_excess_kernel(
+        np.ascontiguousarray(q[:, body.model_order]), np.full(q.shape[0], np.inf), R_joint,
+        p_joint, axis, body._parent, body._a_local, body._b_local, body._radius,
+        float(circle.center_xy[0]), float(circle.center_xy[1]), float(circle.radius_m), 1.0,
+        out,
+    )  # fmt: skip
+    return out
+
+
 def lever_arms_m(body: RobotBody) -> FloatArray:
     """Per profile joint i: an upper bound [m] on the distance from joint i's axis to any point
     of the bodies it moves, whatever q (the joint offsets along the chain plus the capsule's

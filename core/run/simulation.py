@@ -55,7 +55,7 @@ from .coverage import (
 from .links_monitor import check_links_run
 from .monitor import (
     MonitorResult,
-    body_excess_m,
+    body_excess_rows,
     check_run,
     lever_arms_m,
     with_containment,
@@ -962,11 +962,15 @@ def nominal_workspace_circle(
             worst = int(np.argmax(excess))
             grow.append(q[worst : worst + 1])
         # the stops that could reach the circle (closer to it than they travel)
-        for m in np.flatnonzero(-excess[starts] <= travel + 1e-9) if containment else ():
-            stop_q = stops[:, m]
-            stop_ex = np.array([body_excess_m(body, x, circle) for x in stop_q])
-            if stop_ex.max() > 0.0:
-                grow.append(stop_q[stop_ex > 0.0])
+        near = np.flatnonzero((-excess[starts] <= travel + 1e-9) & containment)
+        if len(near):
+            stop_q = stops[:, near].transpose(1, 0, 2)  # (stops, points, n)
+            stop_ex = body_excess_rows(body, stop_q.reshape(-1, n), circle).reshape(
+                stop_q.shape[:2]
+            )
+            for m in range(len(near)):
+                if stop_ex[m].max() > 0.0:
+                    grow.append(stop_q[m][stop_ex[m] > 0.0])
         if not grow:
             break
         samples = np.vstack([samples, *grow])

@@ -422,6 +422,27 @@ def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("robot", ["franka-panda", "xarm7"])
+def test_body_excess_rows_is_body_excess_m_at_every_row(robot: str) -> None:
+    """The compiled rows (workspace_excess_kernel, no row skipped) against body_excess_m
+    (pinocchio) row by row, inside and outside the circle: the same bits on this build."""
+    from svcctl.core.robot.body import RobotBody
+    from svcctl.core.robot.workspace import Circle
+    from svcctl.core.run.monitor import body_excess_m, body_excess_rows
+
+    profile = load_robot_profile(robot)
+    lim, body = profile.arrays(), RobotBody(profile)
+    q = lim.q_min + np.random.default_rng(1).uniform(size=(400, lim.n)) * (lim.q_max - lim.q_min)
+    signs = set()
+    for circle in (Circle((0.28, 0.01), 0.46), Circle((0.1, 0.0), 0.9)):
+        ref = np.array([body_excess_m(body, x, circle) for x in q])
+        got = body_excess_rows(body, q, circle)
+        signs |= set(np.sign(ref).tolist())
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)  # round-off only
+    assert signs == {-1.0, 1.0}  # rows inside and outside a circle
+    assert body_excess_rows(body, q[:0], circle).shape == (0,)
+
+
 def test_the_one_cholesky_matches_its_references_and_refuses_an_indefinite_matrix() -> None:
     rng = np.random.default_rng(3)
     for n in (1, 3, 7):
