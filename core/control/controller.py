@@ -194,6 +194,8 @@ class Controller:
         )
         #: Solve the box QP even when the unconstrained optimum is inside (benchmarks only).
         self.always_solve = False
+        self._compiled = self.compiled_step_args()  # the one-call period (common_step_kernel)
+        self._v_des_xyz = np.zeros(3)
 
     def compiled_step_args(self) -> tuple[Any, ...] | None:
         """What :func:`common_step_kernel` needs besides the state (the controller's tables and
@@ -236,6 +238,25 @@ class Controller:
         simulation's compiled loop: :func:`common_step_kernel`.
         """
         cfg, lim, dt = self.cfg, self.lim, self.dt
+        if self._compiled is not None and not self.always_solve:  # Eq. 4 and the period at once
+            (
+                ok, s, t_col, t_avail, binds, tracking, tau, inside, any_pinned, time_left,
+                feasible,
+            ) = common_step_kernel(
+                q, qd, qdd, separation_m, cfg.v_h_m_s, dt, self._safe, self.tau,
+                self.time_scale, self._compiled, self._v_des_xyz,
+            )  # fmt: skip
+            if not ok:
+                return self._finish(
+                    qd, qdd, s, inside, binds, any_pinned, time_left, feasible, t_col, t_avail
+                )
+            self.time_scale, self.tau = s, tau  # _finish's common path: u is the command
+            v, out = self._v_des_xyz, self._result
+            out.command = self._u.copy()
+            out.t_col_s, out.t_stop_available_s, out.time_scale = t_col, t_avail, s
+            out.tracking_error_m, out.v_des_m_s = tracking, math.hypot(v[0], v[1], v[2])
+            out.safe_bound_binds, out.fallback = bool(binds), None
+            return out
         if self.links is not None:
             R, p, J = self.kin.update_pose_jacobian(q)
             self._sample_task()
@@ -559,7 +580,7 @@ def controller_period_kernel(
 def common_step_kernel(
     q: FloatArray, qd: FloatArray, qdd: FloatArray, separation_m: float, v_h: float, dt: float,
     safe: bool, tau: float, s_prev: float, args: Any, v_des_xyz: FloatArray,
-) -> tuple[bool, float, float, float, bool, float, float]:  # fmt: skip
+) -> tuple[bool, float, float, float, bool, float, float, bool, bool, float, bool]:  # fmt: skip
     """:meth:`svcctl.core.control.controller.Controller.step` in the modes its
     :meth:`~svcctl.core.control.controller.Controller.compiled_step_args` allows, when the
     period takes the common path: Eq. 4 (:func:`time_to_collision`,
@@ -568,10 +589,11 @@ def common_step_kernel(
     inside it, ``_finish``'s clock and tracking error. ``args``: ``compiled_step_args()``.
 
     Returns (common path, s, t_col [s], t'_stop [s], a safe bound binds, tracking error [m],
-    the new clock tau [s]) and the linear part of v_des into ``v_des_xyz`` (3,) (its norm,
+    the new clock tau [s], then :func:`controller_period_kernel`'s u inside, any pinned,
+    time left and feasible) and the linear part of v_des into ``v_des_xyz`` (3,) (its norm,
     ``v_des_m_s``, is Python's ``math.hypot``: the caller takes it). Not the common path: the
-    controller's state is untouched (``tau``, ``time_scale``) and :meth:`Controller.step`
-    redoes the period (the kernel's outputs are all rewritten by it)."""
+    controller's state is untouched (``tau``, ``time_scale``); ``_finish`` takes the rare
+    path from these outputs (or a caller redoes the period: they are all rewritten)."""
     R_joint, p_joint, axis, R_frame, p_frame, table, duration, R_t = (
         args[0],
         args[1],
@@ -599,16 +621,28 @@ def common_step_kernel(
     if not math.isnan(t_col):  # available_stop_time(t_col, dt, 0.0): Python's max(0.0, x)
         x = t_col - dt - 0.0
         t_avail = x if x > 0.0 else 0.0
-    s, inside, binds, any_pinned, _time_left, feasible = controller_period_kernel(
+    s, inside, binds, any_pinned, time_left, feasible = controller_period_kernel(
         q, qd, qdd, tau, t_avail, safe, True, math.nan, s_prev, R_joint, p_joint, axis,
         R_frame, p_frame, table, duration, R_t, lim, k_p, gains, p_t, v_traj, e, v_fb, ws,
         pinned, H,
     )  # fmt: skip
     if any_pinned or not feasible or not inside:
-        return False, s, t_col, t_avail, binds, 0.0, tau
+        return False, s, t_col, t_avail, binds, 0.0, tau, inside, any_pinned, time_left, feasible
     advanced = tau + s * dt  # min(tau + s dt, duration): Python's min keeps the first on ties
     tau_new = duration if duration < advanced else advanced
     tracking = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
     for i in range(3):
         v_des_xyz[i] = v_fb[i] + s * v_traj[i]
-    return True, s, t_col, t_avail, binds, tracking, tau_new
+    return (
+        True,
+        s,
+        t_col,
+        t_avail,
+        binds,
+        tracking,
+        tau_new,
+        inside,
+        any_pinned,
+        time_left,
+        feasible,
+    )

@@ -1112,7 +1112,7 @@ def common_periods_kernel(
             x = e_value - v_h * (t - e_anchor)
             sep = x if x > 0.0 else 0.0
         # 2. controller
-        ok, s, t_col, t_avail, binds, tracking, tau_new = common_step_kernel(
+        ok, s, t_col, t_avail, binds, tracking, tau_new, _, _, _, _ = common_step_kernel(
             q, qd, qdd, sep, ctl_v_h, dt, safe, tau, s_prev, ctl_args, xyz
         )
         if not ok:
