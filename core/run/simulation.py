@@ -62,6 +62,7 @@ from .monitor import (
     workspace_excess_m,
 )
 from .parts import SHIPPED, RunParts
+from .separation import SeparationEstimate
 from .verdict import Assumption
 
 FloatArray = NDArray[np.float64]
@@ -301,10 +302,7 @@ class CompiledPeriods:
         self.data, self.i_qd, self.i_err, self.q_samples = data, i_qd, i_err, q_samples
         self.stale_after = stale_after
         self.report_progress = report_progress
-        self.est_cfg = np.array(
-            [estimate.v_h, estimate.clear_distance_m, float(estimate.age_measurements),
-             estimate.z_d_m]
-        )  # fmt: skip
+        self.est_cfg = np.array([estimate.v_h, estimate.clear_distance_m, estimate.z_d_m])
         self.v_des_xyz = np.zeros((data.shape[0], 3))
         self.rows = np.zeros(data.shape[0], dtype=np.bool_)  # the rows done compiled
         self.fs = np.zeros(9)
@@ -500,6 +498,7 @@ def simulate(
         )
         if ctl_args is not None
         and timed is not None
+        and type(estimate) is SeparationEstimate  # the one it transcribes (not a mutant's)
         and not links_mode
         and should_stop is None
         else None
@@ -1051,7 +1050,7 @@ def common_periods_kernel(
     (:func:`rate_limit_kernel`). The first period that needs more is left untouched for the
     loop (returns (k, PYTHON_PERIOD)); after a period with ``k % 1000 == 0`` it returns
     (k + 1, PROGRESS_DUE) when progress is reported. ``fs``, ``ints`` hold the state (in and
-    out, indices above), ``est_cfg`` = v_h, clear distance, ageing (1/0), Z_d of the
+    out, indices above), ``est_cfg`` = v_h, clear distance, Z_d of the
     estimate; ``v_des_xyz`` (T, 3) the linear part of v_des of each row done here
     (``compiled_rows``), whose norm the loop takes with Python's ``math.hypot``."""
     n = q.shape[0]
@@ -1061,7 +1060,7 @@ def common_periods_kernel(
     latest, has, contradictions = fs[EST_LATEST], fs[EST_HAS] > 0.5, fs[EST_CONTRADICTIONS]
     j, clipped = ints[J_SCHED], ints[CLIPPED]
     braking, stopped, stale = flags[BRAKING], flags[STOPPED], flags[STALE]
-    v_h, clear, ageing, z_d = est_cfg[0], est_cfg[1], est_cfg[2] > 0.5, est_cfg[3]
+    v_h, clear, z_d = est_cfg[0], est_cfg[1], est_cfg[2]
     n_sched = sched.shape[1] if flags[SCHEDULED] else 0
     xyz = np.empty(3)
     k = k0
@@ -1106,8 +1105,6 @@ def common_periods_kernel(
             break
         if not e_has:  # SeparationEstimate.at
             sep = 0.0
-        elif not ageing:
-            sep = e_latest
         else:
             x = e_value - v_h * (t - e_anchor)
             sep = x if x > 0.0 else 0.0

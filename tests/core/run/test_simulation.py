@@ -194,9 +194,9 @@ def _assert_same_run(fast: RunResult, ref: RunResult) -> None:
         ({}, {"duration_s": 2.0}),
         # a dropout fault: no schedule ahead, the ideal source read capture by capture
         ({"sensor": "ideal", "scenario": "fault-dropout"}, {"duration_s": 6.0}),
-        # a controller that ignores the bounds, and one that forgets the measurement's age
-        ({"sensor": "ideal", "controller": {"sabotage": "ignore-bounds"}}, {"duration_s": 8.0}),
-        ({"sensor": "ideal", "controller": {"sabotage": "no-t-acq"}}, {"duration_s": 8.0}),
+        # the band alone (no executable box), and a slower person model
+        ({"sensor": "ideal", "controller": {"safe_bounds": False}}, {"duration_s": 8.0}),
+        ({"sensor": "ideal", "controller": {"v_h_m_s": 1.2}}, {"duration_s": 8.0}),
     ],
 )
 def test_the_compiled_periods_are_the_loop_bit_for_bit(
