@@ -121,15 +121,16 @@ class VisibilityConfig(BaseModel):
 
 
 @numba.njit(cache=True)
-def _march(
-    grid: NDArray[np.uint8],
+def _ray_samples(
     ox: float, oy: float, oz: float,
     dx: float, dy: float, dz: float,
     s0: float, s1: float,
     zlo: float, zhi: float,
-    x0: float, y0: float, cell: float, value: np.uint8,
-) -> None:  # fmt: skip
-    """Mark the cells a ray ``o + s d`` crosses for ``s`` in [s0, s1] within the band."""
+    x0: float, y0: float, cell: float,
+) -> tuple[float, float, float, float, int]:  # fmt: skip
+    """Where :func:`_march` samples a ray ``o + s d``, ``s`` in [s0, s1], clipped to the band:
+    the first sample in grid units ``(fx, fy)``, the step ``(dfx, dfy)`` and the number of
+    samples (0: the ray misses the band)."""
     if abs(dz) > 1e-12:
         sa = (zlo - oz) / dz
         sb = (zhi - oz) / dz
@@ -138,17 +139,32 @@ def _march(
         s0 = max(s0, sa)
         s1 = min(s1, sb)
     elif oz < zlo or oz > zhi:
-        return
+        return 0.0, 0.0, 0.0, 0.0, 0
     if not s1 > s0:
-        return
-    ny, nx = grid.shape
+        return 0.0, 0.0, 0.0, 0.0, 0
     dxy = math.sqrt(dx * dx + dy * dy)
     n = 0 if dxy < 1e-12 else int((s1 - s0) * dxy / (_STEP_CELLS * cell)) + 1
     fx = (ox + s0 * dx - x0) / cell
     fy = (oy + s0 * dy - y0) / cell
     dfx = (s1 - s0) * dx / (cell * max(n, 1))
     dfy = (s1 - s0) * dy / (cell * max(n, 1))
-    for _ in range(n + 1):
+    return fx, fy, dfx, dfy, n + 1
+
+
+@numba.njit(cache=True)
+def _march(
+    grid: NDArray[np.uint8],
+    ox: float, oy: float, oz: float,
+    dx: float, dy: float, dz: float,
+    s0: float, s1: float,
+    zlo: float, zhi: float,
+    x0: float, y0: float, cell: float, value: np.uint8,
+) -> None:  # fmt: skip
+    """Mark the cells a ray ``o + s d`` crosses for ``s`` in [s0, s1] within the band: every
+    sample of :func:`_ray_samples` (half a cell apart) raises its cell to ``value``."""
+    fx, fy, dfx, dfy, count = _ray_samples(ox, oy, oz, dx, dy, dz, s0, s1, zlo, zhi, x0, y0, cell)
+    ny, nx = grid.shape
+    for _ in range(count):
         if fx >= 0.0 and fy >= 0.0:
             ix = int(fx)
             iy = int(fy)
@@ -156,6 +172,31 @@ def _march(
                 grid[iy, ix] = value
         fx += dfx
         fy += dfy
+
+
+@numba.njit(cache=True)
+def _ray(
+    pts: NDArray[np.floating], i: int, j: int, R: FloatArray, r2min: float, r2max: float,
+    range_max: float, margin: float,
+) -> tuple[int, float, float, float, float]:  # fmt: skip
+    """Ray (i, j) of a sensor-frame grid: (0, ...) no information (NaN, Inf, (0, 0, 0), too
+    close); (1, 0, ...) information but nothing free; (2, free length [m], base-frame unit
+    direction (dx, dy, dz)) otherwise."""
+    x = float(pts[i, j, 0])
+    y = float(pts[i, j, 1])
+    z = float(pts[i, j, 2])
+    r2 = x * x + y * y + z * z
+    if not (r2 > r2min) or not math.isfinite(r2):
+        return 0, 0.0, 0.0, 0.0, 0.0  # this ray observed nothing
+    r = math.sqrt(r2)
+    free = range_max if r2 >= r2max else r - margin
+    if free <= 0.0:
+        return 1, 0.0, 0.0, 0.0, 0.0
+    ux, uy, uz = x / r, y / r, z / r
+    dx = R[0, 0] * ux + R[0, 1] * uy + R[0, 2] * uz
+    dy = R[1, 0] * ux + R[1, 1] * uy + R[1, 2] * uz
+    dz = R[2, 0] * ux + R[2, 1] * uy + R[2, 2] * uz
+    return 2, free, dx, dy, dz
 
 
 @numba.njit(cache=True)
@@ -176,32 +217,21 @@ def _observe_kernel(
     grid: NDArray[np.uint8],
 ) -> tuple[int, int]:
     """Every ray of the (H, W, 3) sensor-frame grid (every ``stride``-th row and column) marks
-    the cells it observed free. -> (rays examined, rays with information)."""
+    the cells it observed free, one ray after the other (:func:`_march`). -> (rays examined,
+    rays with information). The reference of :func:`observe_kernel`."""
     H, W = pts.shape[0], pts.shape[1]
     n_rays = 0
     n_info = 0
     for i in range(0, H, stride):
         for j in range(0, W, stride):
             n_rays += 1
-            x = float(pts[i, j, 0])
-            y = float(pts[i, j, 1])
-            z = float(pts[i, j, 2])
-            r2 = x * x + y * y + z * z
-            if not (r2 > r2min) or not math.isfinite(r2):
-                continue  # NaN, Inf, (0, 0, 0), too close: this ray observed nothing
-            n_info += 1
-            r = math.sqrt(r2)
-            free = range_max if r2 >= r2max else r - margin
-            if free <= 0.0:
-                continue
-            ux, uy, uz = x / r, y / r, z / r
-            dx = R[0, 0] * ux + R[0, 1] * uy + R[0, 2] * uz
-            dy = R[1, 0] * ux + R[1, 1] * uy + R[1, 2] * uz
-            dz = R[2, 0] * ux + R[2, 1] * uy + R[2, 2] * uz
-            _march(
-                grid, t[0], t[1], t[2], dx, dy, dz, 0.0, free,
-                zlo, zhi, x0, y0, cell, np.uint8(1),
-            )  # fmt: skip
+            kind, free, dx, dy, dz = _ray(pts, i, j, R, r2min, r2max, range_max, margin)
+            n_info += kind > 0
+            if kind == 2:
+                _march(
+                    grid, t[0], t[1], t[2], dx, dy, dz, 0.0, free,
+                    zlo, zhi, x0, y0, cell, np.uint8(FREE),
+                )  # fmt: skip
     return n_rays, n_info
 
 
@@ -302,6 +332,7 @@ class FreeSpaceGrid:
         #: inside cells a person may occupy in the last frame (flat indices)
         self.inside_possible = np.zeros(0, dtype=np.int64)
         self._memory: _Memory | None = None
+        self._rays: FloatArray = np.empty((0, 5))  # observe_kernel's scratch
 
     def reset(self) -> None:
         self.grid.fill(UNOBSERVED)
@@ -317,6 +348,30 @@ class FreeSpaceGrid:
 
         -> (rays examined, rays that carry information: a return or "nothing within range").
         """
+        g = grid_sensor if grid_sensor.ndim == 3 else grid_sensor[None]
+        cfg = self.config
+        R = np.ascontiguousarray(base_T_sensor[:3, :3])
+        t = np.ascontiguousarray(base_T_sensor[:3, 3])
+        stride = cfg.ray_stride if grid_sensor.ndim == 3 else 1
+        n = (-(-g.shape[0] // stride)) * (-(-g.shape[1] // stride))
+        if self._rays.shape[0] < n:
+            self._rays = np.empty((n, 5))
+        n_rays, n_info = observe_kernel(
+            g, R, t, range_min_m**2, range_max_m**2, range_max_m, cfg.free_margin_m,
+            cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m, stride, self.grid,
+            self._rays,
+        )  # fmt: skip
+        return int(n_rays), int(n_info)
+
+    def observe_reference(
+        self,
+        grid_sensor: NDArray[np.floating],
+        base_T_sensor: FloatArray,
+        range_min_m: float,
+        range_max_m: float,
+    ) -> tuple[int, int]:
+        """:meth:`observe` one ray after the other (:func:`_observe_kernel`): the readable
+        reference of :func:`svcctl.core.perception.visibility.observe_kernel`."""
         g = grid_sensor if grid_sensor.ndim == 3 else grid_sensor[None]
         cfg = self.config
         R = np.ascontiguousarray(base_T_sensor[:3, :3])
@@ -467,3 +522,82 @@ class _Memory:
     band_m: float
     ellipses: tuple[tuple[FloatArray, FloatArray, FloatArray], ...]
     z_d_m: float
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@numba.njit(cache=True, inline="always")
+def _mark_free(flat: NDArray[np.uint8], nx: int, fnx: float, fny: float, fx: float,
+               fy: float) -> None:  # fmt: skip
+    """One sample of :func:`_march` with value FREE, on the flat grid ``flat`` (ny nx)."""
+    if 0.0 <= fx < fnx and 0.0 <= fy < fny:  # as fx >= 0, int(fx) < nx (and for y)
+        k = int(fy) * nx + int(fx)
+        if flat[k] < FREE:
+            flat[k] = FREE
+
+
+@numba.njit(cache=True)
+def observe_kernel(
+    pts: NDArray[np.floating], R: FloatArray, t: FloatArray, r2min: float, r2max: float,
+    range_max: float, margin: float, zlo: float, zhi: float, x0: float, y0: float,
+    cell: float, stride: int, grid: NDArray[np.uint8], rays: FloatArray,
+) -> tuple[int, int]:  # fmt: skip
+    """:meth:`svcctl.core.perception.visibility.FreeSpaceGrid.observe_reference` (the kernel
+    :func:`_observe_kernel`) with the same samples, two rays at a time: first every ray's
+    samples (:func:`_ray_samples`) into ``rays`` (n, 5), then the rays marched in pairs, whose
+    two independent chains of additions overlap in the processor. Marking is a union (a cell
+    once FREE stays FREE), so the order of the rays does not change the grid."""
+    H, W = pts.shape[0], pts.shape[1]
+    n_rays = 0
+    n_info = 0
+    m = 0
+    for i in range(0, H, stride):
+        for j in range(0, W, stride):
+            n_rays += 1
+            kind, free, dx, dy, dz = _ray(pts, i, j, R, r2min, r2max, range_max, margin)
+            n_info += kind > 0
+            if kind == 2:
+                fx, fy, dfx, dfy, count = _ray_samples(
+                    t[0], t[1], t[2], dx, dy, dz, 0.0, free, zlo, zhi, x0, y0, cell
+                )
+                if count > 0:
+                    rays[m, 0], rays[m, 1], rays[m, 2], rays[m, 3] = fx, fy, dfx, dfy
+                    rays[m, 4] = count
+                    m += 1
+    ny, nx = grid.shape
+    fnx, fny = float(nx), float(ny)
+    flat = grid.reshape(-1)
+    for p in range(0, m - 1, 2):
+        a0, b0, da0, db0, n0 = rays[p, 0], rays[p, 1], rays[p, 2], rays[p, 3], int(rays[p, 4])
+        a1, b1, da1, db1 = rays[p + 1, 0], rays[p + 1, 1], rays[p + 1, 2], rays[p + 1, 3]
+        n1 = int(rays[p + 1, 4])
+        both = min(n0, n1)
+        for _ in range(both):
+            _mark_free(flat, nx, fnx, fny, a0, b0)
+            _mark_free(flat, nx, fnx, fny, a1, b1)
+            a0 += da0
+            b0 += db0
+            a1 += da1
+            b1 += db1
+        for _ in range(both, n0):
+            _mark_free(flat, nx, fnx, fny, a0, b0)
+            a0 += da0
+            b0 += db0
+        for _ in range(both, n1):
+            _mark_free(flat, nx, fnx, fny, a1, b1)
+            a1 += da1
+            b1 += db1
+    if m % 2:
+        a0, b0, da0, db0, n0 = (
+            rays[m - 1, 0],
+            rays[m - 1, 1],
+            rays[m - 1, 2],
+            rays[m - 1, 3],
+            int(rays[m - 1, 4]),
+        )
+        for _ in range(n0):
+            _mark_free(flat, nx, fnx, fny, a0, b0)
+            a0 += da0
+            b0 += db0
+    return n_rays, n_info

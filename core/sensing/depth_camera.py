@@ -36,8 +36,10 @@ axis), which is what a depth camera reports.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -111,6 +113,7 @@ class DepthCamera:
             in_range, self._floor_depth, np.float32(np.nan)
         ).astype(np.float32)
         self._noise = NormalSource(seed, H * W)
+        self._no_noise: F32Array = np.zeros((H, W), dtype=np.float32)
         # Inward unit normals (4, 3) of the frustum's side planes through the optical center,
         # half a pixel outside the outermost pixel rays.
         u_lo, u_hi = (-0.5 - self.cx) / self.fx, (W - 0.5 - self.cx) / self.fx
@@ -125,6 +128,9 @@ class DepthCamera:
             np.sqrt(1.0 + ((W - 1 - self.cx) / self.fx) ** 2 + ((H - 1 - self.cy) / self.fy) ** 2)
         ) * (1.0 + 1e-6)
         self.last_rects: ScreenRects | None = None
+        #: False: render with the numpy references (:func:`_cast_into`, :meth:`_cloud_reference`)
+        #: instead of their compiled transcriptions (the same bits; for tests)
+        self.compiled = True
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -168,7 +174,12 @@ class DepthCamera:
         return out
 
     def screen_rects(self, a_s: FloatArray, b_s: FloatArray, r: FloatArray) -> ScreenRects:
-        """Screen rectangles bounding capsules given in the sensor frame (see module doc)."""
+        """Screen rectangles bounding capsules given in the sensor frame (see module doc).
+
+        Compiled: :func:`svcctl.core.sensing.depth_camera.rects_kernel` (the same steps per
+        capsule, the same rectangles; were a last-bit difference in the trigonometry ever to
+        move a bound, it would move within the bound's one-pixel margin, and the depth image
+        would not show it: every pixel is cast against its whole capsule)."""
         K = r.shape[0]
         W, H = self.width, self.height
         if K == 0:
@@ -238,6 +249,16 @@ class DepthCamera:
         keep = (c1 > c0) & (r1 > r0)
         return ScreenRects(cap[keep], r0[keep], r1[keep], c0[keep], c1[keep])
 
+    def _rects_fast(self, a_s: FloatArray, b_s: FloatArray, r: FloatArray) -> ScreenRects:
+        """:meth:`screen_rects` compiled (:func:`svcctl.core.sensing.depth_camera.rects_kernel`)."""
+        out = np.empty((5, _MAX_PIECES * r.shape[0]), dtype=np.intp)
+        m = rects_kernel(
+            np.ascontiguousarray(a_s), np.ascontiguousarray(b_s), np.ascontiguousarray(r),
+            self.fx, self.cx, self.fy, self.cy, self.width, self.height, self._eps,
+            self._corner_norm, out,
+        )  # fmt: skip
+        return ScreenRects(out[0, :m], out[1, :m], out[2, :m], out[3, :m], out[4, :m])
+
     def _lens_clearance(self, a_s: FloatArray, b_s: FloatArray, r: FloatArray) -> FloatArray:
         """Distance [m] from each capsule to the frustum's tip of depth eps (<= 0: reaches)."""
         w = b_s - a_s
@@ -282,19 +303,30 @@ class DepthCamera:
             self.last_rects = ScreenRects(*(np.zeros(0, dtype=np.intp),) * 5)
             return depth
         a_s, b_s, R = a_s[idx], b_s[idx], R[idx]
-        rects = self.screen_rects(a_s, b_s, R)
+        rects = (
+            self.screen_rects(a_s, b_s, R) if not self.compiled else self._rects_fast(a_s, b_s, R)
+        )
         self.last_rects = rects
         if rects.capsule.size == 0:
             return depth
         front = (np.minimum(a_s[:, 2], b_s[:, 2]) - R > 0.0)[rects.capsule]
+        rng = (self.spec.range_min_m, self.spec.range_max_m) if limits else None
         too_close = False
-        for robust, sel in ((False, front), (True, ~front)):
-            if sel.any():
-                sub = ScreenRects(
-                    rects.capsule[sel], rects.r0[sel], rects.r1[sel], rects.c0[sel], rects.c1[sel]
-                )
-                rng = (self.spec.range_min_m, self.spec.range_max_m) if limits else None
-                too_close |= _cast_into(depth, sub, a_s, b_s, R, self, robust, rng)
+        if not self.compiled:  # the readable reference of cast_kernel
+            for robust, sel in ((False, front), (True, ~front)):
+                if sel.any():
+                    sub = ScreenRects(
+                        rects.capsule[sel], rects.r0[sel], rects.r1[sel], rects.c0[sel],
+                        rects.c1[sel],
+                    )  # fmt: skip
+                    too_close |= _cast_into(depth, sub, a_s, b_s, R, self, robust, rng)
+        else:
+            z_lim = np.array(rng if rng is not None else (0.0, 0.0), dtype=np.float32)
+            too_close = cast_kernel(
+                depth, rects.capsule, rects.r0, rects.r1, rects.c0, rects.c1, ~front,
+                _capsule_params(a_s, b_s, R), self._u_img, self._v_img, self._dd_img,
+                rng is not None, z_lim,
+            )  # fmt: skip
         if too_close:  # hits nearer than range_min were written as -1: no return
             depth[depth < 0.0] = np.nan
         return depth
@@ -343,7 +375,23 @@ class DepthCamera:
 
     def _cloud(self, z: F32Array, noise: bool) -> F32Array:
         """Noise and back-projection of a range-limited depth image (NaN: no return); z is
-        modified in place."""
+        modified in place. Compiled: :func:`svcctl.core.sensing.depth_camera.cloud_kernel`."""
+        if not self.compiled:
+            return self._cloud_reference(z, noise)
+        cam = self.spec
+        out = np.empty((self.height, self.width, 3), dtype=np.float32)
+        g, s0 = cam.noise_growth_per_m, cam.noise_std_m
+        noisy = noise and (s0 > 0.0 or g > 0.0)
+        draw = self._noise.draw().reshape(z.shape) if noisy else self._no_noise
+        coef = np.array([g, s0 - g], dtype=np.float32)
+        cloud_kernel(
+            z, self._u_img, self._v_img, draw, coef, noisy, s0 < g * (1.0 - cam.range_min_m), out
+        )
+        return out
+
+    def _cloud_reference(self, z: F32Array, noise: bool) -> F32Array:
+        """:meth:`_cloud` in numpy (the reference of
+        :func:`svcctl.core.sensing.depth_camera.cloud_kernel`)."""
         cam = self.spec
         if noise and (cam.noise_std_m > 0.0 or cam.noise_growth_per_m > 0.0):
             g, s0 = cam.noise_growth_per_m, cam.noise_std_m
@@ -396,6 +444,23 @@ def _sphere_span(
     return np.clip(lo, -1.0, size + 1.0), np.clip(hi, -1.0, size + 1.0)
 
 
+def _capsule_params(a_s: FloatArray, b_s: FloatArray, r: FloatArray) -> F32Array:
+    """(11, K) float32 per-capsule constants of the ray-capsule test (:func:`_cast_into`):
+    ``a`` (3 rows), ``w = b - a`` (3), ``|w|^2``, ``w . a``, ``C``, ``|a|^2 - r^2``,
+    ``|b|^2 - r^2``, computed in float64."""
+    w = b_s - a_s
+    ww = np.sum(w * w, axis=1)
+    wa = np.sum(w * a_s, axis=1)
+    aa = np.sum(a_s * a_s, axis=1)
+    bb = np.sum(b_s * b_s, axis=1)
+    r2 = r * r
+    C = ww * (aa - r2) - wa * wa
+    out: F32Array = np.stack(
+        [a_s[:, 0], a_s[:, 1], a_s[:, 2], w[:, 0], w[:, 1], w[:, 2], ww, wa, C, aa - r2, bb - r2]
+    ).astype(np.float32)
+    return out
+
+
 def _cast_into(
     depth: F32Array,
     rects: ScreenRects,
@@ -420,22 +485,17 @@ def _cast_into(
     With ``limits = (z_min, z_max)`` (``depth`` then holds NaN for "no return"), hits beyond
     ``z_max`` become NaN (whatever they hide is farther still) and hits nearer than ``z_min``
     are written as -1 (they hide what is behind them); returns whether any was.
+
+    The readable reference of :func:`svcctl.core.sensing.depth_camera.cast_kernel` (the same
+    float32 operations pixel by pixel, so the same depths bit for bit), used when
+    ``DepthCamera.compiled`` is false.
     """
     k = rects.capsule
     hh = rects.r1 - rects.r0
     ww_ = rects.c1 - rects.c0
     sizes = hh * ww_
-    # Per-capsule constants (float64), then one row per parameter, repeated per pixel.
-    w = b_s - a_s
-    ww = np.sum(w * w, axis=1)
-    wa = np.sum(w * a_s, axis=1)
-    aa = np.sum(a_s * a_s, axis=1)
-    bb = np.sum(b_s * b_s, axis=1)
-    r2 = r * r
-    C = ww * (aa - r2) - wa * wa
-    params = np.stack(
-        [a_s[:, 0], a_s[:, 1], a_s[:, 2], w[:, 0], w[:, 1], w[:, 2], ww, wa, C, aa - r2, bb - r2]
-    )[:, k].astype(np.float32)
+    # Per-capsule constants (float64 -> float32), then one row per parameter, repeated per pixel.
+    params = _capsule_params(a_s, b_s, r)[:, k]
     pr = np.repeat(params, sizes, axis=1)
     ax, ay, az, wx, wy, wz, pww, pwa, pC, csa, csb = pr
     pix = np.concatenate(
@@ -509,3 +569,187 @@ def _cast_into(
         np.fmin(view, t[o : o + n].reshape(r1 - r0, c1 - c0), out=view)
         o += n
     return too_close
+
+
+# Compiled kernels: each transcribes the readable reference its docstring names.
+
+
+@numba.njit(cache=True, error_model="numpy")
+def cast_kernel(
+    depth: F32Array, cap: IntArray, r0: IntArray, r1: IntArray, c0: IntArray, c1: IntArray,
+    robust: NDArray[np.bool_], params: F32Array, u_img: F32Array, v_img: F32Array,
+    dd_img: F32Array, limited: bool, z_lim: F32Array,
+) -> bool:  # fmt: skip
+    """:func:`svcctl.core.sensing.depth_camera._cast_into` pixel by pixel: every pixel (i, j)
+    of rectangle p (rows ``[r0, r1)``, columns ``[c0, c1)``) is intersected with capsule
+    ``cap[p]`` (its constants ``params[:, cap[p]]``, :func:`_capsule_params`) in the same
+    float32 operations, in the same order (so the same bits), with the ``t > 0`` checks where
+    ``robust[p]``; the nearest hit goes into ``depth`` by ``fmin``. With ``limited``, hits
+    beyond ``z_lim[1]`` are NaN and nearer than ``z_lim[0]`` are -1; returns whether any was.
+    Division by zero and the square root of a negative give inf / NaN as in numpy."""
+    nan = np.float32(np.nan)
+    zmin, zmax = z_lim[0], z_lim[1]
+    too_close = False
+    for p in range(cap.shape[0]):
+        k = cap[p]
+        ax, ay, az = params[0, k], params[1, k], params[2, k]
+        wx, wy, wz = params[3, k], params[4, k], params[5, k]
+        pww, pwa, pC, csa, csb = (
+            params[6, k],
+            params[7, k],
+            params[8, k],
+            params[9, k],
+            params[10, k],
+        )
+        rob = robust[p]
+        for i in range(r0[p], r1[p]):
+            for j in range(c0[p], c1[p]):
+                u, v, dd = u_img[i, j], v_img[i, j], dd_img[i, j]
+                pd = ax * u + ay * v + az
+                wd = wx * u + wy * v + wz
+                A = pww * dd - wd * wd
+                B = pww * pd - pwa * wd
+                t = pC / (np.sqrt(B * B - A * pC) + B)  # nearer root on the infinite cylinder
+                y = t * wd - pwa
+                far = y >= pww
+                bs = pd + wd if far else pd
+                cs = csb if far else csa
+                on_body = (pww - y) * y
+                if rob and not t > 0.0:
+                    on_body = np.float32(-1.0)
+                if not on_body > 0.0:
+                    t = nan
+                ts = cs / (np.sqrt(bs * bs - dd * cs) + bs)
+                if rob and not ts > 0.0:
+                    ts = nan
+                t = np.fmin(t, ts)
+                if limited:
+                    if not t <= zmax:
+                        t = nan
+                    elif t < zmin:
+                        t = np.float32(-1.0)
+                        too_close = True
+                depth[i, j] = np.fmin(depth[i, j], t)
+    return too_close
+
+
+@numba.njit(cache=True)
+def cloud_kernel(
+    z: F32Array, u_img: F32Array, v_img: F32Array, draw: F32Array, coef: F32Array,
+    noisy: bool, clamp: bool, out: F32Array,
+) -> None:  # fmt: skip
+    """:meth:`svcctl.core.sensing.depth_camera.DepthCamera._cloud_reference` in one pass, in its
+    float32 operations: with ``noisy``, ``z += max(coef[0] z + coef[1], 0) draw`` (the max only
+    with ``clamp``); then ``out[i, j] = (u z, v z, z)``. ``z`` (H, W) is modified in place."""
+    g, c = coef[0], coef[1]
+    zero = np.float32(0.0)
+    for i in range(z.shape[0]):
+        for j in range(z.shape[1]):
+            zz = z[i, j]
+            if noisy:
+                sigma = g * zz + c
+                if clamp:
+                    sigma = np.maximum(sigma, zero)
+                zz = zz + sigma * draw[i, j]
+                z[i, j] = zz
+            out[i, j, 0] = u_img[i, j] * zz
+            out[i, j, 1] = v_img[i, j] * zz
+            out[i, j, 2] = zz
+
+
+@numba.njit(cache=True)
+def _span_1(x: float, z: float, r: float, f: float, c: float, size: int) -> tuple[float, float]:
+    """:func:`_sphere_span` of one sphere."""
+    rho = math.hypot(x, z)
+    delta = math.asin(min(max(r / max(rho, 1e-300), 0.0), 1.0))
+    theta = math.atan2(x, z)
+    lim = math.pi / 2 - 1e-6
+    lo = c + f * math.tan(min(max(theta - delta, -lim), lim))
+    hi = c + f * math.tan(min(max(theta + delta, -lim), lim))
+    if z + r <= 0.0:  # entirely behind the camera plane: an empty interval
+        lo, hi = size + 10.0, -10.0
+    elif rho <= r:
+        lo, hi = -1.0, float(size)
+    return min(max(lo, -1.0), size + 1.0), min(max(hi, -1.0), size + 1.0)
+
+
+@numba.njit(cache=True)
+def rects_kernel(
+    a_s: FloatArray, b_s: FloatArray, r: FloatArray, fx: float, cx: float, fy: float,
+    cy: float, W: int, H: int, eps: float, corner_norm: float, out: IntArray,
+) -> int:  # fmt: skip
+    """:meth:`svcctl.core.sensing.depth_camera.DepthCamera.screen_rects` capsule by capsule:
+    rows (capsule, r0, r1, c0, c1) of ``out`` (5, 8 K) for each piece with a non-empty
+    rectangle, in the same order; returns their number. As there, when some piece reaches
+    closer than ``eps`` to the camera plane, every piece within reach of the frustum's tip
+    spans the whole image."""
+    m = 0
+    M = _RECT_MARGIN_PX
+    at_lens = np.zeros(out.shape[1], dtype=np.bool_)
+    any_near = False
+    for k in range(r.shape[0]):
+        ax, ay, az = a_s[k, 0], a_s[k, 1], a_s[k, 2]
+        bx, by, bz = b_s[k, 0], b_s[k, 1], b_s[k, 2]
+        rk = r[k]
+        cla, cha = _span_1(ax, az, rk, fx, cx, W)
+        rla, rha = _span_1(ay, az, rk, fy, cy, H)
+        clb, chb = _span_1(bx, bz, rk, fx, cx, W)
+        rlb, rhb = _span_1(by, bz, rk, fy, cy, H)
+        du = abs((clb + chb) / 2 - (cla + cha) / 2)
+        dv = abs((rlb + rhb) / 2 - (rla + rha) / 2)
+        wu = max(cha - cla, chb - clb)
+        wv = max(rha - rla, rhb - rlb)
+        pieces = 1
+        if math.isfinite(du + dv + wu + wv):
+            best = math.inf
+            for n in range(1, _MAX_PIECES + 1):
+                cost = n * ((du / n + wu) * (dv / n + wv)) + _PIECE_OVERHEAD_PX * n
+                if cost < best:
+                    best, pieces = cost, n
+        wx, wy, wz = bx - ax, by - ay, bz - az
+        for kin in range(pieces):
+            s0 = kin / pieces
+            s1 = (kin + 1) / pieces
+            p0x, p0y, p0z = ax + s0 * wx, ay + s0 * wy, az + s0 * wz
+            p1x, p1y, p1z = ax + s1 * wx, ay + s1 * wy, az + s1 * wz
+            l0, h0 = _span_1(p0x, p0z, rk, fx, cx, W)
+            l1, h1 = _span_1(p1x, p1z, rk, fx, cx, W)
+            v0, g0 = _span_1(p0y, p0z, rk, fy, cy, H)
+            v1, g1 = _span_1(p1y, p1z, rk, fy, cy, H)
+            c0 = int(min(max(math.floor(min(l0, l1)) - M, 0), W))
+            c1 = int(min(max(math.ceil(max(h0, h1)) + M + 1, 0), W))
+            r0 = int(min(max(math.floor(min(v0, v1)) - M, 0), H))
+            r1 = int(min(max(math.ceil(max(g0, g1)) + M + 1, 0), H))
+            if min(p0z, p1z) - rk < eps:  # the sphere bound fails: the box clipped to z >= eps
+                any_near = True
+                lx, ly, lz = min(p0x, p1x) - rk, min(p0y, p1y) - rk, min(p0z, p1z) - rk
+                hx, hy, hz = max(p0x, p1x) + rk, max(p0y, p1y) + rk, max(p0z, p1z) + rk
+                zlo, zhi = max(lz, eps), max(hz, eps)
+                u_lo = min(min(lx / zlo, lx / zhi), min(hx / zlo, hx / zhi))
+                u_hi = max(max(lx / zlo, lx / zhi), max(hx / zlo, hx / zhi))
+                v_lo = min(min(ly / zlo, ly / zhi), min(hy / zlo, hy / zhi))
+                v_hi = max(max(ly / zlo, ly / zhi), max(hy / zlo, hy / zhi))
+                if hz >= eps:
+                    c0 = int(min(max(math.floor(cx + fx * u_lo) - M, 0), W))
+                    c1 = int(min(max(math.ceil(cx + fx * u_hi) + M + 1, 0), W))
+                    r0 = int(min(max(math.floor(cy + fy * v_lo) - M, 0), H))
+                    r1 = int(min(max(math.ceil(cy + fy * v_hi) + M + 1, 0), H))
+                else:
+                    c0 = c1 = r0 = r1 = 0
+            # within reach of the frustum's tip (DepthCamera._lens_clearance <= 0)
+            qx, qy, qz = p1x - p0x, p1y - p0y, p1z - p0z
+            qq = max(qx * qx + qy * qy + qz * qz, 1e-300)
+            t = min(max(-(p0x * qx + p0y * qy + p0z * qz) / qq, 0.0), 1.0)
+            ex, ey, ez = p0x + t * qx, p0y + t * qy, p0z + t * qz
+            at_lens[m] = math.sqrt(ex * ex + ey * ey + ez * ez) - rk - eps * corner_norm <= 0.0
+            out[0, m], out[1, m], out[2, m], out[3, m], out[4, m] = k, r0, r1, c0, c1
+            m += 1
+    kept = 0
+    for p in range(m):
+        if any_near and at_lens[p]:  # may be hit anywhere at depth < eps
+            out[1, p], out[2, p], out[3, p], out[4, p] = 0, H, 0, W
+        if out[2, p] > out[1, p] and out[4, p] > out[3, p]:
+            for f in range(5):
+                out[f, kept] = out[f, p]
+            kept += 1
+    return kept

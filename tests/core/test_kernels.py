@@ -397,6 +397,97 @@ def test_decode_bytes_kernel_reads_any_alignment(shift: int, point_step: int) ->
     np.testing.assert_array_equal(out, want)
 
 
+def test_the_depth_camera_kernels_render_the_numpy_references_bit_for_bit() -> None:
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.robot.body import RobotBody
+    from svcctl.core.sensing.depth_camera import DepthCamera
+    from svcctl.core.sensing.human import UrdfHuman
+
+    r = resolve_pipeline(None)
+    body, human = RobotBody(r.robot), UrdfHuman(r.scenario.human)  # type: ignore[arg-type]
+    rng = np.random.default_rng(7)
+    lens = r.sensor.extrinsic.matrix()[:3, 3]  # type: ignore[union-attr]
+    hits = too_close = 0
+    for trial in range(24):
+        robot = body.capsules(rng.uniform(LIM.q_min, LIM.q_max))
+        person = human.capsules(float(rng.uniform(0.0, 26.0)))
+        a = np.concatenate([person.a, robot.a])
+        b = np.concatenate([person.b, robot.b])
+        rad = np.concatenate([person.radius, robot.radius])
+        if trial % 3 == 0:  # capsules near the lens, some crossing the camera plane
+            a = np.concatenate([a, lens + rng.uniform(-0.8, 0.8, (4, 3)) - [0.0, 0.0, 0.6]])
+            b = np.concatenate([b, lens + rng.uniform(-0.8, 0.8, (4, 3)) - [0.0, 0.0, 0.3]])
+            rad = np.concatenate([rad, rng.uniform(0.01, 0.3, 4)])
+        fast, ref = DepthCamera(r.sensor, seed=trial), DepthCamera(r.sensor, seed=trial)
+        ref.compiled = False
+        for noise in (True, False):
+            got, want = fast.render(a, b, rad, noise=noise), ref.render(a, b, rad, noise=noise)
+            np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+        depth = fast.render_depth(a, b, rad, floor=False)
+        np.testing.assert_array_equal(depth, ref.render_depth(a, b, rad, floor=False))
+        hits += int(np.isfinite(depth).sum())
+        too_close += int(np.isnan(fast.render(a, b, rad, noise=False)[..., 2]).sum())
+    assert hits > 10_000
+    assert too_close > 0
+
+
+def test_the_rects_kernel_bounds_capsules_as_screen_rects_does() -> None:
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.sensing.depth_camera import DepthCamera
+
+    r = resolve_pipeline(None)
+    cam = DepthCamera(r.sensor, seed=0)
+    lens = r.sensor.extrinsic.matrix()[:3, 3]  # type: ignore[union-attr]
+    rng = np.random.default_rng(1)
+    near = whole = 0
+    for _ in range(600):
+        k = int(rng.integers(1, 12))
+        a = lens + rng.uniform(-3.0, 3.0, (k, 3)) - [0.0, 0.0, rng.uniform(0.0, 3.5)]
+        b = a + rng.uniform(-1.0, 1.0, (k, 3))
+        a_s, b_s, rad = cam.to_sensor(a), cam.to_sensor(b), rng.uniform(0.0, 0.4, k)
+        want, got = cam.screen_rects(a_s, b_s, rad), cam._rects_fast(a_s, b_s, rad)
+        for f in ("capsule", "r0", "r1", "c0", "c1"):
+            np.testing.assert_array_equal(getattr(got, f), getattr(want, f))
+        near += bool((np.minimum(a_s[:, 2], b_s[:, 2]) - rad < cam._eps).any())
+        whole += int(np.sum((got.r1 - got.r0) * (got.c1 - got.c0) == cam.width * cam.height))
+    assert near > 50
+    assert whole > 20
+
+
+def test_the_observe_kernel_marks_the_cells_of_the_ray_by_ray_reference() -> None:
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.robot.body import RobotBody
+    from svcctl.core.robot.workspace import Circle
+    from svcctl.core.sensing.synthetic import RenderedSource, make_people
+
+    r = resolve_pipeline(None)
+    src = RenderedSource(r, make_people(r.scenario.people), Circle((0.28, 0.0), 0.46), 0)
+    grid, T, cfg = src.perception.free_space, src.perception.base_T_sensor, src.perception.config
+    assert grid is not None
+    assert src.camera is not None
+    body, rng = RobotBody(r.robot), np.random.default_rng(4)
+    for trial in range(12):
+        robot = body.capsules(rng.uniform(LIM.q_min, LIM.q_max))
+        person = src.human[0].capsules(float(rng.uniform(0.0, 26.0)))  # type: ignore[index]
+        cloud = src.camera.render(
+            np.concatenate([person.a, robot.a]), np.concatenate([person.b, robot.b]),
+            np.concatenate([person.radius, robot.radius]),
+        )  # fmt: skip
+        if trial % 2:  # holes, and rays beyond the range ("nothing within range")
+            flat = cloud.reshape(-1, 3)
+            flat[rng.choice(flat.shape[0], flat.shape[0] // 4, replace=False)] = np.nan
+            flat[rng.choice(flat.shape[0], 500, replace=False)] *= 3.0
+        for shape in (cloud, cloud.reshape(-1, 3)[::7]):  # organized (ray stride) and flat
+            grid.reset()
+            got = grid.observe(shape, T, cfg.range_min_m, cfg.range_max_m)
+            fast = grid.grid.copy()
+            grid.reset()
+            want = grid.observe_reference(shape, T, cfg.range_min_m, cfg.range_max_m)
+            assert got == want
+            np.testing.assert_array_equal(fast, grid.grid)
+            assert 0 < int(np.count_nonzero(fast)) < fast.size
+
+
 @pytest.mark.parametrize("robot", ["franka-panda", "ur5"])
 def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
     """svcctl.core.run.monitor.workspace_excess_m compiled (the robot's own forward kinematics)
