@@ -19,6 +19,8 @@ Every failure, on open or mid-iteration, is a :class:`BagError` naming the file.
 from __future__ import annotations
 
 import heapq
+import mmap
+import struct
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -179,7 +181,77 @@ def _open_reader(path: Path) -> AnyReader:
     return reader
 
 
-_Raw = tuple[int, int, "Connection", bytes]
+_Raw = tuple[int, int, "Connection", bytes | memoryview]
+
+_U32 = struct.Struct("<I")
+_OP_MSGDATA, _OP_CONNECTION = 2, 7
+
+
+class _MappedRos1:
+    """A ROS 1 bag whose chunks are all uncompressed, read in place: each message is a
+    ``memoryview`` of the memory-mapped file (rosbags' own reader copies every message twice,
+    5 MB per 2.6 MB Kinect cloud), found through the index rosbags already read. The map is
+    never closed explicitly: arrays deserialised from it (a PointCloud2's ``data``) keep it
+    alive as long as they live."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        with open(inner.path, "rb") as f:
+            self.view = memoryview(mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ))
+        self.conns = {c.id: c for c in inner.connections}
+
+    @staticmethod
+    def usable(reader: AnyReader) -> bool:
+        """Whether ``reader`` is one ROS 1 bag with only uncompressed chunks."""
+        from rosbags.rosbag1.reader import Compression, decompressors
+
+        if reader.is2 or len(reader.readers) != 1:
+            return False
+        none = decompressors[Compression.NONE.value]
+        chunks: dict[int, Any] = getattr(reader.readers[0], "chunks", None) or {}
+        return bool(chunks) and all(c.decompressor is none for c in chunks.values())
+
+    def _header(self, pos: int) -> tuple[dict[str, bytes], int]:
+        """The record header at ``pos`` (field name -> value bytes), and where its data starts."""
+        view = self.view
+        (size,) = _U32.unpack_from(view, pos)
+        fields: dict[str, bytes] = {}
+        p, end = pos + 4, pos + 4 + size
+        if end > len(view):
+            raise struct.error("record header runs past the end of the file")
+        while p < end:
+            (n,) = _U32.unpack_from(view, p)
+            name, sep, value = bytes(view[p + 4 : p + 4 + n]).partition(b"=")
+            if not sep or p + 4 + n > end:
+                raise struct.error("malformed record header field")
+            fields[name.decode()] = value
+            p += 4 + n
+        return fields, end
+
+    def messages(
+        self, connections: list[Connection], start_ns: int | None
+    ) -> Iterator[tuple[Connection, int, memoryview]]:
+        """(connection, receive time [ns], message bytes) in receive order, as rosbags'
+        ``Reader.messages`` yields them."""
+        inner, view = self.inner, self.view
+        by_id = {c.id: c for c in connections}
+        indexes = [inner.indexes[c.id] for c in connections]
+        for entry in heapq.merge(*indexes):
+            if start_ns is not None and entry.time < start_ns:
+                continue
+            pos = inner.chunks[entry.chunk_pos].datapos + entry.offset
+            while True:  # connection records may precede the message in the chunk
+                fields, pos = self._header(pos)
+                (size,) = _U32.unpack_from(view, pos)
+                pos += 4
+                op = fields["op"][0]
+                if op != _OP_CONNECTION:
+                    break
+                pos += size
+            if op != _OP_MSGDATA or pos + size > len(view):
+                raise struct.error("expected message data at an index entry")
+            (conn,) = _U32.unpack(fields["conn"])
+            yield by_id.get(conn, self.conns[conn]), entry.time, view[pos : pos + size]
 
 
 T = TypeVar("T")
@@ -265,15 +337,28 @@ class BagSet:
             raise bag_error(None, "no bag given")
         self.files: tuple[Path, ...] = tuple(Path(p) for p in paths)
         self._readers: list[AnyReader] = []
+        #: per reader: its messages read in place (:class:`_MappedRos1`), or None
+        self._mapped: list[_MappedRos1 | None] = []
         try:
             for file in self.files:
                 reader = _open_reader(resolve_bag_path(file))
                 self._readers.append(reader)
                 if reader.message_count == 0 and not allow_empty:
                     raise bag_error(file, "bag contains no messages")
+                self._mapped.append(self._map(file, reader))
         except BaseException:
             self.close()
             raise
+
+    @staticmethod
+    def _map(file: Path, reader: AnyReader) -> _MappedRos1 | None:
+        """The in-place reader of an uncompressed ROS 1 bag (None: rosbags reads it)."""
+        if not _MappedRos1.usable(reader):
+            return None
+        try:
+            return _MappedRos1(reader.readers[0])
+        except (OSError, ValueError) as exc:
+            raise bag_error(file, f"cannot map the bag: {describe(exc)}") from exc
 
     def storage(self) -> list[StorageInfo]:
         """Storage and compression of each bag, in the order of ``files``."""
@@ -287,6 +372,7 @@ class BagSet:
     def close(self) -> None:
         """Close every reader (idempotent)."""
         readers, self._readers = self._readers, []
+        self._mapped = []
         for reader in readers:
             reader.close()
 
@@ -354,7 +440,12 @@ class BagSet:
     ) -> Iterator[_Raw]:
         """One reader's raw messages (from ``start_ns`` on); read errors become BagError."""
         file, reader = self.files[index], self._readers[index]
-        stream = reader.messages(connections=connections, start=start_ns)
+        mapped = self._mapped[index] if index < len(self._mapped) else None
+        stream: Iterator[tuple[Connection, int, bytes | memoryview]] = (
+            mapped.messages(connections, start_ns)
+            if mapped is not None
+            else reader.messages(connections=connections, start=start_ns)
+        )
         while True:
             try:
                 connection, t_ns, raw = next(stream)
@@ -364,10 +455,13 @@ class BagSet:
                 raise bag_error(file, f"cannot read messages: {describe(exc)}") from exc
             yield t_ns, index, connection, raw
 
-    def _deserialize(self, t_ns: int, index: int, connection: Connection, raw: bytes) -> BagMessage:
+    def _deserialize(
+        self, t_ns: int, index: int, connection: Connection, raw: bytes | memoryview
+    ) -> BagMessage:
         file = self.files[index]
         try:
-            msg = self._readers[index].deserialize(raw, connection.msgtype)
+            # rosbags' ROS 1 deserialiser reads any buffer (its signature says bytes)
+            msg = self._readers[index].deserialize(raw, connection.msgtype)  # type: ignore[arg-type]
         except READ_ERRORS as exc:
             raise bag_error(
                 file,

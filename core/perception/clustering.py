@@ -7,9 +7,11 @@ split; two points up to ``2 sqrt(2) tolerance_m`` apart may be joined. Joining t
 enlarges their ellipse (a conservative separation), so the grid's coarseness errs on the safe
 side. Clusters with fewer than ``min_points`` points are dropped as noise.
 
-Cell keys are packed into int64, ``np.unique`` lists the occupied cells, and a compiled
-union-find over the sorted keys (neighbours by binary search,
-:func:`svcctl.core.perception.clustering.cell_components_kernel`) labels the cell graph. Cost O(N log N).
+Cell keys are packed into int64, sorted to list the occupied cells, and a union-find over the
+sorted keys (neighbours by binary search,
+:func:`svcctl.core.perception.clustering.cell_components_kernel`) labels the cell graph, all
+in one compiled call (:func:`cluster_labels_kernel`; :func:`cluster_xy_reference` is the same
+with ``np.unique``). Cost O(N log N).
 """
 
 from __future__ import annotations
@@ -58,6 +60,25 @@ def cluster_xy(points: FloatArray, tolerance_m: float, min_points: int = 1) -> C
         raise ValueError(f"tolerance_m must be > 0, got {tolerance_m}")
     if min_points < 1:
         raise ValueError(f"min_points must be >= 1, got {min_points}")
+    n = p.shape[0]
+    if n == 0:
+        return Clusters(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    labels = np.empty(n, dtype=np.int64)
+    sizes = cluster_labels_kernel(
+        np.ascontiguousarray(p[:, :2], dtype=np.float64), float(tolerance_m), int(_SPAN),
+        int(min_points), labels,
+    )  # fmt: skip
+    if sizes.shape[0] == 1 and sizes[0] < 0:
+        raise ValueError("points too far from the origin for the clustering grid")
+    return Clusters(labels=labels, sizes=sizes)
+
+
+def cluster_xy_reference(points: FloatArray, tolerance_m: float, min_points: int = 1) -> Clusters:
+    """:func:`cluster_xy` in numpy (``np.unique`` over the packed cell keys, then the compiled
+    union-find): the readable reference of
+    :func:`svcctl.core.perception.clustering.cluster_labels_kernel`. Arguments as there,
+    validated by it."""
+    p = np.asarray(points)
     n = p.shape[0]
     if n == 0:
         return Clusters(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
@@ -123,3 +144,52 @@ def cell_components_kernel(cells: Any, span: int, comp: Any) -> int:
             n += 1
         comp[c] = label[r]
     return n
+
+
+@jit
+def cluster_labels_kernel(xy: Any, tol: float, span: int, min_points: int, labels: Any) -> Any:
+    """:func:`svcctl.core.perception.clustering.cluster_xy_reference` in one compiled call:
+    the same cell keys ``floor(x / tol) span + floor(y / tol)`` of the points xy (N, 2), the
+    sorted unique cells and each point's cell, the components of
+    :func:`cell_components_kernel`, numbered by decreasing size (ties: by first cell), those
+    below ``min_points`` labelled -1. Fills ``labels`` (N,) and returns the kept sizes; a
+    single -1 when a cell index reaches ``span // 2 - 2`` (too far from the origin)."""
+    n = xy.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    limit = span // 2 - 2
+    for k in range(n):
+        fi = np.floor(xy[k, 0] / tol)
+        fj = np.floor(xy[k, 1] / tol)
+        if abs(fi) >= limit or abs(fj) >= limit:
+            return np.full(1, -1, dtype=np.int64)
+        keys[k] = int(fi) * span + int(fj)
+    order = np.argsort(keys)
+    inverse = np.empty(n, dtype=np.int64)
+    cells = np.empty(n, dtype=np.int64)
+    m = 0
+    for a in range(n):
+        key = keys[order[a]]
+        if m == 0 or cells[m - 1] != key:
+            cells[m] = key
+            m += 1
+        inverse[order[a]] = m - 1
+    comp = np.empty(m, dtype=np.int64)
+    n_comp = cell_components_kernel(cells[:m], span, comp)
+    counts = np.zeros(n_comp, dtype=np.int64)
+    for k in range(n):
+        counts[comp[inverse[k]]] += 1
+    # by decreasing size, ties by component number (a stable sort of -counts): unique keys
+    rank = np.argsort(-counts * n_comp + np.arange(n_comp))
+    relabel = np.full(n_comp, -1, dtype=np.int64)
+    kept = 0
+    for c in rank:
+        if counts[c] >= min_points:
+            relabel[c] = kept
+            kept += 1
+    sizes = np.empty(kept, dtype=np.int64)
+    for c in range(n_comp):
+        if relabel[c] >= 0:
+            sizes[relabel[c]] = counts[c]
+    for k in range(n):
+        labels[k] = relabel[comp[inverse[k]]]
+    return sizes

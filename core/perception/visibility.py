@@ -333,6 +333,8 @@ class FreeSpaceGrid:
         self.inside_possible = np.zeros(0, dtype=np.int64)
         self._memory: _Memory | None = None
         self._rays: FloatArray = np.empty((0, 5))  # observe_kernel's scratch
+        #: False: :meth:`robot_columns` in numpy (the reference of its kernel; for tests)
+        self.compiled = True
 
     def reset(self) -> None:
         self.grid.fill(UNOBSERVED)
@@ -415,7 +417,10 @@ class FreeSpaceGrid:
     def robot_columns(self, cells: NDArray[np.int64], robot: Capsules | None) -> NDArray[np.bool_]:
         """Which cells (flat indices) have their centre's column, within the person band,
         inside the robot's body: no standing person fits there. Each capsule is sampled as
-        spheres along its axis (inside the capsule, so fewer cells are excluded: fail closed)."""
+        spheres along its axis (inside the capsule, so fewer cells are excluded: fail closed).
+
+        Compiled (unless ``compiled`` is false, then this numpy is the reference):
+        :func:`svcctl.core.perception.visibility.columns_kernel`."""
         out = np.zeros(cells.size, dtype=bool)
         if robot is None or len(robot.radius) == 0 or cells.size == 0:
             return out
@@ -424,6 +429,12 @@ class FreeSpaceGrid:
         s = np.linspace(0.0, 1.0, _ROBOT_SAMPLES)[:, None, None]
         p = (robot.a[None] + s * (robot.b - robot.a)[None]).reshape(-1, 3)  # (S K, 3)
         r = np.broadcast_to(robot.radius[None], (_ROBOT_SAMPLES, len(robot.radius))).reshape(-1)
+        if self.compiled:
+            columns_kernel(
+                np.ascontiguousarray(xy), p, np.ascontiguousarray(r), cfg.band_min_z_m,
+                cfg.band_max_z_m, out,
+            )  # fmt: skip
+            return out
         h2 = np.sum((xy[:, None, :] - p[None, :, :2]) ** 2, axis=2)  # (C, S K)
         half = np.sqrt(np.maximum(r[None] ** 2 - h2, 0.0))  # the chord's half height
         hit = (h2 < r[None] ** 2) & (p[None, :, 2] + half >= cfg.band_min_z_m)
@@ -444,7 +455,11 @@ class FreeSpaceGrid:
         ``z_d_m`` [m]; ``robot`` the robot's capsules (base frame): a cell whose column the
         robot fills holds nobody. Call after :meth:`observe` and :meth:`claim`. -> how many possible
         cells are unobserved (:attr:`inside_possible`; a possible cell a detected person's body
-        claims is kept for the next frame but left to that person's ellipse)."""
+        claims is kept for the next frame but left to that person's ellipse).
+
+        Compiled: the distance test to the kept cells,
+        :func:`svcctl.core.perception.visibility.near_kernel` (this numpy when ``compiled`` is
+        false)."""
         flat = self.grid.reshape(-1)
         cand = self._inside[flat[self._inside] != FREE]
         cand = cand[~self.robot_columns(cand, robot)]
@@ -461,7 +476,9 @@ class FreeSpaceGrid:
             else:
                 xy = self._centers[cand]
                 near = np.zeros(cand.size, dtype=bool)
-                if mem.cells.size:
+                if mem.cells.size and self.compiled:
+                    near_kernel(xy, np.ascontiguousarray(self._centers[mem.cells]), reach, near)
+                elif mem.cells.size:  # the reference of near_kernel
                     d = xy[:, None, :] - self._centers[mem.cells][None, :, :]
                     near |= np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= reach * reach
                 for center, semi, R in mem.ellipses:
@@ -601,3 +618,41 @@ def observe_kernel(
             a0 += da0
             b0 += db0
     return n_rays, n_info
+
+
+@numba.njit(cache=True)
+def columns_kernel(
+    xy: FloatArray, p: FloatArray, r: FloatArray, zlo: float, zhi: float,
+    out: NDArray[np.bool_],
+) -> None:  # fmt: skip
+    """:meth:`svcctl.core.perception.visibility.FreeSpaceGrid.robot_columns` cell by cell, in
+    its operations: ``out[c]`` when some sphere (centre ``p[k]`` (S K, 3), radius ``r[k]``)
+    holds cell c's column ``xy[c]`` (C, 2) over a chord reaching into ``[zlo, zhi]``."""
+    for c in range(xy.shape[0]):
+        hit = False
+        for k in range(p.shape[0]):
+            dx = xy[c, 0] - p[k, 0]
+            dy = xy[c, 1] - p[k, 1]
+            h2 = dx**2 + dy**2
+            r2 = r[k] ** 2
+            half = math.sqrt(max(r2 - h2, 0.0))  # the chord's half height
+            if h2 < r2 and p[k, 2] + half >= zlo and p[k, 2] - half <= zhi:
+                hit = True
+                break
+        out[c] = hit
+
+
+@numba.njit(cache=True)
+def near_kernel(xy: FloatArray, kept: FloatArray, reach: float, near: NDArray[np.bool_]) -> None:
+    """:meth:`svcctl.core.perception.visibility.FreeSpaceGrid.carry_inside`'s test of the cells
+    ``xy`` (C, 2) against the cells kept from the frame before (``kept`` (M, 2)), in its
+    operations: ``near[c]`` is set when some kept cell lies within ``reach`` [m]
+    (``dx^2 + dy^2 <= reach^2``)."""
+    r2 = reach * reach
+    for c in range(xy.shape[0]):
+        for m in range(kept.shape[0]):
+            dx = xy[c, 0] - kept[m, 0]
+            dy = xy[c, 1] - kept[m, 1]
+            if dx * dx + dy * dy <= r2:
+                near[c] = True
+                break

@@ -113,7 +113,8 @@ class DepthCamera:
             in_range, self._floor_depth, np.float32(np.nan)
         ).astype(np.float32)
         self._noise = NormalSource(seed, H * W)
-        self._no_noise: F32Array = np.zeros((H, W), dtype=np.float32)
+        self._no_noise: F32Array = np.zeros(H * W, dtype=np.float32)
+        self._no_signs: NDArray[np.uint32] = np.zeros(H * W, dtype=np.uint32)
         # Inward unit normals (4, 3) of the frustum's side planes through the optical center,
         # half a pixel outside the outermost pixel rays.
         u_lo, u_hi = (-0.5 - self.cx) / self.fx, (W - 0.5 - self.cx) / self.fx
@@ -382,11 +383,10 @@ class DepthCamera:
         out = np.empty((self.height, self.width, 3), dtype=np.float32)
         g, s0 = cam.noise_growth_per_m, cam.noise_std_m
         noisy = noise and (s0 > 0.0 or g > 0.0)
-        draw = self._noise.draw().reshape(z.shape) if noisy else self._no_noise
+        mags, signs = self._noise.draw_parts() if noisy else (self._no_noise, self._no_signs)
         coef = np.array([g, s0 - g], dtype=np.float32)
-        cloud_kernel(
-            z, self._u_img, self._v_img, draw, coef, noisy, s0 < g * (1.0 - cam.range_min_m), out
-        )
+        clamp = s0 < g * (1.0 - cam.range_min_m)
+        cloud_kernel(z, self._u_img, self._v_img, mags, signs, coef, noisy, clamp, out)
         return out
 
     def _cloud_reference(self, z: F32Array, noise: bool) -> F32Array:
@@ -635,22 +635,27 @@ def cast_kernel(
 
 @numba.njit(cache=True)
 def cloud_kernel(
-    z: F32Array, u_img: F32Array, v_img: F32Array, draw: F32Array, coef: F32Array,
-    noisy: bool, clamp: bool, out: F32Array,
+    z: F32Array, u_img: F32Array, v_img: F32Array, mags: F32Array, signs: NDArray[np.uint32],
+    coef: F32Array, noisy: bool, clamp: bool, out: F32Array,
 ) -> None:  # fmt: skip
     """:meth:`svcctl.core.sensing.depth_camera.DepthCamera._cloud_reference` in one pass, in its
-    float32 operations: with ``noisy``, ``z += max(coef[0] z + coef[1], 0) draw`` (the max only
-    with ``clamp``); then ``out[i, j] = (u z, v z, z)``. ``z`` (H, W) is modified in place."""
+    float32 operations: with ``noisy``, ``z += max(coef[0] z + coef[1], 0) n`` (the max only
+    with ``clamp``), n the pixel's N(0, 1) draw (:meth:`~.noise.NormalSource.draw`'s value:
+    its magnitude ``mags[k]`` negated where the top bit of ``signs[k]`` is set, k = i W + j);
+    then ``out[i, j] = (u z, v z, z)``. ``z`` (H, W) is modified in place."""
     g, c = coef[0], coef[1]
     zero = np.float32(0.0)
+    W = z.shape[1]
     for i in range(z.shape[0]):
-        for j in range(z.shape[1]):
+        for j in range(W):
             zz = z[i, j]
             if noisy:
+                k = i * W + j
+                n = -mags[k] if signs[k] & np.uint32(0x80000000) else mags[k]
                 sigma = g * zz + c
                 if clamp:
                     sigma = np.maximum(sigma, zero)
-                zz = zz + sigma * draw[i, j]
+                zz = zz + sigma * n
                 z[i, j] = zz
             out[i, j, 0] = u_img[i, j] * zz
             out[i, j, 1] = v_img[i, j] * zz

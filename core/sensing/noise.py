@@ -26,8 +26,15 @@ class NormalSource:
 
     def draw(self) -> F32Array:
         """n fresh N(0, 1) float32 values."""
+        magnitudes, bits = self.draw_parts()
+        bits &= np.uint32(0x80000000)  # a random IEEE sign bit per value
+        out = magnitudes.view(np.uint32) ^ bits
+        return out.view(np.float32)
+
+    def draw_parts(self) -> tuple[F32Array, NDArray[np.uint32]]:
+        """What :meth:`draw` combines, from the same generator calls: the bank's window (n,)
+        and n raw 32-bit words whose top bit is each value's sign (set: negative). For a
+        consumer that applies the signs in its own pass (the depth camera's cloud kernel)."""
         off = int(self._rng.integers(0, self._bank.shape[0] - self.n + 1))
         bits = self._rng.bit_generator.random_raw((self.n + 1) // 2).view(np.uint32)[: self.n]
-        bits &= np.uint32(0x80000000)  # a random IEEE sign bit per value
-        out = self._bank[off : off + self.n].view(np.uint32) ^ bits
-        return out.view(np.float32)
+        return self._bank[off : off + self.n], bits

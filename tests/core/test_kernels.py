@@ -488,6 +488,67 @@ def test_the_observe_kernel_marks_the_cells_of_the_ray_by_ray_reference() -> Non
             assert 0 < int(np.count_nonzero(fast)) < fast.size
 
 
+def test_the_columns_kernel_finds_the_robot_columns_of_the_numpy_reference() -> None:
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.perception.visibility import FreeSpaceGrid, VisibilityConfig
+    from svcctl.core.robot.body import RobotBody
+    from svcctl.core.robot.workspace import Circle
+
+    r = resolve_pipeline(None)
+    grid = FreeSpaceGrid(VisibilityConfig(), Circle((0.28, 0.0), 0.9))
+    body, rng = RobotBody(r.robot), np.random.default_rng(9)
+    cells = np.arange(grid.shape[0] * grid.shape[1], dtype=np.int64)
+    found = 0
+    for _ in range(20):
+        robot = body.capsules(rng.uniform(LIM.q_min, LIM.q_max))
+        grid.compiled = True
+        got = grid.robot_columns(cells, robot)
+        grid.compiled = False
+        want = grid.robot_columns(cells, robot)
+        np.testing.assert_array_equal(got, want)
+        found += int(got.sum())
+    assert found > 100
+
+
+def test_the_near_kernel_is_carry_inside_s_distance_test() -> None:
+    from svcctl.core.perception.visibility import near_kernel
+
+    rng = np.random.default_rng(10)
+    hits = 0
+    for _ in range(300):
+        xy = rng.uniform(-1.0, 1.0, (int(rng.integers(1, 300)), 2))
+        kept = rng.uniform(-1.0, 1.0, (int(rng.integers(1, 300)), 2))
+        if rng.random() < 0.3:  # cells exactly on the reach
+            kept[0] = xy[0] + [0.3, 0.4]
+        reach = float(rng.choice([0.05, 0.5, float(np.hypot(0.3, 0.4))]))
+        near = np.zeros(xy.shape[0], dtype=bool)
+        near_kernel(xy, kept, reach, near)
+        d = xy[:, None, :] - kept[None, :, :]
+        want = np.min(np.einsum("ijk,ijk->ij", d, d), axis=1) <= reach * reach
+        np.testing.assert_array_equal(near, want)
+        hits += int(near.sum())
+    assert hits > 1000
+
+
+def test_the_clustering_kernel_labels_as_the_numpy_reference() -> None:
+    from svcctl.core.perception.clustering import cluster_xy, cluster_xy_reference
+
+    rng = np.random.default_rng(8)
+    for trial in range(200):
+        n = int(rng.integers(1, 400))
+        blobs = rng.normal(size=(int(rng.integers(1, 6)), 2)) * 2.0
+        p = blobs[rng.integers(0, blobs.shape[0], n)] + rng.normal(size=(n, 2)) * 0.2
+        p = np.column_stack([p, rng.normal(size=n)])
+        if trial % 5 == 0:  # exact cell edges and duplicated points
+            p[: n // 2, :2] = np.round(p[: n // 2, :2] / 0.15) * 0.15
+        tol, k = float(rng.choice([0.05, 0.15, 0.4])), int(rng.integers(1, 8))
+        got, want = cluster_xy(p, tol, k), cluster_xy_reference(p, tol, k)
+        np.testing.assert_array_equal(got.labels, want.labels)
+        np.testing.assert_array_equal(got.sizes, want.sizes)
+    with pytest.raises(ValueError, match="too far from the origin"):
+        cluster_xy(np.array([[1e12, 0.0, 0.0]]), 0.1)
+
+
 @pytest.mark.parametrize("robot", ["franka-panda", "ur5"])
 def test_workspace_excess_kernel_is_the_python_loop(robot: str) -> None:
     """svcctl.core.run.monitor.workspace_excess_m compiled (the robot's own forward kinematics)

@@ -420,3 +420,27 @@ def test_message_compressed_ros2_bag_reads_from_folder_or_file(
     for path in (out, file, out / "metadata.yaml"):
         (frame,) = clouds([path])
         np.testing.assert_array_equal(frame.points, pts)
+
+
+def test_uncompressed_ros1_bags_are_read_in_place_with_rosbags_bytes(realbags: Path) -> None:
+    # The in-place reader (reader._MappedRos1) must hand out exactly what rosbags' reader does:
+    # every message of every topic, same connection, receive time and bytes, also from a start.
+    mapped = 0
+    for bag in sorted(realbags.rglob("*.bag")):
+        try:
+            bags = open_bags([bag])
+        except BagError:
+            continue  # the broken bags of the tests above
+        with bags:
+            inner, fast = bags._readers[0], bags._mapped[0]
+            if fast is None:
+                continue
+            mapped += 1
+            conns = list(inner.connections)
+            want = [(c.id, t, bytes(d)) for c, t, d in inner.messages(connections=conns)]
+            got = [(c.id, t, bytes(d)) for c, t, d in fast.messages(conns, None)]
+            assert got == want
+            start = want[len(want) // 2][1]
+            late = [(c.id, t) for c, t, _ in inner.messages(connections=conns[:1], start=start)]
+            assert [(c.id, t) for c, t, _ in fast.messages(conns[:1], start)] == late
+    assert mapped >= 3
