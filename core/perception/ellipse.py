@@ -378,6 +378,71 @@ def _hull_vertices(x: FloatArray) -> IntArray:
     return vertices
 
 
+def hull_prefilter_reference(x: FloatArray, n_columns: int) -> BoolArray:
+    """Which points of x (N, 2) :func:`svcctl.core.perception.ellipse.hull_prefilter_kernel`
+    keeps, written plainly (the kernel's readable reference; the test compares them).
+
+    Split the x-range into ``n_columns`` equal columns; K = each column's lowest and highest
+    point (the first of equals). hull(K) lies inside hull(x). Its lower chain is convex and its
+    upper chain concave, so over a column they are highest / lowest at the column's edges: a
+    point strictly between ``max(lower at the edges) + eps`` and ``min(upper at the edges) -
+    eps`` (``eps = 1e-12`` of the extent) is inside hull(K), hence no vertex of hull(x), and
+    is dropped. Columns with an edge outside hull(K)'s x-range drop nothing."""
+    n = x.shape[0]
+    keep = np.ones(n, dtype=bool)
+    if n < 4:
+        return keep
+    x0, x1 = float(x[:, 0].min()), float(x[:, 0].max())
+    y0, y1 = float(x[:, 1].min()), float(x[:, 1].max())
+    width, extent = x1 - x0, max(x1 - x0, y1 - y0)
+    if not (width > 0.0 and extent < math.inf):
+        return keep
+    column = np.minimum(((x[:, 0] - x0) / width * n_columns).astype(np.int64), n_columns - 1)
+    cand: list[int] = []
+    for k in range(n_columns):
+        members = np.flatnonzero(column == k)
+        if members.size:
+            low, high = members[np.argmin(x[members, 1])], members[np.argmax(x[members, 1])]
+            cand.extend([int(low)] if low == high else [int(low), int(high)])
+    ks = np.array(cand, dtype=np.int64)
+    by_y = ks[np.argsort(x[ks, 1], kind="mergesort")]
+    order = by_y[np.argsort(x[by_y, 0], kind="mergesort")]  # by x, then y
+    edges = np.array([x0 + width * (k / n_columns) for k in range(n_columns + 1)])
+
+    def chain(sign: float) -> list[int]:  # Andrew's monotone chain, left to right
+        out: list[int] = []
+        for i in order.tolist():
+            while len(out) >= 2:
+                (ox, oy), (ax, ay) = x[out[-2]], x[out[-1]]
+                if sign * ((ax - ox) * (x[i, 1] - oy) - (ay - oy) * (x[i, 0] - ox)) > 0.0:
+                    break
+                out.pop()
+            out.append(i)
+        return out
+
+    def height(c: list[int], v: float, worst: float) -> float:  # NaN outside its x-range
+        if len(c) < 2 or v < x[c[0], 0] or v > x[c[-1], 0]:
+            return math.nan
+        j = 0
+        while j < len(c) - 2 and x[c[j + 1], 0] < v:
+            j += 1
+        (ax, ay), (bx, by) = x[c[j]], x[c[j + 1]]
+        if bx > ax:
+            return float(ay + (by - ay) * ((v - ax) / (bx - ax)))
+        return float(max(worst * ay, worst * by) * worst)  # a vertical edge: its worst end
+
+    lower = [height(chain(1.0), v, 1.0) for v in edges]
+    upper = [height(chain(-1.0), v, -1.0) for v in edges]
+    eps = 1e-12 * extent
+    for k in range(n_columns):
+        a, b, c, d = lower[k], lower[k + 1], upper[k], upper[k + 1]
+        if any(math.isnan(e) for e in (a, b, c, d)):
+            continue
+        inside = (column == k) & (max(a, b) + eps < x[:, 1]) & (x[:, 1] < min(c, d) - eps)
+        keep &= ~inside
+    return keep
+
+
 def _max_level(ell: Ellipse, p: FloatArray) -> float:
     """``max(ell.level(p))`` for points p (N, 2), compiled (same rounding) [-]."""
     return float(max_level_kernel(p, ell.center, ell.shape))
@@ -702,6 +767,7 @@ def _chain_at(x: FloatArray, chain: Any, xb: FloatArray, worst: float) -> FloatA
 @jit
 def hull_prefilter_kernel(x: FloatArray, n_columns: int, keep: BoolArray) -> int:
     """A subset of x (N, 2) with the same convex hull, marked in ``keep`` (N,); returns its size.
+    Reference: :func:`svcctl.core.perception.ellipse.hull_prefilter_reference`.
 
     K = the lowest and the highest point of each of ``n_columns`` equal x-columns: hull(K) lies
     inside hull(x), so a point strictly inside hull(K) is no vertex of hull(x) and can go. Per

@@ -530,6 +530,28 @@ def test_the_near_kernel_is_carry_inside_s_distance_test() -> None:
     assert hits > 1000
 
 
+def test_the_hull_prefilter_kernel_keeps_the_points_of_its_reference() -> None:
+    from svcctl.core.perception.ellipse import hull_prefilter_kernel, hull_prefilter_reference
+
+    rng = np.random.default_rng(12)
+    dropped = 0
+    for trial in range(60):
+        n = int(rng.integers(1, 800))
+        p = rng.normal(size=(n, 2)) * rng.uniform(0.05, 1.0, 2)
+        if trial % 4 == 0:  # a grid: ties in x and y, vertical hull edges
+            p = np.round(p * 20.0) / 20.0
+        cols = int(rng.integers(1, 130))
+        keep = np.empty(n, dtype=np.bool_)
+        m = hull_prefilter_kernel(p, cols, keep)
+        want = hull_prefilter_reference(p, cols)
+        np.testing.assert_array_equal(keep, want)
+        assert m == int(want.sum())
+        dropped += n - m
+    assert dropped > 3_000
+    one = np.zeros((5, 2))  # no width: everything kept
+    np.testing.assert_array_equal(hull_prefilter_reference(one, 8), np.ones(5, dtype=bool))
+
+
 def test_the_clustering_kernel_labels_as_the_numpy_reference() -> None:
     from svcctl.core.perception.clustering import cluster_xy, cluster_xy_reference
 
@@ -622,8 +644,6 @@ REF = re.compile(r":(?:func|meth|class):`~?([\w.]+)`")
 WITHOUT_REFERENCE = {
     "svcctl.core.perception.clustering.cell_components_kernel": "scipy.sparse.csgraph's "
     "connected_components (tests/core/perception/test_clustering.py)",
-    "svcctl.core.perception.ellipse.hull_prefilter_kernel": "qhull's hull "
-    "(tests/core/perception/test_ellipse.py)",
 }
 ISSUE_18 = ("svcctl.core.control.links.", "svcctl.core.run.links_monitor.")
 
