@@ -43,31 +43,33 @@ from ..bags.reader import BagSet, JointStateFrame, open_bags
 from ..braking.capability import available_stop_time, braking_velocity_limits, stopping_times
 from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from ..files.serialize import to_jsonable
-from ..perception.pipeline import Perception
 from ..report.schema import SCHEMA_VERSION
 from ..robot.body import RobotBody
 from ..robot.workspace import Circle, workspace_circle_auto
+from ..run.measured import ReplayedCapture, judge_measured
 from ..run.monitor import joint_braking_s
 from ..run.separation import SeparationEstimate
-from ..run.simulation import REST_SPEED, Event
+from ..run.simulation import REST_SPEED, Event, Measurement
 from ..sensing.synthetic import as_recording, limb_reach_m, limb_reach_source
 from .replay import (
     MAX_ORDER_EVENTS,
+    STAMP_DECIMALS,
     CaptureClock,
     FramePlacer,
-    ReplayedCapture,
     clock_value,
     cloud_span,
-    judge_measured,
     match_sensor,
     perception_config,
     sensor_given,
+    topic_stream,
 )
 
 FloatArray = NDArray[np.float64]
 
 #: Slack of both checks: floating-point round-off only [rad/s] and [s].
 TOLERANCE = 1e-9
+#: Run times are whole multiples of this apart (rounded stamps: the replay's clock) [s].
+STAMP_RESOLUTION_S = 10.0**-STAMP_DECIMALS
 
 
 @dataclass(frozen=True)
@@ -228,7 +230,6 @@ def audit_bags(
         ccfg = resolved.config.controller
         lim = resolved.robot.arrays()
         names = resolved.robot.joint_names
-        t_acq = resolved.sensor.t_acq_s
         js_name = _js_topic(js_bags, joint_states_topic)
         placer = FramePlacer(
             bags.tf_tree(), resolved.robot, resolved.sensor, bags.source, span.topic
@@ -241,13 +242,11 @@ def audit_bags(
             circle = Circle(ws.center_xy_m, ws.radius_m)
         else:
             circle = _auto_circle(js_bags, js_name, resolved)
-        clock = CaptureClock(span.origin_s, t_acq)
-        body = RobotBody(resolved.robot)
-        perceptions: dict[tuple[bytes, tuple[int, ...], float | None], Perception] = {}
-        clouds = bags.iter_clouds(span.topic)
-        next_cloud = next(clouds, None)
-        last_capture = -math.inf
-        pending: deque[tuple[float, float, bool]] = deque()  # (captured_s, sep_m, from_person)
+        # The clouds on the replay's clock, measured as a replay measures them (every pixel
+        # decoded: the audit's perception decimates, as it always did).
+        stream = topic_stream(bags, span, placer, resolved, circle)
+        clock = stream.clock
+        pending: deque[Measurement] = deque()  # measured, not yet delivered (t_acq)
         estimate = SeparationEstimate(
             ccfg.v_h_m_s, ccfg.clear_distance_m, z_d_m=resolved.sensor.position_uncertainty_m
         )
@@ -261,59 +260,30 @@ def audit_bags(
             if should_stop is not None and should_stop():
                 result.complete = False
                 break
-            # clouds captured by now: perception with the robot at its last state before capture
-            while next_cloud is not None:
-                value = clock_value(next_cloud.stamp_s, next_cloud.bag_time_s)
-                t_cap = clock.run_time(value)
-                if t_cap > cur.t_s + 1e-12:
-                    break
-                f, next_cloud = next_cloud, next(clouds, None)
-                if t_cap < last_capture:
-                    result.clouds_out_of_order += 1
-                    if result.clouds_out_of_order <= MAX_ORDER_EVENTS:
-                        result.events.append(
-                            Event(t_cap, "message_out_of_order", {"captured_s": round(t_cap, 6)})
-                        )
-                    continue
-                last_capture = t_cap
-                at = prev if prev is not None and t_cap < cur.t_s else cur
-                T = placer.place(f.frame_id, value)
-                shape = f.points.shape if f.points.ndim == 3 else ()
-                key = (T.tobytes(), shape, f.scan_range_max_m)
-                perception = perceptions.get(key)
-                if perception is None:
-                    perception = perceptions[key] = Perception(
-                        perception_config(resolved, f.points.shape, f.scan_range_max_m),
-                        T,
-                        circle,
-                        resolved.sensor.position_uncertainty_m,
-                    )
-                r = perception.process(f.points, body.capsules(at.q), captured_s=t_cap)
-                result.captures.append(
-                    ReplayedCapture(
-                        t_cap,
-                        r.separation_m,
-                        f.frame_id,
-                        r.n_input,
-                        len(r.people),
-                        r.from_person,
-                    )
-                )
-                pending.append((t_cap, r.separation_m, r.from_person))
-            while pending and pending[0][0] + t_acq <= cur.t_s + 1e-12:
-                captured, sep_m, from_person = pending.popleft()
-                estimate.update(sep_m, captured, bounded=from_person)
+            # clouds captured by now, perceived with the robot at its last state by their
+            # capture: before this one (stamps are whole nanoseconds apart), then at it
+            if prev is not None:
+                pending.extend(stream.due(cur.t_s - 0.5 * STAMP_RESOLUTION_S, prev.q))
+            pending.extend(stream.due(cur.t_s, cur.q))
+            while pending and pending[0].delivered_s <= cur.t_s + 1e-12:
+                m = pending.popleft()
+                estimate.update(m.separation_m, m.captured_s, bounded=m.extra["from_person"])
             _check(cur, prev, nxt, estimate, lim, names, ccfg.dt_s, ccfg.v_h_m_s, result)
             if progress is not None and result.joint_states % 1000 == 0:
                 progress(result.joint_states, js_count)
             prev, cur, nxt = cur, nxt, next(states, None)
         source = bags.source
+    result.captures = stream.stats.captures
+    result.clouds_out_of_order = stream.stats.out_of_order
+    for e in stream.stats.events:  # clouds out of order, listed at their capture
+        result.events.append(
+            Event(e.detail["captured_s"], e.kind, {"captured_s": e.detail["captured_s"]})
+        )
     if progress is not None:
         progress(result.joint_states, result.joint_states)
-    report = audit_report(resolved, result, circle, paths, source, span.topic, js_name, placer)
-    report["audit"]["sensor"] = resolved.sensor.name
-    report["audit"]["sensor_choice"] = sensor_choice
-    judge_measured(report["summary"], result.captures, resolved)
+    report = audit_report(
+        resolved, result, circle, paths, source, span.topic, js_name, placer, sensor_choice
+    )
     return AuditOutcome(report, result)
 
 
@@ -378,8 +348,11 @@ def audit_report(
     cloud_topic: str,
     js_topic: str,
     placer: FramePlacer,
+    sensor_choice: str,
 ) -> dict[str, Any]:
-    """The audit's report document (``report.json``)."""
+    """The audit's report document (``report.json``), judged on the measured separation
+    (:func:`svcctl.core.run.measured.judge_measured`); ``sensor_choice``: why the sensor
+    profile is the recording's (:func:`svcctl.core.commands.replay.match_sensor`)."""
     lim = resolved.robot.arrays()
     per_joint = stopping_times(lim.qd_max, lim)
     worst = int(np.argmax(per_joint))
@@ -443,6 +416,8 @@ def audit_report(
                 "clouds_out_of_order": result.clouds_out_of_order,
                 "joint_states_out_of_order": result.joint_states_out_of_order,
                 "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
+                "sensor": resolved.sensor.name,
+                "sensor_choice": sensor_choice,
             },
             "pipeline": {
                 "name": resolved.config.name,
@@ -457,4 +432,5 @@ def audit_report(
             },
         }
     )
+    judge_measured(doc["summary"], result.captures, resolved)
     return doc

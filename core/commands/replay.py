@@ -28,7 +28,6 @@ Gaps age the last measurement at v_h like any silent sensor, so the robot brakes
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator, Sequence
@@ -65,6 +64,7 @@ from ..perception.pipeline import Perception, PerceptionConfig, PerceptionResult
 from ..robot.body import RobotBody
 from ..robot.profile import RobotProfile
 from ..robot.workspace import Circle
+from ..run.measured import ReplayedCapture
 from ..run.simulation import Event, Measurement, RunResult, nominal_reference, simulate
 from ..sensing.synthetic import (
     as_recording,
@@ -241,20 +241,6 @@ class CaptureClock:
 
     def run_time(self, value_s: float) -> float:
         return round(value_s - self.origin_s, STAMP_DECIMALS) - self.t_acq_s
-
-
-@dataclass(frozen=True)
-class ReplayedCapture:
-    """One cloud as the replay used it: run-time capture [s], separation [m], points."""
-
-    captured_s: float
-    separation_m: float
-    frame_id: str
-    n_points: int
-    people: int
-    #: the separation is a detected person's, not the unobserved floor's (see
-    #: :attr:`svcctl.core.perception.pipeline.PerceptionResult.from_person`)
-    from_person: bool = True
 
 
 @dataclass
@@ -569,6 +555,33 @@ def measured_rate(span: CloudSpan, sensor: SensorProfile) -> MeasuredRate:
     )
 
 
+def topic_stream(
+    bags: BagSet,
+    span: CloudSpan,
+    placer: FramePlacer,
+    resolved: ResolvedPipeline,
+    circle: Circle,
+    *,
+    stride: Callable[[int, int], int] | None = None,
+    **options: Any,
+) -> BagStream:
+    """The :class:`BagStream` of ``span``'s topic on the replay's clock (t = 0 when its first
+    cloud arrives), with the pipeline's sensor (Z_d, t_acq); ``stride``: decode organized
+    clouds at it (:func:`decode_stride`); ``options``: BagStream's others."""
+    t_acq = resolved.sensor.t_acq_s
+    return BagStream(
+        bags.iter_clouds(span.topic, stride=stride),
+        placer=placer,
+        resolved=resolved,
+        circle=circle,
+        body=RobotBody(resolved.robot),
+        z_d_m=resolved.sensor.position_uncertainty_m,
+        t_acq_s=t_acq,
+        clock=CaptureClock(span.origin_s, t_acq),
+        **options,
+    )
+
+
 class ReplayOutcome(NamedTuple):
     """A replay's report document, its run, what the bag stream saw, and the pipeline."""
 
@@ -612,7 +625,7 @@ def replay_bags(
         InputError: a bad pipeline or sensor profile, a bag that cannot be read, no such
             topic, no clouds, or a cloud frame that cannot be placed in the base frame.
     """
-    from ..report.writer import build_report
+    from ..report.writer import MeasuredRun, build_report
 
     resolved = resolve_pipeline(pipeline, overrides_with_sensor(overrides, sensor))
     given = sensor_given(sensor, overrides)
@@ -629,7 +642,6 @@ def replay_bags(
         resolved = as_recording(resolved)  # real people: C from ISO 13855 unless set
         perception_config(resolved)
         dt = resolved.config.controller.dt_s
-        t_acq = resolved.sensor.t_acq_s
         if span.span_s > MAX_REPLAY_S:
             raise bag_error(
                 bags.source,
@@ -645,19 +657,10 @@ def replay_bags(
         recorded, self_filter = recorded_joint_states(bags, resolved)
         if recorded is None:  # the clouds' robot is unknown: filter the replay's own
             self_filter = "the replay's simulated robot (" + self_filter.split(";")[0] + ")"
-        stream = BagStream(
-            bags.iter_clouds(span.topic, stride=decode_stride(resolved)),
-            placer=placer,
-            resolved=resolved,
-            circle=circle,
-            body=RobotBody(resolved.robot),
-            z_d_m=resolved.sensor.position_uncertainty_m,
-            t_acq_s=t_acq,
-            clock=CaptureClock(span.origin_s, t_acq),
-            reference=reference,
-            frame_sink=frame_sink,
-            recorded=recorded,
-        )
+        stream = topic_stream(
+            bags, span, placer, resolved, circle, stride=decode_stride(resolved),
+            reference=reference, frame_sink=frame_sink, recorded=recorded,
+        )  # fmt: skip
         rate = measured_rate(span, resolved.sensor)
         duration = span.span_s + dt
         script = ApproachScript(name=f"replay of {bags.source}", duration_s=duration)
@@ -684,14 +687,7 @@ def replay_bags(
         )
     run.events.extend(stats.events)
     run.events.sort(key=lambda e: e.t_s)
-    report = build_report(resolved, run, nominal_time)
-    summary = report["summary"]
-    measured = [c.separation_m for c in stats.captures if math.isfinite(c.separation_m)]
-    summary["min_measured_separation_m"] = min(measured) if measured else None
-    summary["out_of_order_skipped"] = stats.out_of_order
-    judge_measured(summary, stats.captures, resolved)
-    report["pipeline"]["scenario"] = None  # a replay has no script: the bag is the scenario
-    report["replay"] = {
+    section = {
         "bags": [str(p) for p in paths],
         "source": source,
         "topic": span.topic,
@@ -726,6 +722,8 @@ def replay_bags(
             "held_people": stats.held_people,
         },
     }
+    measured = MeasuredRun(stats.captures, stats.out_of_order, "replay", section)
+    report = build_report(resolved, run, nominal_time, measured)
     return ReplayOutcome(report, run, stats, resolved)
 
 
@@ -807,70 +805,6 @@ def match_sensor(
         "give the recording's sensor profile with --sensor (its rate, t_acq, range and Z_d "
         "are what the replay is judged with)",
     )
-
-
-def judge_measured(
-    summary: dict[str, Any], captures: Sequence[ReplayedCapture], resolved: ResolvedPipeline
-) -> None:
-    """Replay/audit summary: what the recording tested and which assumptions it broke.
-
-    Without ground truth the run is judged against the measured separation: the closest
-    approach is the smallest measured separation (None when no person was ever detected:
-    ``inconclusive``); a person first detected inside the braking start distance, or two
-    measurements closing in faster than v_h allows (beyond Z_d), break an assumption.
-    The verdict is recomputed (:func:`svcctl.core.run.verdict.apply_verdict`).
-    """
-    from ..run.coverage import braking_start_distance_m
-    from ..run.verdict import Assumption, add_assumption, apply_verdict
-
-    v_h = resolved.config.controller.v_h_m_s
-    z_d = resolved.sensor.position_uncertainty_m
-    start_m = braking_start_distance_m(resolved)
-    seen = [c for c in captures if c.people > 0 and math.isfinite(c.separation_m)]
-    summary["replay_detections"] = len(seen)
-    summary["closest_approach_m"] = min(c.separation_m for c in seen) if seen else None
-    summary["braking_start_distance_m"] = start_m
-    summary["coverage"] = {
-        "frames": len(captures),
-        "frames_with_a_person": len(seen),
-        "first_detection_s": round(seen[0].captured_s, 6) if seen else None,
-        "first_detection_measured_separation_m": seen[0].separation_m if seen else None,
-    }
-    summary["assumptions"] = list(summary.get("assumptions") or [])
-    apply_verdict(summary)
-    if seen and seen[0] is not captures[0] and seen[0].separation_m < start_m - 1e-9:
-        f = seen[0]
-        add_assumption(
-            summary,
-            Assumption(
-                "coverage",
-                f"coverage: the first person detected (t = {f.captured_s:.3f} s) was measured "
-                f"{f.separation_m:.3f} m from the workspace circle, inside the braking start "
-                f"distance ({start_m:.3f} m)",
-                f.captured_s, f.captured_s, f.separation_m, start_m, "m",
-            ),
-        )  # fmt: skip
-    worst: tuple[float, float, float] | None = None  # (excess [m], t0, t1)
-    for a, b in itertools.pairwise(captures):
-        if not (math.isfinite(a.separation_m) and math.isfinite(b.separation_m)):
-            continue
-        if not b.from_person:  # the unobserved floor grew (a shadow): no one was seen closing in
-            continue
-        dt = b.captured_s - a.captured_s
-        excess = (a.separation_m - b.separation_m) - (v_h * dt + z_d)
-        if dt > 0 and excess > 1e-9 and (worst is None or excess > worst[0]):
-            worst = (excess, a.captured_s, b.captured_s)
-    if worst is not None:
-        excess, t0, t1 = worst
-        add_assumption(
-            summary,
-            Assumption(
-                "measured_closing_speed",
-                f"measurements close in faster than v_h = {v_h:.2f} m/s allows (beyond Z_d = "
-                f"{z_d:.2f} m) by up to {excess:.3f} m, between t = {t0:.3f} and {t1:.3f} s",
-                t0, t1, excess, 0.0, "m",
-            ),
-        )  # fmt: skip
 
 
 def overrides_with_sensor(

@@ -10,6 +10,8 @@ import csv
 import io
 import json
 import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +22,7 @@ from ..config.pipeline import ResolvedPipeline
 from ..files.atomic import atomic_write_text
 from ..files.serialize import to_jsonable
 from ..run.coverage import braking_start_distance_m, coverage_summary
+from ..run.measured import ReplayedCapture, judge_measured
 from ..run.simulation import REST_SPEED, RunResult
 from ..run.verdict import apply_verdict
 from ..sensing.synthetic import limb_reach_m, limb_reach_source
@@ -34,10 +37,31 @@ def _finite_or_none(x: float | None) -> float | None:
     return float(x)
 
 
+@dataclass(frozen=True)
+class MeasuredRun:
+    """A run fed by a recording (``replay``): what its report is judged on instead of a
+    ground truth, and the command's own section (``section``: its key, ``details``: its
+    document)."""
+
+    captures: Sequence[ReplayedCapture]
+    out_of_order_skipped: int
+    section: str
+    details: Mapping[str, Any]
+
+
 def build_report(
-    resolved: ResolvedPipeline, run: RunResult, nominal_task_time_s: float | None
+    resolved: ResolvedPipeline,
+    run: RunResult,
+    nominal_task_time_s: float | None,
+    measured: MeasuredRun | None = None,
 ) -> dict[str, Any]:
-    """The report document (DESIGN.md: Report)."""
+    """The report document (DESIGN.md: Report).
+
+    ``measured``: the run was fed by a recording (no script, no ground truth): the summary
+    gains the measured separation and is judged on it
+    (:func:`svcctl.core.run.measured.judge_measured`), the pipeline names no scenario, and
+    the document gains ``measured.section``.
+    """
     c = run.columns
     lim = resolved.robot.arrays()
     per_joint = stopping_times(lim.qd_max, lim)
@@ -123,6 +147,14 @@ def build_report(
             },
         }
     )
+    if measured is not None:
+        summary = doc["summary"]
+        seps = [c.separation_m for c in measured.captures if math.isfinite(c.separation_m)]
+        summary["min_measured_separation_m"] = min(seps) if seps else None
+        summary["out_of_order_skipped"] = measured.out_of_order_skipped
+        judge_measured(summary, measured.captures, resolved)
+        doc["pipeline"]["scenario"] = None  # no script: the recording is the scenario
+        doc[measured.section] = dict(measured.details)
     return doc
 
 

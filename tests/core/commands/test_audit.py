@@ -165,3 +165,36 @@ def test_a_bag_without_joint_states_is_an_input_error(tmp_path: Path) -> None:
     write_bag(bag, "ros1", [("/c", "sensor_msgs/msg/PointCloud2", stamp, cloud)])
     with pytest.raises(BagError, match="no JointState topic"):
         audit_bags([bag], pipeline=pipe)
+
+
+def test_a_cloud_older_than_the_last_one_used_is_skipped_and_listed_at_its_capture(
+    tmp_path: Path,
+) -> None:
+    """Clouds go through the replay's measurement stream: cloud 50, stamped 1 ms before cloud
+    48 and received after 49, is no measurement; it is counted and listed once."""
+    pipe = write_inputs(tmp_path)
+    cloud = person_ring(0.28 + 0.56 + 0.15 + 0.5)
+    stamps = [T0_NS + j * 10_000_000 for j in range(100)]
+    stamps[50] = stamps[48] - 1_000_000
+    items: list[BagItem] = [
+        (
+            "/scan_points",
+            "sensor_msgs/msg/PointCloud2",
+            T0_NS + (j + 1) * 10_000_000,
+            pointcloud2_message("ros1", cloud, stamp_ns=s, frame_id="panda_link0"),
+        )
+        for j, s in enumerate(stamps)
+    ]
+    for k in range(1, 100):
+        stamp = T0_NS + (k + 1) * 10_000_000
+        msg = joint_state_message("ros1", stamp_ns=stamp, names=NAMES, position=Q0)
+        items.append(("/joint_states", "sensor_msgs/msg/JointState", stamp, msg))
+    items.sort(key=lambda it: it[2])
+    write_bag(tmp_path / "late.bag", "ros1", items)
+    out = audit_bags([tmp_path / "late.bag"], pipeline=pipe)
+    s = out.report["summary"]
+    assert (s["clouds_used"], s["out_of_order_skipped"]) == (99, 1)
+    listed = [e for e in out.report["events"] if e["kind"] == "message_out_of_order"]
+    # run time: its stamp after the first cloud's (0.479 s) minus t_acq (0.01 s)
+    assert listed == [{"t_s": 0.469, "kind": "message_out_of_order", "captured_s": 0.469}]
+    assert out.result.violations == []
