@@ -105,11 +105,12 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..braking.capability import braking_rollout
-from ..braking.discrete import accel_interval_1, stop_duration_1
+from ..braking.discrete import accel_interval_1, next_accel_interval, stop_duration_1
 from ..errors import InputError
 from ..robot.body import RobotBody
-from ..robot.kinematics import pose_error_kernel
+from ..robot.kinematics import Pose, pose_error, pose_error_kernel
 from ..robot.profile import JointArrays
+from .objectives import desired_twist, regularisation_velocity
 from .qp import qp_kernel
 
 FloatArray = NDArray[np.float64]
@@ -504,12 +505,37 @@ def excursion_1(v: float, a: float, A: float, J: float) -> tuple[float, float, f
     return dur, lo, hi, path
 
 
+def reach_excursion(
+    v: float, a: float, A: float, J: float, vmax: float, dt: float
+) -> tuple[float, float, float]:
+    """Braking travel (module doc): (lo, hi, path) [rad] of q - q0 over the next period and
+    the stop after it, from the two extreme next states the rate limiter can reach in one
+    period, ``(v + a' dt, a')`` with ``a' = clip(a +- J dt, -A, A)`` and the speed clipped to
+    ``vmax``; each stop is :func:`stop_excursion`'s continuous one, widened by one period at
+    its speed (the discrete stop may last a period longer).
+
+    Compiled: :func:`reach_excursion_1`.
+    """
+    lo = hi = path = 0.0
+    for a_next in (min(A, a + J * dt), max(-A, a - J * dt)):
+        v_next = min(max(v + a_next * dt, -vmax), vmax)
+        a_next = (v_next - v) / dt
+        move = 0.5 * (v + v_next) * dt
+        _, stop_lo, stop_hi, stop_path = stop_excursion(v_next, a_next, A, J)
+        slack = (abs(v_next) + A * dt) * dt
+        lo = min(lo, move + stop_lo - slack, move)
+        hi = max(hi, move + stop_hi + slack, move)
+        path = max(path, abs(move) + stop_path + slack)
+    return lo, hi, path
+
+
 @_jit
 def reach_excursion_1(
     v: float, a: float, A: float, J: float, vmax: float, dt: float, ignore_travel: bool
 ) -> tuple[float, float, float]:
-    """(lo, hi, path) [rad] of q - q0 over the next period and the stop after it, covering
-    both extreme states the rate limiter can reach in one period (module doc)."""
+    """:func:`reach_excursion` compiled: (lo, hi, path) [rad] of q - q0 over the next period
+    and the stop after it, covering both extreme states the rate limiter can reach in one
+    period (module doc). ``ignore_travel`` is the mutation tests' broken part."""
     if ignore_travel:  # sabotage for the mutation test: the links' braking travel ignored
         return 0.0, 0.0, 0.0
     lo = 0.0
@@ -533,12 +559,34 @@ def reach_excursion_1(
 # compiled forward kinematics and the envelope
 
 
+def posed_links(
+    body: RobotBody, q: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The robot posed at q (profile order): every joint frame's world rotation Rw (N, 3, 3)
+    and origin pw (N, 3), in pinocchio's joint order (:class:`LinkChain`'s), and the capsule
+    ends a, b (K, 3) [m], from pinocchio's forward kinematics and ``RobotBody.capsules``.
+
+    Compiled: :func:`fk_kernel` (the frames) and :func:`capsule_ends_kernel` (the ends).
+    """
+    model, data = body.model, body.model.createData()
+    names = body.joint_names
+    qm = pin.neutral(model)
+    for j in range(1, model.njoints):
+        qm[model.joints[j].idx_q] = q[names.index(model.names[j])]
+    pin.forwardKinematics(model, data, qm)
+    Rw = np.array([data.oMi[j].rotation for j in range(1, model.njoints)]).reshape(-1, 3, 3)
+    pw = np.array([data.oMi[j].translation for j in range(1, model.njoints)]).reshape(-1, 3)
+    caps = body.capsules(q)
+    return Rw, pw, np.asarray(caps.a, dtype=np.float64), np.asarray(caps.b, dtype=np.float64)
+
+
 @_jit
 def fk_kernel(
     q: FloatArray, qidx: IntArray, parent: IntArray, place_R: FloatArray, place_p: FloatArray,
     axis: FloatArray, prismatic: BoolArray, Rw: FloatArray, pw: FloatArray,
 ) -> None:  # fmt: skip
-    """World rotation Rw (N, 3, 3) and origin pw (N, 3) of every joint frame at q."""
+    """World rotation Rw (N, 3, 3) and origin pw (N, 3) of every joint frame at q (the
+    frames of :func:`posed_links`, pinocchio's forward kinematics, compiled)."""
     for j in range(qidx.shape[0]):
         qj = q[qidx[j]]
         ux, uy, uz = axis[j, 0], axis[j, 1], axis[j, 2]
@@ -595,7 +643,8 @@ def capsule_ends_kernel(
     Rw: FloatArray, pw: FloatArray, cap_joint: IntArray, cap_a: FloatArray, cap_b: FloatArray,
     a: FloatArray, b: FloatArray,
 ) -> None:  # fmt: skip
-    """Capsule ends a, b (K, 3) in the base frame from the joint frames."""
+    """Capsule ends a, b (K, 3) in the base frame from the joint frames (the ends of
+    :func:`posed_links`, i.e. ``RobotBody.capsules``, compiled)."""
     for k in range(cap_joint.shape[0]):
         j = cap_joint[k]
         for r in range(3):
@@ -679,7 +728,7 @@ def envelope_kernel(
     ``dirs`` (D, 2): the fixed unit directions; ``Rw``, ``pw``, ``a``, ``b``, ``gen``
     (K, 2, n, 2), ``msup`` (K, D): scratch. A piece whose bounding-disc distance to the link's
     is at least ``enough_m`` [m] gives that lower bound without the direction search (it cannot
-    limit any joint)."""
+    limit any joint). Readable reference: :func:`envelope_clearance_reference`."""
     nj = qidx.shape[0]
     n = q.shape[0]
     K = cap_r.shape[0]
@@ -761,12 +810,26 @@ def envelope_kernel(
         clearance[k] = lb_k
 
 
+def joint_times(
+    clearance: FloatArray, support: BoolArray, v_h: float, dt: float
+) -> tuple[FloatArray, float]:
+    """Each joint's time budget (module doc, Eq. 4's role), T_j = min over the links k it
+    moves of max(c_k / v_h - 2 dt, 0) [s] (inf: it moves none), and min_k c_k [m] (inf: no
+    link), from the link clearances ``clearance`` (K,) [m] and ``support`` (K, n).
+
+    Compiled: :func:`joint_times_kernel`.
+    """
+    per_link = np.maximum(clearance / v_h - 2.0 * dt, 0.0)[:, None]
+    T: FloatArray = np.min(np.where(support, per_link, np.inf), axis=0, initial=np.inf)
+    return T, float(np.min(clearance, initial=np.inf))
+
+
 @_jit
 def joint_times_kernel(
     clearance: FloatArray, support: BoolArray, v_h: float, dt: float, T: FloatArray
 ) -> float:
     """T_j = min over the links joint j moves of c_k / v_h - 2 dt, floored at 0 (inf when it
-    moves none). Returns min_k c_k [m]."""
+    moves none). Returns min_k c_k [m]. :func:`joint_times` compiled."""
     n = T.shape[0]
     c_min = math.inf
     for i in range(n):
@@ -778,6 +841,99 @@ def joint_times_kernel(
             if support[k, i]:
                 T[i] = min(T[i], max(c / v_h - 2.0 * dt, 0.0))
     return c_min
+
+
+@dataclass(frozen=True)
+class LinksControlPeriod:
+    """One ``adaptive-links`` period of :func:`links_control_period` (n,) arrays in [rad/s].
+
+    ``lower``/``upper``: the command box (a pinned joint's box is left as computed: the
+    caller replaces it by the braking command); ``safe_lower``/``safe_upper``: where the
+    budget limits (+-inf elsewhere); ``qd_brake``: the band driving the time scaling; ``u``:
+    Eq. 10's unconstrained optimum at the time scaling ``s``.
+    """
+
+    s: float
+    inside: bool
+    binds: bool
+    any_pinned: bool
+    time_left_s: float
+    feasible: bool
+    lower: FloatArray
+    upper: FloatArray
+    safe_lower: FloatArray
+    safe_upper: FloatArray
+    pinned: BoolArray
+    qd_brake: FloatArray
+    u: FloatArray
+
+
+def links_control_period(
+    R: FloatArray, p: FloatArray, R_t: FloatArray, p_t: FloatArray, v_traj: FloatArray,
+    J: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray, T: FloatArray,
+    lim: JointArrays, k_p: FloatArray, k_p_reg: float, w_reg: float, dt: float,
+    margin: float, s_prev: float, s_rise: float,
+) -> LinksControlPeriod:  # fmt: skip
+    """One controller period of ``adaptive-links`` in numpy: as
+    :func:`svcctl.core.control.controller.control_period` (Eq. 7, Eq. 9, Eq. 10 unconstrained,
+    the time scaling), but each joint has its own budget ``T`` (n,) [s] (:func:`joint_times`):
+    the discrete stop from the next state must end within ``floor(T_j / dt)`` periods
+    (:func:`svcctl.core.braking.discrete.next_accel_interval`), the band is
+    ``clip((T_j - a_j / j_j) a_j, 0, qd_max_j)``, and the position limits are the
+    braking lines of :func:`svcctl.core.braking.safe_bounds.command_bounds`.
+
+    Compiled: :func:`links_control_kernel`.
+    """
+    A, Jk, V = lim.qdd_max, lim.qddd_max, lim.qd_max
+    n = lim.n
+    e = pose_error(Pose(R_t, p_t), Pose(R, p))  # Eq. 7's x_traj - x
+    v_fb = desired_twist(k_p, e, 0.0, v_traj)  # its feedback part
+    qd_reg = regularisation_velocity(k_p_reg, lim.q_min, lim.q_max, q)  # Eq. 9
+    budgeted = np.isfinite(T)
+    qd_brake = np.where(budgeted, np.clip((T - A / Jk) * A, 0.0, V), V)
+    time_left = float(np.max(T)) if n else -math.inf
+    # the box: one period of the rate limiter, the speed limit and each joint's budget
+    a_lo_reach, a_hi_reach = np.maximum(-A, qdd - Jk * dt), np.minimum(A, qdd + Jk * dt)
+    lo = np.maximum(-V, qd + a_lo_reach * dt)
+    hi = np.minimum(V, qd + a_hi_reach * dt)
+    safe_lo, safe_hi = np.full(n, -np.inf), np.full(n, np.inf)
+    pinned = np.zeros(n, dtype=np.bool_)
+    for i in np.flatnonzero(budgeted):
+        periods = max(math.floor(T[i] / dt + 1e-9), 0)
+        a_lo, a_hi, ok = next_accel_interval(
+            float(qd[i]), float(qdd[i]), periods, float(A[i]), float(Jk[i]), dt
+        )
+        if ok:
+            lo[i] = max(lo[i], qd[i] + a_lo * dt)
+            hi[i] = min(hi[i], qd[i] + a_hi * dt)
+            if hi[i] < lo[i] <= hi[i] + 1e-12:
+                hi[i] = lo[i]  # a box tight within round-off (riding a bound exactly)
+        pinned[i] = not ok or lo[i] > hi[i]
+        if pinned[i] or (ok and a_hi < a_hi_reach[i] - 1e-12):
+            safe_hi[i] = hi[i]
+        if pinned[i] or (ok and a_lo > a_lo_reach[i] + 1e-12):
+            safe_lo[i] = lo[i]
+    tau = A / Jk + dt
+    room_hi = np.maximum(lim.q_max - margin - q, 0.0)
+    room_lo = np.maximum(q - lim.q_min - margin, 0.0)
+    hi = np.minimum(hi, -A * tau + np.sqrt((A * tau) ** 2 + 2.0 * A * room_hi))
+    lo = np.maximum(lo, A * tau - np.sqrt((A * tau) ** 2 + 2.0 * A * room_lo))
+    feasible = bool(np.all(lo <= hi + 1e-12))
+    # Eq. 10 without the box, split into feedback and feed-forward; the time scaling
+    H = 2.0 * (J.T @ J + w_reg * np.eye(n))
+    u_fb = np.linalg.solve(H, 2.0 * (J.T @ v_fb + w_reg * qd_reg))
+    u_ff = np.linalg.solve(H, 2.0 * (J.T @ v_traj))
+    need = np.abs(u_ff)
+    shares = qd_brake[need > 1e-12] / need[need > 1e-12]
+    s_band = float(shares.min()) if shares.size else math.inf
+    s = max(min(1.0, s_band, s_prev + s_rise), 0.0)
+    u = u_fb + s * u_ff
+    inside = feasible and bool(np.all((lo <= u) & (u <= hi)))
+    binds = s < 1.0 or bool(np.any((u > safe_hi) | (u < safe_lo)))
+    return LinksControlPeriod(
+        s, inside, binds, bool(pinned.any()), time_left, feasible, lo, hi, safe_lo, safe_hi,
+        pinned, qd_brake, u,
+    )  # fmt: skip
 
 
 @_jit
@@ -793,7 +949,8 @@ def links_control_kernel(
 ) -> tuple[float, bool, bool, bool, float, bool]:  # fmt: skip
     """:func:`svcctl.core.control.controller.control_kernel` with a time budget T_j per joint (the stop from
     the next state must end by T_j) instead of Eq. 4-5's one t'_stop. The band that drives the
-    time scaling is ``clip((T_j - a_j / j_j) a_j, 0, qd_max_j)``. Same returns."""
+    time scaling is ``clip((T_j - a_j / j_j) a_j, 0, qd_max_j)``. Same returns.
+    :func:`links_control_period` is the readable reference."""
     n = q.shape[0]
     pose_error_kernel(R, p, R_t, p_t, e)
     for r in range(6):
@@ -998,27 +1155,15 @@ def envelope_clearance_reference(
     directions (0: the kernel's own search, 24 directions refined around the best), or the
     bounding discs' distance when larger; the ring's bound beside them."""
     chain = link_chain(body, np.maximum(np.abs(limits.q_min), np.abs(limits.q_max)))
-    model, data = body.model, body.model.createData()
-    names = body.joint_names
-    qm = pin.neutral(model)
-    for j in range(1, model.njoints):
-        qm[model.joints[j].idx_q] = q[names.index(model.names[j])]
-    pin.forwardKinematics(model, data, qm)
-    caps = body.capsules(q)
-    n, K = len(q), len(caps.radius)
+    Rw, pw, cap_a, cap_b = posed_links(body, q)
+    n, K = len(q), chain.k
     lo, hi, path = np.zeros(n), np.zeros(n), np.zeros(n)
     A, Jm, V = limits.qdd_max, limits.qddd_max, limits.qd_max
     if not ignore_travel:
         for i in range(n):
-            for an in (min(A[i], qdd[i] + Jm[i] * dt), max(-A[i], qdd[i] - Jm[i] * dt)):
-                vn = float(np.clip(qd[i] + an * dt, -V[i], V[i]))
-                an = (vn - qd[i]) / dt
-                move = 0.5 * (qd[i] + vn) * dt
-                _, elo, ehi, epath = stop_excursion(vn, an, float(A[i]), float(Jm[i]))
-                slack = (abs(vn) + A[i] * dt) * dt
-                lo[i] = min(lo[i], move + elo - slack, move)
-                hi[i] = max(hi[i], move + ehi + slack, move)
-                path[i] = max(path[i], abs(move) + epath + slack)
+            lo[i], hi[i], path[i] = reach_excursion(
+                float(qd[i]), float(qdd[i]), float(A[i]), float(Jm[i]), float(V[i]), dt
+            )
     x = np.maximum(-lo, hi)
     order = np.argsort(chain.qidx)  # profile index -> position in the model's order
     anc = order[None, :] <= order[:, None]  # anc[j, m]: m is j or one of its ancestors
@@ -1028,14 +1173,13 @@ def envelope_clearance_reference(
         L = np.where(anc, chain.lever[k][:, None], chain.lever[k][None, :])
         Rk = float(np.sum(np.where(sup, path, 0.0) * (L @ np.where(sup, x, 0.0))))
         gens = []
-        for P in (caps.a[k], caps.b[k]):
+        for P in (cap_a[k], cap_b[k]):
             g_e = []
-            for jid in range(1, model.njoints):
-                i = names.index(model.names[jid])
+            for j in range(chain.n):
+                i = int(chain.qidx[j])
                 if sup[i]:
-                    M = data.oMi[jid]
-                    w = M.rotation @ chain.axis[jid - 1]
-                    g = w if chain.prismatic[jid - 1] else np.cross(w, P - M.translation)
+                    w = Rw[j] @ chain.axis[j]
+                    g = w if chain.prismatic[j] else np.cross(w, P - pw[j])
                     g_e.append((i, g[:2]))
             gens.append((P[:2], g_e))
 
@@ -1063,9 +1207,9 @@ def envelope_clearance_reference(
             return np.stack([np.cos(th), np.sin(th)], axis=1)
 
         # bounding discs: the envelope's (centre m, radius rho) and each piece's (sig)
-        m = 0.5 * (caps.a[k, :2] + caps.b[k, :2])
-        grow = caps.radius[k] + Rk
-        rho = 0.5 * np.linalg.norm(caps.a[k, :2] - caps.b[k, :2]) + x @ np.where(
+        m = 0.5 * (cap_a[k, :2] + cap_b[k, :2])
+        grow = chain.cap_r[k] + Rk
+        rho = 0.5 * np.linalg.norm(cap_a[k, :2] - cap_b[k, :2]) + x @ np.where(
             sup, chain.lever[k], 0.0
         ) + grow  # fmt: skip
         ring = person.ring_radius_m - np.linalg.norm(m - np.asarray(person.ring_center_xy)) - rho

@@ -32,6 +32,10 @@ Links that cannot be reached are skipped first, rigorously: if
 :math:`\sum_s h (|\dot q_s| + |\dot q_{s+1}|)/2`) no point of the link gets within reach
 before it stops. A robot at rest is never a violation (the paper's criterion: stopped before
 the person arrives).
+
+:func:`judge_period_reference` is the readable version of one period (pinocchio's forward
+kinematics, the braking module's Python roll-out); :func:`links_monitor_kernel` the compiled
+one :func:`check_links_run` runs over a whole run; the tests compare them.
 """
 
 from __future__ import annotations
@@ -43,8 +47,16 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from ..braking.discrete import ACCEL_TOLERANCE, REST_TOLERANCE, braking_accel_1, stop_periods_1
-from ..control.links import LinkChain, capsule_ends_kernel, fk_kernel, link_chain
+from ..braking.discrete import (
+    ACCEL_TOLERANCE,
+    REST_TOLERANCE,
+    at_rest,
+    braking_accel_1,
+    discrete_braking_accel,
+    discrete_stop_periods,
+    stop_periods_1,
+)
+from ..control.links import LinkChain, capsule_ends_kernel, fk_kernel, link_chain, posed_links
 from ..robot.body import RobotBody
 from ..robot.profile import JointArrays
 from ..sensing.human import CylinderHuman, UrdfHuman
@@ -68,7 +80,8 @@ def _point_segment_2d(px: float, py: float, ax: float, ay: float, bx: float, by:
 def segment_distance_2d(
     ax: float, ay: float, bx: float, by: float, cx: float, cy: float, ex: float, ey: float
 ) -> float:
-    """Exact distance between the floor segments [a, b] and [c, e] [m] (0 when they cross)."""
+    """Exact distance between the floor segments [a, b] and [c, e] [m] (0 when they cross):
+    :func:`segment_distance` compiled."""
     d1x, d1y = bx - ax, by - ay
     d2x, d2y = ex - cx, ey - cy
     den = d1x * d2y - d1y * d2x
@@ -88,14 +101,16 @@ def segment_distance_2d(
 @numba.njit(cache=True)
 def at_rest_1(v: float, a: float, J: float, h: float) -> bool:
     """The discrete joint is at rest: v = 0 and it can hold a = 0 next period
-    (:func:`svcctl.core.braking.discrete.at_rest`)."""
+    (:func:`braking_states` stops there, through
+    :func:`svcctl.core.braking.discrete.at_rest` with u = J h): at_rest_1 compiled."""
     return abs(v) <= REST_TOLERANCE and abs(a) <= J * h + ACCEL_TOLERANCE
 
 
 @numba.njit(cache=True)
 def brake_step_1(v: float, a: float, A: float, J: float, h: float) -> tuple[float, float, float]:
     """One period of the discrete time-optimal stop through the rate limiter's arithmetic:
-    (v', a', q' - q) [rad/s, rad/s^2, rad] (no motion at rest)."""
+    (v', a', q' - q) [rad/s, rad/s^2, rad] (no motion at rest): a step of
+    :func:`braking_states`, compiled."""
     if at_rest_1(v, a, J, h):
         return v, a, 0.0
     u = J * h
@@ -108,7 +123,9 @@ def brake_step_1(v: float, a: float, A: float, J: float, h: float) -> tuple[floa
 @numba.njit(cache=True)
 def discrete_stop_1(v: float, a: float, A: float, J: float, h: float) -> tuple[int, float]:
     """The discrete stop from (v, a): (periods to rest, path length int |qd| [rad]); the
-    periods are the larger of the roll-out's and :func:`svcctl.core.braking.discrete.stop_periods_1`'s."""
+    periods are the larger of the roll-out's and :func:`svcctl.core.braking.discrete.stop_periods_1`'s.
+    Readable: :func:`braking_states` (its length and path), inside
+    :func:`judge_period_reference`."""
     n = 0
     path = 0.0
     while not at_rest_1(v, a, J, h) and n < 100_000_000:
@@ -149,7 +166,8 @@ def links_monitor_kernel(
 ) -> None:  # fmt: skip
     """Module doc, for every period k: q, qd, qdd (T, n); the true body ha, hb (T, P, 2),
     hr (P,). Writes violation (T,), max_j D_j (T,), min_k d_k(0) / v_h (T,) and the smallest
-    d_k(tau_s) - mu_s - v_h tau_{s+1} over the checked samples (T,) [m] (inf: none checked)."""
+    d_k(tau_s) - mu_s - v_h tau_{s+1} over the checked samples (T,) [m] (inf: none checked).
+    One period of it, readable: :func:`judge_period_reference`."""
     T, n = q.shape
     K = cap_r.shape[0]
     nj = qidx.shape[0]
@@ -226,6 +244,116 @@ def links_monitor_kernel(
                 qs[i] += dq[i]
                 vs[i], acc[i] = vn[i], an[i]
             s += 1
+
+
+# --------------------------------------------------------------------------------------------
+# readable references (numpy, pinocchio), for the tests
+
+
+def segment_distance(a: FloatArray, b: FloatArray, c: FloatArray, e: FloatArray) -> float:
+    """Distance [m] between the floor segments [a, b] and [c, e] (each (2,)): 0 when they
+    cross, else the smallest distance from an end of one to the other segment.
+
+    Compiled: :func:`segment_distance_2d`.
+    """
+
+    def to_segment(x: FloatArray, s0: FloatArray, s1: FloatArray) -> float:
+        d = s1 - s0
+        t = min(max(float((x - s0) @ d / (d @ d)), 0.0), 1.0) if d @ d > 0.0 else 0.0
+        return float(np.linalg.norm(x - s0 - t * d))
+
+    def cross(u: FloatArray, w: FloatArray) -> float:
+        return float(u[0] * w[1] - u[1] * w[0])
+
+    d1, d2 = b - a, e - c
+    den = cross(d1, d2)
+    if den != 0.0 and 0.0 <= cross(c - a, d2) / den <= 1.0 and 0.0 <= cross(c - a, d1) / den <= 1.0:
+        return 0.0
+    return min(to_segment(a, c, e), to_segment(b, c, e), to_segment(c, a, b), to_segment(e, a, b))
+
+
+def braking_states(
+    v: float, a: float, A: float, J: float, h: float
+) -> tuple[FloatArray, FloatArray]:
+    """A joint's discrete time-optimal stop from (v, a), period by period through the rate
+    limiter's arithmetic (:func:`svcctl.core.braking.discrete.discrete_braking_accel`, the
+    command clipped to one period's jerk and to A): the velocities (S+1,) [rad/s] and
+    accelerations (S+1,) [rad/s^2], the first the current state, the last at rest.
+
+    Compiled: one step :func:`brake_step_1`, its rest test :func:`at_rest_1`, the length and
+    path :func:`discrete_stop_1`.
+    """
+    u = J * h
+    vel, acc = [v], [a]
+    while not at_rest(v, a, u) and len(vel) <= 100_000_000:
+        command = v + discrete_braking_accel(v, a, A, J, h) * h
+        a = min(max((command - v) / h, a - u, -A), a + u, A)
+        v = v + a * h
+        vel.append(v)
+        acc.append(a)
+    return np.array(vel), np.array(acc)
+
+
+def judge_period_reference(
+    body: RobotBody, limits: JointArrays, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+    ha: FloatArray, hb: FloatArray, hr: FloatArray, v_h: float, h: float, tol: float,
+) -> tuple[bool, float, float, float]:  # fmt: skip
+    """The monitor's criterion (module doc) for one period, readable: the robot's state q,
+    qd, qdd (n,), the true body's floor capsules ha, hb (P, 2), hr (P,) [m]. Returns
+    (violation, max_j D_j [s], min_k d_k(0) / v_h [s], the smallest margin
+    d_k(tau_s) - mu_s - v_h min(tau_s + h, D_k) over the checked samples [m], inf: none).
+
+    Compiled (a whole run): :func:`links_monitor_kernel`.
+    """
+    chain = link_chain(body, np.maximum(np.abs(limits.q_min), np.abs(limits.q_max)))
+    A, Jk, n = limits.qdd_max, limits.qddd_max, limits.n
+    stops = [
+        braking_states(float(qd[i]), float(qdd[i]), float(A[i]), float(Jk[i]), h) for i in range(n)
+    ]
+    periods = [
+        max(len(vel) - 1, discrete_stop_periods(float(qd[i]), float(qdd[i]), float(A[i]), float(Jk[i]), h))
+        for i, (vel, _) in enumerate(stops)
+    ]  # fmt: skip
+    D = np.array(periods, dtype=np.float64) * h
+    path = np.array([float(np.sum(0.5 * (np.abs(v[:-1]) + np.abs(v[1:])) * h)) for v, _ in stops])
+
+    def clearances(x: FloatArray) -> FloatArray:
+        """Floor distance of every posed capsule to the body [m] (inf: no body)."""
+        _, _, a, b = posed_links(body, x)
+        return np.array([
+            min((segment_distance(a[k, :2], b[k, :2], ha[p], hb[p]) - chain.cap_r[k] - hr[p]
+                 for p in range(len(hr))), default=math.inf)
+            for k in range(chain.k)
+        ])  # fmt: skip
+
+    d = clearances(q)
+    D_k = np.array([max(D[chain.support[k]], default=0.0) for k in range(chain.k)])
+    sweep = (chain.support * chain.lever) @ path
+    need = (D_k > 0.0) & (d - sweep < v_h * D_k + tol)  # links the person might reach
+    ttc = max(float(np.min(d, initial=math.inf)), 0.0) / v_h
+    if not need.any():
+        return False, float(np.max(D, initial=0.0)), ttc, math.inf
+    worst = math.inf
+    x = np.array(q, dtype=np.float64)
+    for s in range(math.ceil(float(D_k[need].max()) / h) + 1):
+        tau = s * h
+        if tau >= D_k[need].max():
+            break
+        if s > 0:
+            d = clearances(x)
+        v_now = np.array([vel[min(s, len(vel) - 1)] for vel, _ in stops])
+        v_next = np.array([vel[min(s + 1, len(vel) - 1)] for vel, _ in stops])
+        speed = np.maximum(np.abs(v_now), np.abs(v_next))  # |qd| bound over the period
+        for k in np.flatnonzero(need & (tau < D_k)):
+            sup = chain.support[k]
+            mu = h * float(speed[sup] @ chain.lever[k][sup])  # how far link k moves in it
+            margin = float(d[k] - mu - v_h * min(tau + h, D_k[k]))
+            worst = min(worst, margin)
+        if worst < -tol:
+            return True, float(np.max(D)), ttc, worst
+        moving = np.array([s < len(vel) - 1 for vel, _ in stops])  # at rest: no motion
+        x = x + np.where(moving, 0.5 * (v_now + v_next) * h, 0.0)
+    return False, float(np.max(D)), ttc, worst
 
 
 def check_links_run(

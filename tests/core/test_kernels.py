@@ -639,13 +639,11 @@ def test_the_one_cholesky_matches_its_references_and_refuses_an_indefinite_matri
 
 REF = re.compile(r":(?:func|meth|class):`~?([\w.]+)`")
 
-#: Kernels without a readable svcctl reference yet, with what their tests compare them with.
-#: control/links.py and run/links_monitor.py are issue 18's (being changed this session).
+#: Kernels without a readable svcctl reference, with what their tests compare them with.
 WITHOUT_REFERENCE = {
     "svcctl.core.perception.clustering.cell_components_kernel": "scipy.sparse.csgraph's "
     "connected_components (tests/core/perception/test_clustering.py)",
 }
-ISSUE_18 = ("svcctl.core.control.links.", "svcctl.core.run.links_monitor.")
 
 
 def _kernels() -> list[tuple[ModuleType, str, Any]]:
@@ -686,7 +684,7 @@ def test_every_kernel_and_its_reference_name_each_other() -> None:
     unpaired = []
     for mod, name, kernel in kernels:
         full = f"{mod.__name__}.{name}"
-        if full in WITHOUT_REFERENCE or full.startswith(ISSUE_18):
+        if full in WITHOUT_REFERENCE:
             continue
         refs = [_resolve(r, mod) for r in REF.findall(kernel.py_func.__doc__ or "")]
         refs = [

@@ -20,7 +20,14 @@ from svcctl.core.control.links import (
     envelope_kernel,
     excursion_1,
     fk_kernel,
+    joint_times,
+    joint_times_kernel,
     link_chain,
+    links_control_kernel,
+    links_control_period,
+    posed_links,
+    reach_excursion,
+    reach_excursion_1,
     stop_excursion,
     unobserved_floor,
 )
@@ -29,8 +36,12 @@ from svcctl.core.robot.profile import load_robot_profile
 from svcctl.core.run.links_monitor import (
     at_rest_1,
     brake_step_1,
+    braking_states,
     check_links_run,
     discrete_stop_1,
+    judge_period_reference,
+    links_monitor_kernel,
+    segment_distance,
     segment_distance_2d,
 )
 from svcctl.core.run.parts import SHIPPED
@@ -142,18 +153,183 @@ def _floor_distance(a: np.ndarray, b: np.ndarray, r: np.ndarray, person: PersonR
 # ------------------------------------------------------------------------------ kernels
 
 
-def test_fk_kernel_matches_pinocchio_capsules() -> None:
+@pytest.mark.parametrize("robot", ["franka-panda", "ur5", "z1"])
+def test_fk_kernels_match_pinocchio(robot: str) -> None:
+    """fk_kernel and capsule_ends_kernel against their reference posed_links (pinocchio's
+    frames, RobotBody's capsules): the same frames and ends to round-off."""
+    profile = load_robot_profile(robot)
+    lim, body = profile.arrays(), RobotBody(profile)
+    chain = link_chain(body)
     rng = np.random.default_rng(0)
     for _ in range(20):
-        q = rng.uniform(LIM.q_min, LIM.q_max)
-        Rw, pw = np.empty((CHAIN.n, 3, 3)), np.empty((CHAIN.n, 3))
-        fk_kernel(q, CHAIN.qidx, CHAIN.parent, CHAIN.place_R, CHAIN.place_p, CHAIN.axis,
-                  CHAIN.prismatic, Rw, pw)  # fmt: skip
-        a, b = np.empty((CHAIN.k, 3)), np.empty((CHAIN.k, 3))
-        capsule_ends_kernel(Rw, pw, CHAIN.cap_joint, CHAIN.cap_a, CHAIN.cap_b, a, b)
-        caps = BODY.capsules(q)
-        np.testing.assert_allclose(a, caps.a, atol=1e-12)
-        np.testing.assert_allclose(b, caps.b, atol=1e-12)
+        q = rng.uniform(lim.q_min, lim.q_max)
+        Rw, pw = np.empty((chain.n, 3, 3)), np.empty((chain.n, 3))
+        fk_kernel(q, chain.qidx, chain.parent, chain.place_R, chain.place_p, chain.axis,
+                  chain.prismatic, Rw, pw)  # fmt: skip
+        a, b = np.empty((chain.k, 3)), np.empty((chain.k, 3))
+        capsule_ends_kernel(Rw, pw, chain.cap_joint, chain.cap_a, chain.cap_b, a, b)
+        Rw_ref, pw_ref, a_ref, b_ref = posed_links(body, q)
+        np.testing.assert_allclose(Rw, Rw_ref, atol=1e-12)
+        np.testing.assert_allclose(pw, pw_ref, atol=1e-12)
+        np.testing.assert_allclose(a, a_ref, atol=1e-12)
+        np.testing.assert_allclose(b, b_ref, atol=1e-12)
+        caps = body.capsules(q)
+        np.testing.assert_array_equal(a_ref, caps.a)
+        assert np.ptp(pw[:, :2]) > 0.01  # posed somewhere: not every frame at the base
+
+
+def test_reach_excursion_kernel_matches_its_reference() -> None:
+    """reach_excursion_1 against reach_excursion over random states, at and near the speed
+    limit, and the mutants' broken part (no travel) only in the kernel."""
+    rng = np.random.default_rng(12)
+    widths = []
+    for _ in range(300):
+        i = int(rng.integers(LIM.n))
+        A, J, V = float(LIM.qdd_max[i]), float(LIM.qddd_max[i]), float(LIM.qd_max[i])
+        v, a = float(rng.uniform(-1.0, 1.0) * V), float(rng.uniform(-A, A))
+        ref = reach_excursion(v, a, A, J, V, DT)
+        np.testing.assert_allclose(reach_excursion_1(v, a, A, J, V, DT, False), ref, atol=1e-12)
+        assert ref[0] <= 0.0 <= ref[1]
+        assert ref[2] >= max(ref[1], -ref[0]) - 1e-12  # the path covers the excursion
+        widths.append(ref[1] - ref[0])
+    assert max(widths) > 0.1  # stops from speed travel far
+    assert reach_excursion_1(1.0, 0.0, 10.0, 5000.0, 2.0, DT, True) == (0.0, 0.0, 0.0)
+
+
+def test_joint_times_kernel_is_its_reference() -> None:
+    rng = np.random.default_rng(13)
+    for K in (0, 1, CHAIN.k):
+        c = rng.uniform(-0.1, 2.0, K)
+        sup = CHAIN.support[:K]
+        T = np.empty(LIM.n)
+        c_min = joint_times_kernel(c, sup, 1.6, DT, T)
+        T_ref, c_min_ref = joint_times(c, sup, 1.6, DT)
+        np.testing.assert_array_equal(T, T_ref)  # the same operations: the same bits
+        assert c_min == c_min_ref
+    assert np.all(np.isinf(joint_times(np.zeros(0), CHAIN.support[:0], 1.6, DT)[0]))
+
+
+def test_links_control_kernel_matches_its_reference() -> None:
+    """links_control_kernel against links_control_period on random states and budgets: none,
+    roomy, tight (pinned joints) and infinite ones."""
+    rng = np.random.default_rng(14)
+    n = LIM.n
+    k_p = np.full(6, 5.0)
+    seen_pinned = seen_inside = seen_scaled = 0
+    for trial in range(60):
+        q, qd, qdd = _state(rng, 0.7)
+        T = rng.choice([math.inf, 0.0, 0.002, 0.05, 0.3, 2.0], size=n)
+        R, R_t = (np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(2))
+        p, p_t, v_traj = rng.normal(size=3), rng.normal(size=3) * 0.1, rng.normal(size=6) * 0.2
+        if trial % 3 == 0:  # near rest on the task: the optimum inside the one-period box
+            q, qd, qdd = 0.5 * (LIM.q_min + LIM.q_max), np.zeros(n), np.zeros(n)
+            R_t, p_t, v_traj = R, p + 1e-5, np.full(6, 1e-5)
+        Jac = rng.normal(size=(6, n)) * 0.5
+        args = (R, p, R_t, p_t, v_traj, Jac, q, qd, qdd, T)
+        ref = links_control_period(*args, LIM, k_p, 2.0, 0.01, DT, 0.02, 0.3, 0.01)
+        e, v_fb, qd_reg, qd_brake = np.empty(6), np.empty(6), np.empty(n), np.empty(n)
+        lo, hi, s_lo, s_hi = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        pinned, H, g, u = np.empty(n, np.bool_), np.empty((n, n)), np.empty(n), np.empty(n)
+        got = links_control_kernel(
+            *args, LIM.q_min, LIM.q_max, LIM.qd_max, LIM.qdd_max, LIM.qddd_max, k_p, 2.0,
+            0.01, DT, 0.02, 0.3, 0.01, e, v_fb, qd_reg, qd_brake, lo, hi, s_lo, s_hi, pinned,
+            H, g, u,
+        )  # fmt: skip
+        s, inside, binds, any_pinned, t_left, feasible = got
+        assert (inside, binds, any_pinned, feasible) == (
+            ref.inside,
+            ref.binds,
+            ref.any_pinned,
+            ref.feasible,
+        ), trial
+        assert s == pytest.approx(ref.s, abs=1e-12)
+        assert t_left == ref.time_left_s
+        np.testing.assert_array_equal(pinned, ref.pinned)
+        for x, y in ((lo, ref.lower), (hi, ref.upper), (s_lo, ref.safe_lower),
+                     (s_hi, ref.safe_upper), (qd_brake, ref.qd_brake)):  # fmt: skip
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(u, ref.u, rtol=0, atol=1e-9)
+        seen_pinned += ref.any_pinned
+        seen_inside += ref.inside
+        seen_scaled += ref.s < 1.0
+    assert seen_pinned > 0  # every branch was exercised
+    assert seen_inside > 0
+    assert seen_scaled > 0
+
+
+def test_segment_distance_kernel_is_its_reference() -> None:
+    rng = np.random.default_rng(15)
+    kinds = set()
+    for trial in range(400):
+        a, b, c, e = rng.uniform(-1, 1, (4, 2))
+        if trial % 5 == 0:
+            e = c.copy()  # a point
+        if trial % 7 == 0:
+            c, e = a + 0.3 * (b - a), a + 1.4 * (b - a)  # overlapping, parallel
+        got = segment_distance_2d(*a, *b, *c, *e)
+        ref = segment_distance(a, b, c, e)
+        assert got == pytest.approx(ref, abs=1e-12)
+        kinds.add(ref == 0.0)
+    assert kinds == {True, False}
+
+
+def test_links_monitor_kernel_matches_its_reference() -> None:
+    """links_monitor_kernel (a run's periods at once) against judge_period_reference (one
+    period, pinocchio and the braking module's roll-out) on states beside a person: the same
+    verdicts, stop times, times to contact and margins."""
+    rng = np.random.default_rng(16)
+    rows, bodies = [], []
+    for _ in range(14):
+        q, qd, qdd = _state(rng, rng.uniform(0.05, 0.6))
+        tip = posed_links(BODY, q)[3][-1, :2]
+        gap = rng.uniform(0.0, 0.5)
+        spot = tip + (0.15 + gap) * tip / max(float(np.linalg.norm(tip)), 1e-6)
+        ha = spot + np.array([[0.0, 0.0], [0.1, 0.0]])  # two legs' floor capsules
+        hb = spot + np.array([[0.0, 0.05], [0.1, 0.05]])
+        rows.append((q, qd, qdd))
+        bodies.append((ha, hb))
+    q, qd, qdd = (np.array([r[i] for r in rows]) for i in range(3))
+    ha = np.array([b[0] for b in bodies])
+    hb = np.array([b[1] for b in bodies])
+    hr = np.array([0.12, 0.1])
+    T = len(rows)
+    out = np.zeros(T, np.bool_), np.zeros(T), np.zeros(T), np.zeros(T)
+    ch = CHAIN
+    links_monitor_kernel(
+        q, qd, qdd, LIM.qdd_max, LIM.qddd_max, ha, hb, hr, 1.6, DT, 1.6e-9,
+        ch.qidx, ch.parent, ch.place_R, ch.place_p, ch.axis, ch.prismatic, ch.cap_joint,
+        ch.cap_a, ch.cap_b, ch.cap_r, ch.support, ch.lever, *out,
+    )  # fmt: skip
+    verdicts = set()
+    for t in range(T):
+        ref = judge_period_reference(
+            BODY, LIM, q[t], qd[t], qdd[t], ha[t], hb[t], hr, 1.6, DT, 1.6e-9
+        )
+        assert bool(out[0][t]) == ref[0], t
+        assert out[1][t] == pytest.approx(ref[1], abs=1e-12)
+        assert out[2][t] == pytest.approx(ref[2], abs=1e-9)
+        assert out[3][t] == pytest.approx(ref[3], abs=1e-9) or out[3][t] == ref[3] == math.inf
+        verdicts.add((ref[0], math.isfinite(ref[3])))
+    assert {(True, True), (False, True)} <= verdicts  # violations and checked clear periods
+
+
+def test_braking_states_are_the_kernels_stop() -> None:
+    """braking_states (readable) step for step against brake_step_1 and discrete_stop_1."""
+    rng = np.random.default_rng(17)
+    for _ in range(40):
+        i = int(rng.integers(LIM.n))
+        A, J = float(LIM.qdd_max[i]), float(LIM.qddd_max[i])
+        v, a = float(rng.uniform(-1, 1) * LIM.qd_max[i]), float(rng.uniform(-A, A))
+        vel, acc = braking_states(v, a, A, J, DT)
+        periods, path = discrete_stop_1(v, a, A, J, DT)
+        assert periods == len(vel) - 1
+        walked = float(np.sum(0.5 * (np.abs(vel[:-1]) + np.abs(vel[1:])) * DT))
+        assert path == pytest.approx(walked, abs=1e-9)
+        x, y = v, a
+        for s in range(1, len(vel)):
+            x, y, _ = brake_step_1(x, y, A, J, DT)
+            assert (x, y) == pytest.approx((vel[s], acc[s]), abs=1e-7)
+        assert at_rest_1(x, y, J, DT)
 
 
 def test_lever_bounds_every_jacobian_column() -> None:
