@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..compiled import jit
+from ..config.pipeline import PerceptionSettings
 from ..robot.body import Capsules, points_inside
 from ..robot.workspace import Circle
 from .clustering import cluster_xy
@@ -74,22 +75,37 @@ NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 
 
+def _setting(name: str) -> Any:
+    """The default of the pipeline's ``[perception]`` table for the same field: one place."""
+    return PerceptionSettings.model_fields[name].default
+
+
 class PerceptionConfig(BaseModel):
-    """Filters and clustering of the perception pipeline (all lengths in the base frame [m])."""
+    """Filters and clustering of the perception pipeline (all lengths in the base frame [m]).
+
+    The pipeline's ``[perception]`` table (:class:`svcctl.core.config.pipeline.PerceptionSettings`,
+    what a user writes) resolved for one sensor: its range limits, the decimation and cluster
+    size for its kind, the margins from the controller (:func:`svcctl.core.sensing.synthetic.
+    perception_settings`). The fields both have take that table's defaults, so a library user's
+    ``PerceptionConfig()`` sees what a pipeline without a ``[perception]`` table sees.
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     roi_min_xyz_m: Vec3 = Field(
-        (-4.0, -4.0, -1.0), description="crop box lower corner in the robot base frame [m]"
+        _setting("roi_min_xyz_m"), description="crop box lower corner in the robot base frame [m]"
     )
     roi_max_xyz_m: Vec3 = Field(
-        (4.0, 4.0, 2.5), description="crop box upper corner in the robot base frame [m]"
+        _setting("roi_max_xyz_m"), description="crop box upper corner in the robot base frame [m]"
     )
     floor_height_m: float = Field(
-        0.0, allow_inf_nan=False, description="height of the floor in the robot base frame [m]"
+        _setting("floor_height_m"),
+        allow_inf_nan=False,
+        description="height of the floor in the robot base frame [m]",
     )
     floor_margin_m: NonNeg = Field(
-        0.05, description="points at or below floor_height_m + floor_margin_m are floor [m]"
+        _setting("floor_margin_m"),
+        description="points at or below floor_height_m + floor_margin_m are floor [m]",
     )
     range_min_m: NonNeg = Field(
         0.05, description="sensor-frame distance at or below which a point is no return [m]"
@@ -98,19 +114,26 @@ class PerceptionConfig(BaseModel):
         10.0, description="sensor-frame distance at or beyond which a point is dropped [m]"
     )
     self_filter_margin_m: NonNeg = Field(
-        0.05, description="points within capsule radius + this of the robot are its own [m]"
+        _setting("self_filter_margin_m"),
+        description="points within capsule radius + this of the robot are its own [m]",
     )
     voxel_size_m: Positive | None = Field(
-        None, description="optional voxel thinning cell (one point kept per voxel) [m]"
+        _setting("voxel_size_m"),
+        description="optional voxel thinning cell (one point kept per voxel) [m]",
     )
     cluster_tolerance_m: Positive = Field(
-        0.15, description="XY grid cell of the clustering; closer points are one person [m]"
+        _setting("cluster_tolerance_m"),
+        description="XY grid cell of the clustering; closer points are one person [m]",
     )
     min_cluster_points: int = Field(
-        10, ge=1, description="clusters with fewer points (after decimation) are noise [-]"
+        _setting("min_cluster_points"),
+        ge=1,
+        description="clusters with fewer points (after decimation) are noise [-]",
     )
     decimation: int = Field(
-        1, ge=1, description="organized clouds: keep every k-th row and column, first [-]"
+        _setting("decimation"),
+        ge=1,
+        description="organized clouds: keep every k-th row and column, first [-]",
     )
     ellipse_tolerance: float = Field(
         DEFAULT_TOLERANCE, gt=0.0, lt=1e-2, description="relative area optimality of ellipses [-]"
@@ -119,7 +142,7 @@ class PerceptionConfig(BaseModel):
         DEFAULT_MIN_SEMI_AXIS_M, description="smallest ellipse semi-axis (degenerate clusters) [m]"
     )
     min_valid_fraction: float = Field(
-        0.25,
+        _setting("min_valid_fraction"),
         ge=0.0,
         le=1.0,
         description="a frame with a smaller share of rays carrying information is no "
@@ -137,7 +160,9 @@ class PerceptionConfig(BaseModel):
         "body at any speed; taken off the separation like Z_d [m]",
     )
     body_depth_m: NonNeg = Field(
-        0.0, le=2.0, description="depth of a body beyond its visible surface along the ray [m]"
+        _setting("body_depth_m"),
+        le=2.0,
+        description="depth of a body beyond its visible surface along the ray [m]",
     )
     extend_footprints: bool = Field(
         True,

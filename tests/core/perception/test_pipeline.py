@@ -11,6 +11,7 @@ import pytest
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
+from svcctl.core.config.pipeline import PerceptionSettings
 from svcctl.core.perception import (
     Circle,
     Perception,
@@ -27,7 +28,10 @@ WS = Circle((0.0, 0.0), 0.94)
 
 
 def perception(camera: Any, z_d: float = 0.0, **cfg: Any) -> Perception:
-    return Perception(PerceptionConfig(**cfg), camera.base_T_sensor(), WS, z_d)
+    """The pipeline on every pixel with footprints as seen (no body depth), unless a test
+    sets otherwise: these tests check the geometry of what the camera shows."""
+    raw = {"decimation": 1, "body_depth_m": 0.0}
+    return Perception(PerceptionConfig(**(raw | cfg)), camera.base_T_sensor(), WS, z_d)
 
 
 def to_base(camera: Any, cloud: FloatArray) -> FloatArray:
@@ -199,3 +203,13 @@ def test_voxel_thinning_keeps_measured_points(
     assert thin.n_after_filters < full.n_after_filters
     # one measured point per 3 cm voxel: the footprint changes by about a voxel at most
     assert thin.raw_separation_m == pytest.approx(full.raw_separation_m, abs=0.03)
+
+
+def test_the_component_takes_the_pipeline_tables_defaults() -> None:
+    """PerceptionConfig (the resolved component) and the pipeline's [perception] table
+    (PerceptionSettings) share their fields' defaults: a library user's PerceptionConfig()
+    filters and clusters as a pipeline file without a [perception] table does."""
+    shared = set(PerceptionConfig.model_fields) & set(PerceptionSettings.model_fields)
+    assert len(shared) >= 10  # roi, floor, self-filter, voxel, clustering, validity, depth
+    component, table = PerceptionConfig(), PerceptionSettings()
+    assert {n: getattr(component, n) for n in shared} == {n: getattr(table, n) for n in shared}

@@ -102,7 +102,9 @@ def test_the_footprint_includes_the_body_behind_its_visible_side() -> None:
 def test_small_clusters_are_noise_only_beyond_the_braking_start_distance() -> None:
     """Two 3-point specks, 0.3 m and 2.0 m beyond the circle, with min_cluster_points 10 and
     the braking start distance 0.52 m: the near one is a person, the far one noise."""
-    cfg = PerceptionConfig(min_cluster_points=10, keep_small_clusters_within_m=0.52)
+    cfg = PerceptionConfig(
+        min_cluster_points=10, keep_small_clusters_within_m=0.52, body_depth_m=0.0
+    )  # footprints as seen: the distance is the specks' own
     p = Perception(cfg, np.eye(4), WS, 0.0)
     near = np.array([[0.28 + 0.46 + 0.3, 0.0, 1.0]] * 3) + np.array(
         [[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0]]
