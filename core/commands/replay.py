@@ -65,7 +65,14 @@ from ..robot.body import RobotBody
 from ..robot.profile import RobotProfile
 from ..robot.workspace import Circle
 from ..run.measured import ReplayedCapture
-from ..run.simulation import Event, Measurement, RunResult, nominal_reference, simulate
+from ..run.simulation import (
+    Event,
+    Measurement,
+    RunResult,
+    StreamTail,
+    nominal_reference,
+    simulate,
+)
 from ..sensing.synthetic import (
     as_recording,
     perception_settings,
@@ -310,8 +317,10 @@ class BagStream:
         reference: BackgroundReference | None = None,
         frame_sink: FrameSink | None = None,
         recorded: tuple[FloatArray, FloatArray] | None = None,
+        rate: MeasuredRate | None = None,
     ) -> None:
         self._frames = frames
+        self.rate = rate
         self.frame_sink = frame_sink
         self.recorded = recorded
         self.reference = reference
@@ -341,6 +350,21 @@ class BagStream:
                 config = config.model_copy(update={"decimation": 1})
             p = self._perception[key] = Perception(config, T, self.circle, self.z_d)
         return p
+
+    def finish(self) -> StreamTail:
+        """What the run adds after its loop: the clouds out of order (events), a topic slower
+        than its profile and clouds whose view changed (assumption texts)."""
+        stats = self.stats
+        notes = [self.rate.assumption] if self.rate and self.rate.assumption else []
+        if stats.view_changed:
+            notes.append(
+                f"the sensor's view changed in {stats.view_changed} of "
+                f"{stats.used + stats.view_changed} clouds (first captured at "
+                f"{stats.first_view_changed_s:.3f} s): returns beyond or missing from the "
+                "background reference (sensor moved or covered?); those clouds were no "
+                "measurement"
+            )
+        return StreamTail(list(stats.events), notes)
 
     def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
         """Every recorded cloud captured by ``t_s`` not yet returned, measured with the robot at q."""
@@ -566,8 +590,9 @@ def topic_stream(
     **options: Any,
 ) -> BagStream:
     """The :class:`BagStream` of ``span``'s topic on the replay's clock (t = 0 when its first
-    cloud arrives), with the pipeline's sensor (Z_d, t_acq); ``stride``: decode organized
-    clouds at it (:func:`decode_stride`); ``options``: BagStream's others."""
+    cloud arrives), with the pipeline's sensor (Z_d, t_acq) and the topic's measured rate;
+    ``stride``: decode organized clouds at it (:func:`decode_stride`); ``options``:
+    BagStream's others."""
     t_acq = resolved.sensor.t_acq_s
     return BagStream(
         bags.iter_clouds(span.topic, stride=stride),
@@ -578,6 +603,7 @@ def topic_stream(
         z_d_m=resolved.sensor.position_uncertainty_m,
         t_acq_s=t_acq,
         clock=CaptureClock(span.origin_s, t_acq),
+        rate=measured_rate(span, resolved.sensor),
         **options,
     )
 
@@ -661,7 +687,7 @@ def replay_bags(
             bags, span, placer, resolved, circle, stride=decode_stride(resolved),
             reference=reference, frame_sink=frame_sink, recorded=recorded,
         )  # fmt: skip
-        rate = measured_rate(span, resolved.sensor)
+        assert stream.rate is not None
         duration = span.span_s + dt
         script = ApproachScript(name=f"replay of {bags.source}", duration_s=duration)
         run = simulate(
@@ -672,21 +698,10 @@ def replay_bags(
             duration_s=duration,
             progress=progress,
             should_stop=should_stop,
-            sensor_period_s=rate.period_s,
+            sensor_period_s=stream.rate.period_s,
         )
         source = bags.source
     stats = stream.stats
-    if rate.assumption:
-        run.assumption_violations.append(rate.assumption)
-    if stats.view_changed:
-        run.assumption_violations.append(
-            f"the sensor's view changed in {stats.view_changed} of {stats.used + stats.view_changed}"
-            f" clouds (first captured at {stats.first_view_changed_s:.3f} s): returns beyond or "
-            "missing from the background reference (sensor moved or covered?); those clouds "
-            "were no measurement"
-        )
-    run.events.extend(stats.events)
-    run.events.sort(key=lambda e: e.t_s)
     section = {
         "bags": [str(p) for p in paths],
         "source": source,
@@ -709,7 +724,7 @@ def replay_bags(
         "clock": "t = 0 when the first cloud arrives (its capture + t_acq)",
         "rate": {
             "profile_hz": resolved.sensor.rate_hz,
-            "measured_hz": rate.measured_hz,
+            "measured_hz": stream.rate.measured_hz,
             "how": "(clouds - 1) / span",
         },
         "reference": None

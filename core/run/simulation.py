@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -61,6 +61,7 @@ from .monitor import (
     with_containment,
     workspace_excess_m,
 )
+from .observers import RunObserver
 from .parts import SHIPPED, RunParts
 from .separation import SeparationEstimate
 from .verdict import Assumption
@@ -89,6 +90,8 @@ class Measurement:
     #: False: the frame had too few returns to have observed anything (issue 13): no
     #: measurement; the controller keeps ageing the last one and a sensor_invalid event says so.
     valid: bool = True
+    #: The rendered cloud the separation was measured in (synthetic sensors; None otherwise).
+    cloud: NDArray[np.floating] | None = None
 
 
 class MeasurementSource(Protocol):
@@ -100,6 +103,10 @@ class MeasurementStream(Protocol):
 
     def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
         """Every measurement captured by ``t_s`` not yet returned (q: the robot, now)."""
+        ...
+
+    def finish(self) -> StreamTail:
+        """After the loop: the stream's own events and assumption texts, for the run."""
         ...
 
 
@@ -151,9 +158,14 @@ class ScheduledSensor:
                     t_cap + self.t_acq + latency,
                     reading.extra,
                     reading.valid,
+                    reading.cloud,
                 )
             )
         return out
+
+    def finish(self) -> StreamTail:
+        """A synthetic sensor adds nothing to the run (:class:`MeasurementStream`)."""
+        return StreamTail()
 
     def next_due_s(self) -> float:
         """When :meth:`due` next has a capture to take [s] (:class:`TimedStream`)."""
@@ -213,6 +225,15 @@ class Event:
 
     def as_dict(self) -> dict[str, Any]:
         return {"t_s": round(self.t_s, 6), "kind": self.kind, **self.detail}
+
+
+@dataclass
+class StreamTail:
+    """What a :class:`MeasurementStream` adds to its run after the loop (:meth:`finish`): its
+    events (a replay's clouds out of order) and assumption texts (its rate, its view)."""
+
+    events: list[Event] = field(default_factory=list)
+    assumptions: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -361,6 +382,7 @@ def simulate(
     until_task_done: bool = False,
     sensor_period_s: float | None = None,
     parts: RunParts = SHIPPED,
+    observers: Sequence[RunObserver] = (),
 ) -> RunResult:
     """Run the pipeline's scenario (or the same task with nobody when ``with_person`` is False).
 
@@ -370,12 +392,13 @@ def simulate(
     ``sensor_period_s``: the stream's measured period [s] where it differs from the profile's
     (a slower recording); only the ``sensor_stale`` threshold uses it. ``parts``: what the
     run is built from (:mod:`svcctl.core.run.parts`; mutation tests pass broken ones).
+    ``observers`` (:mod:`svcctl.core.run.observers`) see every period as the loop makes it.
 
     The loop below is the reference; its periods that need no Python object (no capture or
     delivery to handle except the ideal sensor's schedule, no event, the controller's common
     path) run compiled, many per call: :func:`common_periods_kernel` (:class:`CompiledPeriods`;
-    not with ``should_stop``, which is asked every period, nor with parts other than the
-    shipped controller and separation estimate, whose methods it transcribes).
+    not with ``should_stop``, which is asked every period, nor with observers, nor with parts
+    other than the shipped controller and separation estimate, whose methods it transcribes).
     """
     cfg = resolved.config
     ccfg = cfg.controller
@@ -414,7 +437,11 @@ def simulate(
             source = parts.rendered_source(resolved, human, circle, cfg.seed)
         stream = ScheduledSensor(source, sensor.period_s, sensor.t_acq_s, script)
     # The ideal sensor's readings depend on time alone: taken ahead, used as they are delivered.
-    schedule = stream.schedule((n_cycles - 1) * dt) if isinstance(stream, ScheduledSensor) else None
+    schedule = (
+        stream.schedule((n_cycles - 1) * dt)
+        if isinstance(stream, ScheduledSensor) and not observers  # they see each capture
+        else None
+    )
     n_sched = len(schedule.captured_s) if schedule is not None else 0
     # the loop's own reads of the schedule, on Python floats
     sched_delivered, sched_captured, sched_sep, sched_people = (
@@ -501,6 +528,7 @@ def simulate(
         and type(estimate) is SeparationEstimate  # the one it transcribes (not a mutant's)
         and not links_mode
         and should_stop is None
+        and not observers
         else None
     )  # fmt: skip
     skip_to = 0  # periods before this were run compiled
@@ -508,6 +536,7 @@ def simulate(
     backoff = 1  # after a call that ran no period, the loop keeps the next ones (doubling)
     k = 0
     interrupted = finished_early = False
+    captured: list[Measurement] = []  # the stream's captures this period
     for k in range(n_cycles):
         if k < skip_to:
             continue
@@ -539,7 +568,8 @@ def simulate(
                 estimate.update(sched_sep[j_sched], sched_captured[j_sched])
                 j_sched += 1
         else:
-            pending.extend(stream.due(t, robot.q))
+            captured = stream.due(t, robot.q)
+            pending.extend(captured)
             if len(pending) > 1 and pending[-1].delivered_s < pending[-2].delivered_s:
                 pending = deque(sorted(pending, key=lambda m: m.delivered_s))
             while pending and pending[0].delivered_s <= t + 1e-12:
@@ -640,6 +670,8 @@ def simulate(
             events.append(Event(t + dt, "task_done"))
         if k % 50 == 0:
             q_samples[k // 50] = q
+        for o in observers:
+            o.on_period(k, t, q, qd, captured)
         # 3. robot
         robot.step(out.command)
         if progress is not None and k % 1000 == 0:
@@ -735,6 +767,8 @@ def simulate(
             assumptions += fence_assumptions(resolved, person, truth.t_s[:done:10], who)
     if mon.first_violation_s is not None:
         events.append(Event(mon.first_violation_s, "violation", {"periods": mon.violations}))
+    tail = stream.finish()  # a replay's skipped clouds, its rate and view (none: synthetic)
+    events.extend(tail.events)
     events.sort(key=lambda e: e.t_s)
     columns = {name: data[:, i] for name, i in col.items()}
     _ = stopping_times  # Eq. 3 per joint is what verify-limits tabulates; here the max is logged
@@ -757,7 +791,7 @@ def simulate(
         fallbacks=fallbacks,
         task_time_s=task_time,
         task_completion=min(1.0, traj.completion(controller.tau)),
-        assumption_violations=[a.message for a in assumptions],
+        assumption_violations=[a.message for a in assumptions] + tail.assumptions,
         assumptions=assumptions,
         coverage=covs[0] if covs else None,
         coverages=covs,

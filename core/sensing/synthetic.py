@@ -182,6 +182,7 @@ class Reading:
     separation_m: float
     extra: dict[str, Any]
     valid: bool = True  # False: too few returns to have seen anything (no measurement)
+    cloud: NDArray[np.floating] | None = None  # the rendered cloud measured (None: not rendered)
 
 
 class IdealSource:
@@ -466,7 +467,7 @@ class RenderedSource:
             "from_person": result.from_person,
         }
         if not result.valid:
-            return Reading(math.nan, extra, valid=False)
+            return Reading(math.nan, extra, valid=False, cloud=cloud)
         if result.nearest is not None:
             cp = result.people[result.nearest].closest_point_xy
             extra["closest_x_m"], extra["closest_y_m"] = float(cp[0]), float(cp[1])
@@ -474,7 +475,7 @@ class RenderedSource:
             extra["regions"] = person_regions(
                 result, t_capture_s, self.perception, self.clear_m, self.near_m
             )
-        return Reading(result.separation_m, extra)
+        return Reading(result.separation_m, extra, cloud=cloud)
 
 
 def person_regions(
