@@ -8,6 +8,7 @@ and a failure leaves nothing behind. Messages must come from the typestore of th
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import struct
@@ -106,56 +107,145 @@ def _check_target(path: Path, fmt: str, force: bool) -> None:
         raise bag_error(path, f"folder {path.parent} does not exist")
 
 
-def _write_items(
-    staged: Path, target: Path, fmt: BagFormat, messages: Iterable[BagItem], compression: str
-) -> dict[str, int]:
-    """Write every item into a new bag at ``staged``; per-topic message counts.
+class BagWriter:
+    """A new bag at ``path``, written one message at a time (:meth:`write`) and moved into
+    place by :meth:`commit`: staged in a hidden temporary folder beside ``path`` until then.
+    Used as a context manager: leaving it without a commit (an error, an interruption) removes
+    the partial bag and leaves ``path`` as it was. Errors name ``path``.
 
-    Errors name ``target``, the path the caller asked for.
+    Raises:
+        BagError: (on opening) unknown format or compression, wrong name for the format,
+            ``path`` exists and not ``force``, or a folder that cannot be written.
     """
-    typestore = typestore_for(fmt)
-    writer: Rosbag1Writer | Rosbag2Writer
-    if fmt == "ros1":
-        writer = Rosbag1Writer(staged)
-        if compression != "none":
-            writer.set_compression(Rosbag1Writer.CompressionFormat[compression.upper()])
-    else:
-        plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
-        writer = Rosbag2Writer(staged, version=Rosbag2Writer.VERSION_LATEST, storage_plugin=plugin)
-        if compression == "zstd":
-            mode = CompressionMode.STORAGE if fmt == "ros2-mcap" else CompressionMode.MESSAGE
-            writer.set_compression(mode, CompressionFormat.ZSTD)
-    connections: dict[tuple[str, str], Connection] = {}
-    counts: dict[str, int] = {}
-    with writer:
-        for n, (topic, msgtype, t_ns, msg) in enumerate(messages):
-            where = f"message {n} on {topic}"
-            if getattr(msg, "__msgtype__", None) != msgtype:
-                have = getattr(msg, "__msgtype__", type(msg).__name__)
-                raise bag_error(target, f"{where} is {have}, not {msgtype}")
-            if not isinstance(t_ns, int | np.integer) or t_ns < 0:
-                raise bag_error(target, f"{where}: time {t_ns!r} is not a nanosecond count >= 0")
-            key = (topic, msgtype)
-            if key not in connections:
-                try:
-                    connections[key] = writer.add_connection(topic, msgtype, typestore=typestore)
-                except (*_WRITER_ERRORS, KeyError) as exc:
-                    raise bag_error(target, f"{where}: {describe(exc)}") from exc
-            try:
-                data = (
-                    typestore.serialize_ros1(msg, msgtype)
-                    if fmt == "ros1"
-                    else typestore.serialize_cdr(msg, msgtype)
+
+    def __init__(
+        self, path: Path, fmt: BagFormat, force: bool = False, compression: str = "none"
+    ) -> None:
+        path = Path(path)
+        _check_target(path, fmt, force)
+        check_compression(path, fmt, compression)
+        self.path, self.fmt, self.force = path, fmt, force
+        try:
+            self._stage = Path(
+                tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+            )
+        except OSError as exc:
+            raise bag_error(path, f"cannot write beside it: {describe(exc)}") from exc
+        self._typestore = typestore_for(fmt)
+        self._connections: dict[tuple[str, str], Connection] = {}
+        self.counts: dict[str, int] = {}
+        self._n = 0
+        writer: Rosbag1Writer | Rosbag2Writer
+        staged = self._stage / path.name
+        try:
+            if fmt == "ros1":
+                writer = Rosbag1Writer(staged)
+                if compression != "none":
+                    writer.set_compression(Rosbag1Writer.CompressionFormat[compression.upper()])
+            else:
+                plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
+                writer = Rosbag2Writer(
+                    staged, version=Rosbag2Writer.VERSION_LATEST, storage_plugin=plugin
                 )
-            except _SERIALIZE_ERRORS as exc:
+                if compression == "zstd":
+                    mode = (
+                        CompressionMode.STORAGE if fmt == "ros2-mcap" else CompressionMode.MESSAGE
+                    )
+                    writer.set_compression(mode, CompressionFormat.ZSTD)
+            writer.open()
+        except _WRITER_ERRORS as exc:
+            self.discard()
+            raise bag_error(path, f"cannot write bag: {describe(exc)}") from exc
+        except BaseException:
+            self.discard()
+            raise
+        self._writer: Rosbag1Writer | Rosbag2Writer | None = writer
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.discard()  # after a commit: nothing left to remove
+
+    def write(self, topic: str, msgtype: str, t_ns: int, msg: Any) -> None:
+        """Append one message (receive time ``t_ns`` [ns]).
+
+        Raises:
+            BagError: a message of another type or typestore, a bad time, a failed write.
+        """
+        target, fmt, typestore, writer = self.path, self.fmt, self._typestore, self._writer
+        assert writer is not None, "written after commit or discard"
+        where = f"message {self._n} on {topic}"
+        self._n += 1
+        if getattr(msg, "__msgtype__", None) != msgtype:
+            have = getattr(msg, "__msgtype__", type(msg).__name__)
+            raise bag_error(target, f"{where} is {have}, not {msgtype}")
+        if not isinstance(t_ns, int | np.integer) or t_ns < 0:
+            raise bag_error(target, f"{where}: time {t_ns!r} is not a nanosecond count >= 0")
+        key = (topic, msgtype)
+        if key not in self._connections:
+            try:
+                self._connections[key] = writer.add_connection(topic, msgtype, typestore=typestore)
+            except (*_WRITER_ERRORS, KeyError) as exc:
+                raise bag_error(target, f"{where}: {describe(exc)}") from exc
+        try:
+            data = (
+                typestore.serialize_ros1(msg, msgtype)
+                if fmt == "ros1"
+                else typestore.serialize_cdr(msg, msgtype)
+            )
+        except _SERIALIZE_ERRORS as exc:
+            raise bag_error(
+                target,
+                f"{where} cannot be serialised as {fmt} {msgtype} ({describe(exc)}); "
+                f"build it with typestore_for({fmt!r})",
+            ) from exc
+        try:
+            writer.write(self._connections[key], int(t_ns), data)
+        except _WRITER_ERRORS as exc:
+            raise bag_error(target, f"cannot write bag: {describe(exc)}") from exc
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def commit(self) -> WrittenBag:
+        """Close the bag and move it into place (an existing one is replaced only with
+        ``force``).
+
+        Raises:
+            BagError: closing or moving fails, or ``path`` appeared meanwhile (without ``force``).
+        """
+        path, stage, writer = self.path, self._stage, self._writer
+        assert writer is not None, "committed twice or after discard"
+        self._writer = None
+        try:
+            try:
+                writer.close()
+            except _WRITER_ERRORS as exc:
+                raise bag_error(path, f"cannot write bag: {describe(exc)}") from exc
+            if path.exists() or path.is_symlink():
+                if not self.force:  # appeared while we were writing
+                    raise bag_error(
+                        path, "exists already; not overwriting (use --force to replace it)"
+                    )
+                os.replace(path, stage / "replaced")
+            try:
+                os.replace(stage / path.name, path)
+            except OSError as exc:
+                if (stage / "replaced").exists():
+                    os.replace(stage / "replaced", path)
                 raise bag_error(
-                    target,
-                    f"{where} cannot be serialised as {fmt} {msgtype} ({describe(exc)}); "
-                    f"build it with typestore_for({fmt!r})",
+                    path, f"cannot move the written bag into place: {describe(exc)}"
                 ) from exc
-            writer.write(connections[key], int(t_ns), data)
-            counts[topic] = counts.get(topic, 0) + 1
-    return counts
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+        return WrittenBag(path, self.fmt, sum(self.counts.values()), dict(self.counts))
+
+    def discard(self) -> None:
+        """Remove the partial bag (nothing after a commit)."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            with contextlib.suppress(*_WRITER_ERRORS):  # thrown away: its close may fail
+                writer.close()
+        shutil.rmtree(self._stage, ignore_errors=True)
 
 
 def write_bag(
@@ -169,41 +259,17 @@ def write_bag(
 
     The bag is written into a hidden temporary folder beside ``path`` and renamed into place
     once complete (an existing bag is replaced only with ``force``, and only then); on any
-    error the partial bag is removed and ``path`` is left as it was. ``compression`` is one of
-    :data:`COMPRESSIONS` for the format.
+    error the partial bag is removed and ``path`` is left as it was (:class:`BagWriter`).
+    ``compression`` is one of :data:`COMPRESSIONS` for the format.
 
     Raises:
         BagError: unknown format or compression, wrong name for the format, ``path`` exists and not
             ``force``, a message of another type or typestore, or a write that fails.
     """
-    path = Path(path)
-    _check_target(path, fmt, force)
-    check_compression(path, fmt, compression)
-    try:
-        stage = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
-    except OSError as exc:
-        raise bag_error(path, f"cannot write beside it: {describe(exc)}") from exc
-    try:
-        staged = stage / path.name
-        try:
-            counts = _write_items(staged, path, fmt, messages, compression)
-        except _WRITER_ERRORS as exc:
-            raise bag_error(path, f"cannot write bag: {describe(exc)}") from exc
-        if path.exists() or path.is_symlink():
-            if not force:  # appeared while we were writing
-                raise bag_error(path, "exists already; not overwriting (use --force to replace it)")
-            os.replace(path, stage / "replaced")
-        try:
-            os.replace(staged, path)
-        except OSError as exc:
-            if (stage / "replaced").exists():
-                os.replace(stage / "replaced", path)
-            raise bag_error(
-                path, f"cannot move the written bag into place: {describe(exc)}"
-            ) from exc
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return WrittenBag(path, fmt, sum(counts.values()), counts)
+    with BagWriter(path, fmt, force, compression) as bag:
+        for item in messages:
+            bag.write(*item)
+        return bag.commit()
 
 
 # --- message builders, each in the typestore of the target format -------------------------

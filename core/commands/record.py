@@ -1,13 +1,11 @@
 """`svcctl record`: render a scripted approach with a synthetic sensor into a rosbag.
 
-Two passes over one deterministic run, so the bag holds exactly what ``simulate`` saw:
-
-1. ``simulate`` runs the pipeline with the script (the nominal run first for the workspace
-   circle, as :func:`~svcctl.core.run.simulation.run_pipeline` does);
-2. the sensor schedule is played again against the run's joint positions: at each control
-   period ``t_k`` the same :class:`~svcctl.core.run.simulation.ScheduledSensor` is asked what is due
-   with the robot at ``q(t_k)``, so every capture renders the same person, robot and noise draw
-   as in pass 1; the rendered clouds are written as they come (the bag is never held in memory).
+One pass: ``simulate`` runs the pipeline with the script (the nominal run first for the
+workspace circle, as :func:`~svcctl.core.run.simulation.run_pipeline` does) and a
+:class:`BagRecorder` observing it (:mod:`svcctl.core.run.observers`) writes every message as
+the loop makes it, so the bag holds exactly the clouds ``simulate`` measured (each capture's
+rendered cloud, with the person, robot and noise draw of that period); the bag is never held
+in memory.
 
 Topics (stamps on a simulated clock: run time ``t`` is stamp ``t + CLOCK_OFFSET_S``):
 
@@ -28,7 +26,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +37,7 @@ from numpy.typing import NDArray
 from ..bags.messages import BAG_FORMATS, BagFormat
 from ..bags.writer import (
     BagItem,
+    BagWriter,
     FrameTransform,
     WrittenBag,
     _check_target,
@@ -47,14 +46,12 @@ from ..bags.writer import (
     pointcloud2_message,
     pose_stamped_message,
     tf_message,
-    write_bag,
 )
 from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipeline
 from ..config.scenario import human_heading, human_xy
 from ..errors import InputError
-from ..perception.pipeline import Perception, PerceptionResult
-from ..robot.body import Capsules
 from ..robot.workspace import Circle
+from ..run.observers import Capture
 from ..run.simulation import (
     RunResult,
     ScheduledSensor,
@@ -86,26 +83,6 @@ class RecordingInterrupted(Exception):
 def _ns(t_s: float) -> int:
     """Run time [s] -> stamp [ns] on the simulated clock."""
     return _OFFSET_NS + round(t_s * 1e9)
-
-
-class _CloudTap(Perception):
-    """The sensor's perception, keeping every cloud it is given (in the order given)."""
-
-    def __init__(self, inner: Perception) -> None:
-        super().__init__(
-            inner.config, inner.base_T_sensor, inner.workspace, inner.position_uncertainty_m
-        )
-        self.clouds: list[NDArray[np.floating]] = []
-
-    def process(
-        self,
-        cloud: NDArray[np.floating],
-        robot_capsules: Capsules | None,
-        candidates: NDArray[np.bool_] | None = None,
-        captured_s: float | None = None,
-    ) -> PerceptionResult:
-        self.clouds.append(cloud)
-        return super().process(cloud, robot_capsules, candidates, captured_s)
 
 
 @dataclass(frozen=True)
@@ -146,109 +123,148 @@ def _check_sensor(resolved: ResolvedPipeline) -> None:
         )
 
 
-def _messages(
-    resolved: ResolvedPipeline,
-    run: RunResult,
-    circle: Circle,
-    fmt: BagFormat,
-    *,
-    with_robot: bool,
-    start_s: float,
-    decimation: int,
-    joint_state_rate_hz: float,
-    captures: list[RecordedCapture],
-    progress: Callable[[int, int], None] | None,
-) -> Iterator[BagItem]:
-    """Pass 2 (module docstring): every message of the bag, in receive-time order."""
-    cfg, sensor, script = resolved.config, resolved.sensor, resolved.scenario
-    assert sensor.extrinsic is not None
-    dt, period, t_acq = cfg.controller.dt_s, sensor.period_s, sensor.t_acq_s
-    spec = script.human
-    source = RenderedSource(resolved, make_people(script.people), circle, cfg.seed)
-    tap = _CloudTap(source.perception)
-    source.perception = tap
-    schedule = ScheduledSensor(source, period, t_acq, script)
-    n = resolved.robot.n
-    q_all = np.column_stack([run.columns[f"q_{i + 1}"] for i in range(n)])
-    qd_all = np.column_stack([run.columns[f"qd_{i + 1}"] for i in range(n)])
-    names = resolved.robot.joint_names
-    base = base_frame(resolved.robot)
-    topic = cloud_topic(sensor.name)
-    t_first = max(start_s, 0.0) - t_acq - 1e-9  # nothing stamped earlier is written
-    js_every = max(1, round(1.0 / (joint_state_rate_hz * dt)))
-    tf_static = FrameTransform(
-        sensor.extrinsic.parent_frame, sensor.frame_id, sensor.extrinsic.matrix()
-    )
-    t0 = max(start_s, 0.0) - t_acq
-    yield (
-        TF_STATIC_TOPIC,
-        "tf2_msgs/msg/TFMessage",
-        _ns(t0),
-        tf_message(fmt, [tf_static], stamp_ns=_ns(t0)),
-    )
-    pending: list[tuple[int, int, BagItem]] = []  # (receive ns, sequence, item)
-    seq = 0
-    j_pose = 0
-    for k in range(run.cycles):
-        t = k * dt
-        for m in schedule.due(t, q_all[k]):
-            cloud = tap.clouds.pop(0)
-            if m.captured_s < t_first:
-                continue
-            if decimation > 1 and cloud.ndim == 3:
-                cloud = cloud[::decimation, ::decimation]
-            msg = pointcloud2_message(
-                fmt, cloud, stamp_ns=_ns(m.captured_s), frame_id=sensor.frame_id, point_step=12
+class BagRecorder:
+    """A :class:`~svcctl.core.run.observers.RunObserver` writing the bag as the run goes.
+
+    Each period (module docstring): the captures the run's sensor took (their clouds), the
+    person's poses captured by now, with ``with_robot`` the joint state; every message is
+    written once its receive time is reached (in receive-time order; the same time: in the
+    order made). ``render``: the run's sensor renders nothing (nobody in the script: an ideal
+    reading), so the recorder renders the clouds of its captures itself, on the run's schedule,
+    with the robot where the run has it. :meth:`finish` writes what is left and moves the bag
+    into place; without it (``with`` block left) nothing is written.
+    """
+
+    def __init__(
+        self,
+        bag: BagWriter,
+        resolved: ResolvedPipeline,
+        circle: Circle,
+        *,
+        with_robot: bool,
+        start_s: float,
+        decimation: int,
+        joint_state_rate_hz: float,
+    ) -> None:
+        cfg, sensor, script = resolved.config, resolved.sensor, resolved.scenario
+        assert sensor.extrinsic is not None
+        self.bag, self.fmt = bag, bag.fmt
+        self.dt, self.period, self.t_acq = cfg.controller.dt_s, sensor.period_s, sensor.t_acq_s
+        self.spec = script.human
+        self.render = (
+            ScheduledSensor(
+                RenderedSource(resolved, make_people(script.people), circle, cfg.seed),
+                self.period, self.t_acq, script,
             )
-            item = (topic, "sensor_msgs/msg/PointCloud2", _ns(m.delivered_s), msg)
-            heapq.heappush(pending, (_ns(m.delivered_s), seq, item))
-            seq += 1
-            captures.append(
+            if not script.people
+            else None
+        )  # fmt: skip
+        self.names = resolved.robot.joint_names
+        self.base = base_frame(resolved.robot)
+        self.topic, self.frame_id = cloud_topic(sensor.name), sensor.frame_id
+        self.with_robot, self.start_s, self.decimation = with_robot, start_s, decimation
+        self.t_first = max(start_s, 0.0) - self.t_acq - 1e-9  # nothing stamped earlier
+        self.js_every = max(1, round(1.0 / (joint_state_rate_hz * self.dt)))
+        self.captures: list[RecordedCapture] = []
+        self.pending: list[tuple[int, int, BagItem]] = []  # (receive ns, sequence, item)
+        self.seq = self.j_pose = 0
+        tf_static = FrameTransform(
+            sensor.extrinsic.parent_frame, sensor.frame_id, sensor.extrinsic.matrix()
+        )
+        t0 = _ns(max(start_s, 0.0) - self.t_acq)
+        bag.write(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", t0,
+                  tf_message(self.fmt, [tf_static], stamp_ns=t0))  # fmt: skip
+
+    def _push(self, item: BagItem) -> None:
+        heapq.heappush(self.pending, (item[2], self.seq, item))
+        self.seq += 1
+
+    def on_period(
+        self, k: int, t: float, q: FloatArray, qd: FloatArray, captured: Sequence[Capture]
+    ) -> None:
+        """:class:`~svcctl.core.run.observers.RunObserver`: period ``k``'s messages."""
+        fmt = self.fmt
+        for m in captured if self.render is None else self.render.due(t, q):
+            cloud = m.cloud
+            assert cloud is not None, "a rendering sensor's capture without its cloud"
+            if m.captured_s < self.t_first:
+                continue
+            if self.decimation > 1 and cloud.ndim == 3:
+                cloud = cloud[:: self.decimation, :: self.decimation]
+            msg = pointcloud2_message(
+                fmt, cloud, stamp_ns=_ns(m.captured_s), frame_id=self.frame_id, point_step=12
+            )
+            self._push((self.topic, "sensor_msgs/msg/PointCloud2", _ns(m.delivered_s), msg))
+            self.captures.append(
                 RecordedCapture(
                     m.captured_s, m.delivered_s, m.separation_m, int(np.prod(cloud.shape[:-1]))
                 )
             )
-        while spec is not None and j_pose * period - t_acq <= t + 1e-12:
-            t_cap = j_pose * period - t_acq
-            j_pose += 1
-            if t_cap < t_first:
+        spec = self.spec
+        while spec is not None and self.j_pose * self.period - self.t_acq <= t + 1e-12:
+            t_cap = self.j_pose * self.period - self.t_acq
+            self.j_pose += 1
+            if t_cap < self.t_first:
                 continue
             xy = human_xy(spec, max(t_cap, 0.0))
             h = human_heading(spec, max(t_cap, 0.0))
             pose = pose_stamped_message(
                 fmt,
                 stamp_ns=_ns(t_cap),
-                frame_id=base,
+                frame_id=self.base,
                 position=(float(xy[0]), float(xy[1]), 0.0),
                 orientation_xyzw=(0.0, 0.0, math.sin(h / 2), math.cos(h / 2)),
             )
-            heapq.heappush(
-                pending,
-                (
-                    _ns(t_cap),
-                    seq,
-                    (PERSON_TOPIC, "geometry_msgs/msg/PoseStamped", _ns(t_cap), pose),
-                ),
-            )
-            seq += 1
-        if with_robot and k % js_every == 0 and t >= start_s - 1e-9:
+            self._push((PERSON_TOPIC, "geometry_msgs/msg/PoseStamped", _ns(t_cap), pose))
+        if self.with_robot and k % self.js_every == 0 and t >= self.start_s - 1e-9:
             js = joint_state_message(
-                fmt, stamp_ns=_ns(t), names=names, position=q_all[k], velocity=qd_all[k]
+                fmt, stamp_ns=_ns(t), names=self.names, position=q, velocity=qd
             )
-            heapq.heappush(
-                pending,
-                (_ns(t), seq, (JOINT_STATES_TOPIC, "sensor_msgs/msg/JointState", _ns(t), js)),
+            self._push((JOINT_STATES_TOPIC, "sensor_msgs/msg/JointState", _ns(t), js))
+        self._flush(_ns(t))
+
+    def _flush(self, now_ns: float) -> None:
+        while self.pending and self.pending[0][0] <= now_ns:
+            self.bag.write(*heapq.heappop(self.pending)[2])
+
+    def finish(self) -> WrittenBag:
+        """The messages still in flight, then the bag moved into place."""
+        self._flush(math.inf)
+        return self.bag.commit()
+
+
+def _record(
+    resolved: ResolvedPipeline,
+    out: Path,
+    fmt: BagFormat,
+    *,
+    force: bool,
+    compression: str = "none",
+    duration_s: float,
+    should_stop: Callable[[], bool] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    **options: Any,
+) -> RecordResult:
+    """The nominal run (the workspace circle), then the run with the bag written as it goes
+    (:class:`BagRecorder`; ``options``: its own)."""
+    nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
+    circle = nominal_workspace_circle(resolved, nominal)
+    dt = resolved.config.controller.dt_s
+    with BagWriter(out, fmt, force=force, compression=compression) as bag:
+        recorder = BagRecorder(bag, resolved, circle, **options)
+        run = simulate(
+            resolved, circle=circle, duration_s=duration_s, should_stop=should_stop,
+            progress=(lambda d, t: progress("record", d, t)) if progress else None,
+            observers=[recorder],
+        )  # fmt: skip
+        if not run.complete:
+            raise RecordingInterrupted(
+                f"interrupted at t = {run.cycles * dt:.3f} s; {out} not written"
             )
-            seq += 1
-        now = _ns(t)
-        while pending and pending[0][0] <= now:
-            yield heapq.heappop(pending)[2]
-        if progress is not None and k % 1000 == 0:
-            progress(k, run.cycles)
-    while pending:
-        yield heapq.heappop(pending)[2]
-    if progress is not None:
-        progress(run.cycles, run.cycles)
+        written = recorder.finish()
+    return RecordResult(
+        written, run, circle, recorder.captures, cloud_topic(resolved.sensor.name), run.cycles * dt
+    )
 
 
 def record_script(
@@ -276,7 +292,7 @@ def record_script(
     ``start_s`` on are written; ``decimation`` keeps every k-th row and column of a
     depth camera's cloud (smaller bags; then not the cloud simulate saw); ``compression``
     (``lz4`` / ``bz2`` for ROS 1, ``zstd`` for ROS 2) keeps the clouds exact. ``progress`` gets
-    (phase, done, total) with phase ``"simulate"`` or ``"write"``.
+    (phase, done, total) with phase ``"record"`` (the run, its bag written as it goes).
 
     Raises:
         InputError: a bad script, pipeline or sensor profile (one that renders nothing), a bad
@@ -315,47 +331,11 @@ def record_script(
             field="start",
         )
 
-    nominal = simulate(resolved, with_person=False, circle=Circle((0.0, 0.0), 0.0))
-    circle = nominal_workspace_circle(resolved, nominal)
-    run = simulate(
-        resolved,
-        circle=circle,
-        duration_s=duration,
-        progress=(lambda d, t: progress("simulate", d, t)) if progress else None,
-        should_stop=should_stop,
-    )
-    if not run.complete:
-        raise RecordingInterrupted(
-            f"interrupted at t = {run.cycles * resolved.config.controller.dt_s:.3f} s; {out} not written"
-        )
-    captures: list[RecordedCapture] = []
-    items = _messages(
-        resolved,
-        run,
-        circle,
-        fmt,
-        with_robot=with_robot,
-        start_s=start_s,
-        decimation=decimation,
-        joint_state_rate_hz=joint_state_rate_hz,
-        captures=captures,
-        progress=(lambda d, t: progress("write", d, t)) if progress else None,
-    )
-    bag = write_bag(out, fmt, _stoppable(items, should_stop), force=force, compression=compression)
-    dt = resolved.config.controller.dt_s
-    return RecordResult(
-        bag, run, circle, captures, cloud_topic(resolved.sensor.name), run.cycles * dt
-    )
-
-
-def _stoppable(
-    items: Iterator[BagItem], should_stop: Callable[[], bool] | None
-) -> Iterator[BagItem]:
-    """``items``, raising :class:`RecordingInterrupted` (write_bag then removes its partial bag)."""
-    for item in items:
-        if should_stop is not None and should_stop():
-            raise RecordingInterrupted("interrupted while writing; nothing was written")
-        yield item
+    return _record(
+        resolved, out, fmt, force=force, compression=compression, duration_s=duration,
+        should_stop=should_stop, progress=progress, with_robot=with_robot, start_s=start_s,
+        decimation=decimation, joint_state_rate_hz=joint_state_rate_hz,
+    )  # fmt: skip
 
 
 def bench_recording(resolved: ResolvedPipeline, path: Path, duration_s: float) -> RecordResult:
@@ -364,7 +344,7 @@ def bench_recording(resolved: ResolvedPipeline, path: Path, duration_s: float) -
     What a real Kinect v2 driver publishes: organized 512 x 424 clouds at 30 Hz (about 2.6 MB
     each), rendered with ``perception.render_decimated = false`` (every pixel, not the 1/k
     camera ``simulate`` renders by default), so the timed replay decodes and decimates full
-    frames. ``record_script``'s two passes (module docstring) on that pipeline; the bag at
+    frames. ``record_script``'s one pass (module docstring) on that pipeline; the bag at
     ``path`` (``.bag``: ROS 1, else ROS 2 MCAP) is replaced if it exists.
     """
     full = resolve_pipeline(
@@ -377,14 +357,7 @@ def bench_recording(resolved: ResolvedPipeline, path: Path, duration_s: float) -
     )
     _check_sensor(full)
     fmt: BagFormat = "ros1" if path.suffix == ".bag" else "ros2-mcap"
-    nominal = simulate(full, with_person=False, circle=Circle((0.0, 0.0), 0.0))
-    circle = nominal_workspace_circle(full, nominal)
-    run = simulate(full, circle=circle, duration_s=duration_s)
-    captures: list[RecordedCapture] = []
-    items = _messages(
-        full, run, circle, fmt, with_robot=False, start_s=0.0, decimation=1,
-        joint_state_rate_hz=100.0, captures=captures, progress=None,
+    return _record(
+        full, path, fmt, force=True, duration_s=duration_s, with_robot=False, start_s=0.0,
+        decimation=1, joint_state_rate_hz=100.0, progress=None,
     )  # fmt: skip
-    bag = write_bag(path, fmt, items, force=True)
-    dt = full.config.controller.dt_s
-    return RecordResult(bag, run, circle, captures, cloud_topic(full.sensor.name), run.cycles * dt)

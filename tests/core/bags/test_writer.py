@@ -14,6 +14,7 @@ from svcctl.core.bags.reader import open_bags
 from svcctl.core.bags.tf import transform_matrix
 from svcctl.core.bags.writer import (
     BagItem,
+    BagWriter,
     FrameTransform,
     joint_state_message,
     laserscan_message,
@@ -166,6 +167,28 @@ def test_failure_midway_leaves_nothing_behind(
     if existing:  # the old bag survives intact
         with open_bags([out]) as bags:
             assert len(list(bags.iter_clouds("/camera/points"))) == 1
+
+
+@pytest.mark.parametrize("fmt", BAG_FORMATS)
+def test_a_bag_written_message_by_message_appears_once_committed(
+    tmp_path: Path, fmt: BagFormat
+) -> None:
+    out = tmp_path / NAMES[fmt]
+    with BagWriter(out, fmt) as bag:
+        for item in recording(fmt, n=2):
+            bag.write(*item)
+            assert not out.exists()  # staged beside it until the commit
+        written = bag.commit()
+    assert written.topics == {
+        "/tf_static": 1, "/camera/points": 2, "/joint_states": 2, "/human/pose": 2, "/scan": 1,
+    }  # fmt: skip
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+    with open_bags([out]) as bags:
+        assert len(list(bags.iter_clouds("/camera/points"))) == 2
+    with BagWriter(tmp_path / ("left.bag" if fmt == "ros1" else "left"), fmt) as bag:
+        for item in recording(fmt, n=1):
+            bag.write(*item)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # no commit: nothing
 
 
 def test_message_from_the_wrong_typestore_is_named(tmp_path: Path) -> None:

@@ -15,6 +15,7 @@ from svcctl.core.commands.record import CLOCK_OFFSET_S, RecordingInterrupted, re
 from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.config.scenario import human_xy
 from svcctl.core.errors import BagError, InputError
+from svcctl.core.sensing.laser_scanner import LaserScanner
 
 SCRIPT = cylinder_script("walk", 1.0, [(0.0, (2.0, 0.3)), (1.0, (1.5, 0.3))])
 
@@ -118,6 +119,43 @@ def test_an_interrupted_recording_writes_nothing(inputs: Path) -> None:
         )  # fmt: skip
     assert not bag.exists()
     assert list(inputs.glob(".stop.bag*")) == []
+
+
+@pytest.mark.parametrize("people", [True, False])
+def test_each_capture_is_rendered_once_in_the_run_that_writes_it(
+    inputs: Path, monkeypatch: pytest.MonkeyPatch, people: bool
+) -> None:
+    """One pass: the run's sensor renders each capture and the bag gets that cloud; with
+    nobody in the script the run reads an ideal sensor, so the recorder renders the room."""
+    if not people:
+        (inputs / "walk.toml").write_text('name = "empty"\nduration_s = 1.0\n')
+    scans = []
+    real = LaserScanner.scan_rays
+
+    def counted(self: LaserScanner, *args: object, **kwargs: object) -> np.ndarray:
+        out = real(self, *args, **kwargs)  # type: ignore[arg-type]
+        scans.append(out)
+        return out
+
+    monkeypatch.setattr(LaserScanner, "scan_rays", counted)
+    bag = inputs / "once.bag"
+    rec = record_script(inputs / "walk.toml", bag, "ros1", pipeline=inputs / "pipe.toml")
+    assert len(scans) == len(rec.captures) == rec.bag.topics["/laser-scanner/points"] == 26
+    with open_bags([bag]) as bags:
+        clouds = list(bags.iter_clouds())
+    for scan, cloud in zip(scans, clouds, strict=True):  # the scan's returns, in order
+        np.testing.assert_array_equal(cloud.points, scan[np.isfinite(scan).all(axis=-1)])
+
+
+def test_a_recording_stopped_midway_leaves_nothing(inputs: Path) -> None:
+    asked = iter(range(10**6))
+    bag = inputs / "mid.bag"
+    with pytest.raises(RecordingInterrupted, match=r"interrupted at t = 0\.300 s; .*not written"):
+        record_script(
+            inputs / "walk.toml", bag, "ros1", with_robot=True, pipeline=inputs / "pipe.toml",
+            should_stop=lambda: next(asked) >= 300,
+        )  # fmt: skip
+    assert sorted(p.name for p in inputs.iterdir()) == ["pipe.toml", "walk.toml"]
 
 
 def test_bad_options_are_input_errors(inputs: Path) -> None:
