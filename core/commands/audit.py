@@ -48,8 +48,9 @@ from ..robot.body import RobotBody
 from ..robot.workspace import Circle, workspace_circle_auto
 from ..run.measured import ReplayedCapture, judge_measured
 from ..run.monitor import joint_braking_s
+from ..run.observers import Measurement
 from ..run.separation import SeparationEstimate
-from ..run.simulation import REST_SPEED, Event, Measurement
+from ..run.simulation import REST_SPEED, Event
 from ..sensing.synthetic import as_recording, limb_reach_m, limb_reach_source
 from .replay import (
     MAX_ORDER_EVENTS,

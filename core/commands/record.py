@@ -51,7 +51,7 @@ from ..config.pipeline import PipelineOverrides, ResolvedPipeline, resolve_pipel
 from ..config.scenario import human_heading, human_xy
 from ..errors import InputError
 from ..robot.workspace import Circle
-from ..run.observers import Capture
+from ..run.observers import Measurement
 from ..run.simulation import (
     RunResult,
     ScheduledSensor,
@@ -180,7 +180,7 @@ class BagRecorder:
         self.seq += 1
 
     def on_period(
-        self, k: int, t: float, q: FloatArray, qd: FloatArray, captured: Sequence[Capture]
+        self, k: int, t: float, q: FloatArray, qd: FloatArray, captured: Sequence[Measurement]
     ) -> None:
         """:class:`~svcctl.core.run.observers.RunObserver`: period ``k``'s messages."""
         fmt = self.fmt

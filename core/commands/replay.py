@@ -65,14 +65,8 @@ from ..robot.body import RobotBody
 from ..robot.profile import RobotProfile
 from ..robot.workspace import Circle
 from ..run.measured import ReplayedCapture
-from ..run.simulation import (
-    Event,
-    Measurement,
-    RunResult,
-    StreamTail,
-    nominal_reference,
-    simulate,
-)
+from ..run.observers import Measurement
+from ..run.simulation import Event, RunResult, StreamTail, nominal_reference, simulate
 from ..sensing.synthetic import (
     as_recording,
     perception_settings,

@@ -61,7 +61,7 @@ from .monitor import (
     with_containment,
     workspace_excess_m,
 )
-from .observers import RunObserver
+from .observers import Measurement, RunObserver
 from .parts import SHIPPED, RunParts
 from .separation import SeparationEstimate
 from .verdict import Assumption
@@ -77,21 +77,6 @@ RELEASE_HOLD_S = 0.25
 #: After compiled calls that ran no period, the loop runs up to this many periods itself
 #: before it tries again (only speed depends on it: both paths give the same bits).
 MAX_BACKOFF = 16
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """One sensor reading in flight: separation [m] (inf: nobody), capture and arrival [s]."""
-
-    separation_m: float
-    captured_s: float
-    delivered_s: float
-    extra: dict[str, Any] = field(default_factory=dict)
-    #: False: the frame had too few returns to have observed anything (issue 13): no
-    #: measurement; the controller keeps ageing the last one and a sensor_invalid event says so.
-    valid: bool = True
-    #: The rendered cloud the separation was measured in (synthetic sensors; None otherwise).
-    cloud: NDArray[np.floating] | None = None
 
 
 class MeasurementSource(Protocol):

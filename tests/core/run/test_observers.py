@@ -11,7 +11,7 @@ import pytest
 from support import cylinder_script
 
 from svcctl.core.config.pipeline import resolve_pipeline
-from svcctl.core.run.observers import Capture
+from svcctl.core.run.observers import Measurement
 from svcctl.core.run.simulation import RunResult, nominal_reference, simulate
 
 
@@ -23,7 +23,7 @@ class Log:
         self.captures: list[tuple[int, float, float, bool]] = []
 
     def on_period(
-        self, k: int, t_s: float, q: np.ndarray, qd: np.ndarray, captured: Sequence[Capture]
+        self, k: int, t_s: float, q: np.ndarray, qd: np.ndarray, captured: Sequence[Measurement]
     ) -> None:
         self.periods.append((k, t_s, q.copy(), qd.copy()))
         self.captures += [(k, c.captured_s, c.delivered_s, c.cloud is not None) for c in captured]
@@ -63,5 +63,6 @@ def test_an_observer_sees_every_period_and_capture_and_changes_nothing(
     np.testing.assert_array_equal(seen[: len(used)], used[:, :2])
     dt = resolved.config.controller.dt_s
     for k, cap, _, _ in log.captures:  # due at k, not before
-        assert cap <= k * dt + 1e-12 and (k == 0 or cap > (k - 1) * dt + 1e-12)
+        assert cap <= k * dt + 1e-12
+        assert k == 0 or cap > (k - 1) * dt + 1e-12
     assert {cloud for *_, cloud in log.captures} == {sensor != "ideal"}
