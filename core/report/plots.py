@@ -750,6 +750,8 @@ def write_summary_markdown(report: Mapping[str, Any], path: Path, plots: list[st
             )
     if pipeline.get("robot") is not None:
         info.append(("Robot", _fmt(pipeline.get("robot"))))
+    for role, name in (pipeline.get("parts") or {}).items():
+        info.append((f"NOT SHIPPED: {role}", f"`{name}` (this verdict is about that part)"))
     if pipeline.get("mode") is not None:
         info.append(("Controller mode", _fmt(pipeline.get("mode"))))
     if "dt_s" in pipeline:

@@ -98,6 +98,11 @@ class PipelineInfo(_Open):
     )
     limb_reach_source: str | None = Field(None, description="where C comes from")
     config: dict[str, Any] = Field(description="the resolved pipeline, as a pipeline file")
+    parts: dict[str, str] | None = Field(
+        None,
+        description="only when the run was built from parts other than svcctl's shipped ones "
+        "(run_pipeline(parts=...)): the role of each and its constructor's qualified name",
+    )
 
 
 class Report(_Open):

@@ -147,6 +147,8 @@ def build_report(
             },
         }
     )
+    if run.parts:  # built from other parts than svcctl's (mutation tests, a library user's)
+        doc["pipeline"]["parts"] = dict(run.parts)
     if measured is not None:
         summary = doc["summary"]
         seps = [c.separation_m for c in measured.captures if math.isfinite(c.separation_m)]

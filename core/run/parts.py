@@ -9,8 +9,9 @@ and show that the independent monitor catches them.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from ..control.controller import Controller
 from ..control.links import LinkBounds
@@ -34,3 +35,23 @@ class RunParts:
 
 #: The shipped parts.
 SHIPPED = RunParts()
+
+
+def non_shipped(parts: RunParts) -> dict[str, str]:
+    """The parts of ``parts`` that are not the shipped ones, by role: the qualified name of
+    each constructor (empty: everything shipped). A report names them, so that a verdict on a
+    run built from other parts never reads as svcctl's own."""
+    out = {}
+    for f in fields(RunParts):
+        part, shipped = getattr(parts, f.name), getattr(SHIPPED, f.name)
+        if part is not shipped:
+            out[f.name] = _qualified(part)
+    return out
+
+
+def _qualified(part: object) -> str:
+    """``module.QualName`` of a constructor; a ``functools.partial`` names what it wraps."""
+    if isinstance(part, functools.partial):
+        return f"{_qualified(part.func)}(partial)"
+    obj = part if hasattr(part, "__qualname__") else type(part)
+    return f"{obj.__module__}.{obj.__qualname__}"

@@ -62,7 +62,7 @@ from .monitor import (
     workspace_excess_m,
 )
 from .observers import Measurement, RunObserver
-from .parts import SHIPPED, RunParts
+from .parts import SHIPPED, RunParts, non_shipped
 from .separation import SeparationEstimate
 from .verdict import Assumption
 
@@ -252,6 +252,9 @@ class RunResult:
     #: or, replaying adaptive-links (no true body), ``links-measured-clearance``: the circle
     #: criterion's roll-out against the measured clearance of the nearest link's envelope.
     monitor_criterion: str = "workspace-circle"
+    #: The parts the run was built from that are not the shipped ones, by role (empty: all
+    #: shipped; :func:`svcctl.core.run.parts.non_shipped`).
+    parts: dict[str, str] = field(default_factory=dict)
 
 
 def _start_configuration(
@@ -783,6 +786,7 @@ def simulate(
         q_samples=q_samples[: (done + 49) // 50].copy() if done else q0[None, :],
         measurements=used_m,
         monitor_criterion=criterion,
+        parts=non_shipped(parts),
     )
 
 

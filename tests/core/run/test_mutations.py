@@ -100,6 +100,26 @@ def test_each_mutant_is_caught_where_the_intact_controller_passes(
     assert broken.assumption_violations == []  # the run's assumptions held: the controller failed
 
 
+def test_a_report_names_the_parts_that_are_not_shipped(tmp_path: Path) -> None:
+    """A run built from other parts says so in its report (pipeline.parts, and summary.md's
+    table): a verdict on a mutant never reads as the shipped controller's. The shipped run's
+    report has no such key."""
+    from svcctl.core.report.plots import write_summary_markdown
+    from svcctl.core.run.parts import non_shipped
+
+    r0, intact = _run("fault-vh-straight-in", "ideal", "none")
+    assert "parts" not in build_report(r0, intact, None)["pipeline"]
+    assert non_shipped(SHIPPED) == {}
+    r, broken = _run("fault-vh-straight-in", "ideal", "ignore-bounds")
+    doc = build_report(r, broken, None)
+    assert doc["pipeline"]["parts"] == {"controller": "mutants.IgnoreBounds"}
+    for name, parts in MUTANTS.items():  # every mutant is named by the role it breaks
+        assert non_shipped(parts), name
+    md = tmp_path / "summary.md"
+    write_summary_markdown(doc, md, [])
+    assert "NOT SHIPPED: controller" in md.read_text()
+
+
 _NAME = r"[a-z0-9]+(?:-[a-z0-9]+)+"  # a mutant's name has a hyphen ("that sabotage is" no)
 
 
