@@ -360,19 +360,29 @@ class BagStream:
             )
         return StreamTail(list(stats.events), notes)
 
+    def _peek(self) -> CloudFrame | None:
+        """The next recorded cloud, read (one of look-ahead) but not yet returned; None: no more."""
+        if self._next is None:
+            self._next = next(self._frames, None)
+            if self._next is not None:
+                self._next_value = clock_value(self._next.stamp_s, self._next.bag_time_s)
+                self._next_cap = self.clock.run_time(self._next_value)
+        return self._next
+
+    def next_due_s(self) -> float:
+        """The next cloud's capture time [s] (inf: no more): until then :meth:`due` returns
+        nothing and does nothing, so the loop's compiled periods run without asking it
+        (:class:`~svcctl.core.run.simulation.TimedStream`)."""
+        return self._next_cap if self._peek() is not None else math.inf
+
     def due(self, t_s: float, q: FloatArray) -> list[Measurement]:
         """Every recorded cloud captured by ``t_s`` not yet returned, measured with the robot at q."""
         out: list[Measurement] = []
         while True:
-            if self._next is None:
-                self._next = next(self._frames, None)
-                if self._next is None:
-                    return out
-                self._next_value = clock_value(self._next.stamp_s, self._next.bag_time_s)
-                self._next_cap = self.clock.run_time(self._next_value)
-            if self._next_cap > t_s + 1e-12:
+            f = self._peek()
+            if f is None or self._next_cap > t_s + 1e-12:
                 return out
-            f, value, t_cap = self._next, self._next_value, self._next_cap
+            value, t_cap = self._next_value, self._next_cap
             self._next = None
             if f.stamp_s <= 0.0:
                 self.stats.zero_stamps += 1

@@ -49,6 +49,7 @@ from svcctl.core.config.pipeline import resolve_pipeline
 from svcctl.core.errors import BagError, InputError
 from svcctl.core.robot.body import RobotBody
 from svcctl.core.robot.workspace import Circle
+from svcctl.core.run import simulation
 from svcctl.core.run.simulation import simulate, workspace_circle
 
 REALBAGS = Path(__file__).resolve().parents[2] / "data" / "realbags"
@@ -333,6 +334,52 @@ def test_the_stream_reads_clouds_only_when_their_capture_time_comes(
         assert len(read) == 3  # one cloud of look-ahead, no more
         assert len(stream.due(0.1, q)) == 2
         assert len(read) == 5
+
+
+@pytest.mark.parametrize("which", ["kinect-ros1", "kinect-mcap", "out-of-order"])
+def test_a_replays_compiled_periods_are_its_loop_bit_for_bit(
+    which: str,
+    inputs: Path,
+    tmp_path: Path,
+    kinect_recordings: dict[str, tuple[Path, RecordResult]],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """BagStream.next_due_s lets the loop run the periods between clouds compiled
+    (CompiledPeriods); asking ``should_stop`` every period keeps the whole replay in the
+    Python loop, the reference: the same run, stream and report, bit for bit."""
+    if which == "out-of-order":
+        bag = _clouds_bag(tmp_path / "ooo.bag", [5.0, 5.04, 5.08, 5.06, 5.12, 5.16, 5.1, 5.2])
+        kw: dict[str, Any] = {"pipeline": inputs / "pipe.toml"}
+    else:
+        bag = kinect_recordings["ros1" if which == "kinect-ros1" else "ros2-mcap"][0]
+        kw = {"pipeline": inputs / "pipe.toml", "sensor": inputs / "kinect-small.toml"}
+    calls = []
+    run_compiled = simulation.CompiledPeriods.run
+
+    def counted(self: simulation.CompiledPeriods, *args: Any) -> tuple[int, int, float, int]:
+        if not self.scheduled:  # the replay's loop (the nominal reference has a schedule)
+            calls.append(args[0])
+        return run_compiled(self, *args)
+
+    monkeypatch.setattr(simulation.CompiledPeriods, "run", counted)
+    fast = replay_bags([bag], **kw)
+    n_calls = len(calls)
+    assert n_calls > 0  # the compiled path was taken
+    ref = replay_bags([bag], should_stop=lambda: False, **kw)
+    assert len(calls) == n_calls  # the reference took none
+    a, b = fast.run, ref.run
+    assert a.columns.keys() == b.columns.keys()
+    for name in b.columns:
+        assert a.columns[name].tobytes() == b.columns[name].tobytes(), name
+    assert [e.as_dict() for e in a.events] == [e.as_dict() for e in b.events]
+    assert a.measurements.tobytes() == b.measurements.tobytes()
+    assert a.q_samples.tobytes() == b.q_samples.tobytes()
+    assert fast.stats == ref.stats
+    assert fast.report == ref.report
+    if which == "out-of-order":
+        assert fast.stats.out_of_order == 2
+    else:
+        assert {"braking_began", "stopped"} <= {e.kind for e in b.events}  # QP periods too
 
 
 def test_a_bag_without_clouds_and_a_missing_topic_are_input_errors(
