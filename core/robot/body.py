@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from ..compiled import jit
 from ..errors import InputError
 from .capsule_fit import fit_capsule
-from .kinematics import revolute_chain_tables
+from .kinematics import forward_kinematics_kernel, revolute_chain_tables
 from .model import build_collision, build_model
 from .profile import RobotProfile
 
@@ -171,7 +171,21 @@ class RobotBody:
         return R, t
 
     def capsules(self, q: FloatArray) -> Capsules:
-        """The capsules at q (n,) [rad]: ``a = R_j a_local + p_j`` for each capsule's joint j."""
+        """The capsules at q (n,) [rad]: ``a = R_j a_local + p_j`` for each capsule's joint j.
+
+        Compiled (:func:`capsules_kernel`, the same bits) for a model that
+        :func:`~svcctl.core.robot.kinematics.forward_kinematics_kernel` handles; else
+        :meth:`capsules_reference`."""
+        if self.chain is None:
+            return self.capsules_reference(q)
+        qm = self._model_q(q)
+        a, b = np.empty_like(self._a_local), np.empty_like(self._b_local)
+        capsules_kernel(qm, *self.chain, self._parent, self._a_local, self._b_local, a, b)
+        return Capsules(a=a, b=b, radius=self._radius, names=self._names)
+
+    def capsules_reference(self, q: FloatArray) -> Capsules:
+        """:meth:`capsules` with pinocchio's forward kinematics and numpy: the readable
+        reference of :func:`svcctl.core.robot.body.capsules_kernel`."""
         R, t = self.joint_placements(q)
         Rs = R[self._slot]
         ts = t[self._slot]
@@ -383,3 +397,28 @@ def points_inside_kernel(p: FloatArray, a: FloatArray, b: FloatArray, lim: Float
                     hit = True
                     break
         out[n] = hit
+
+
+@jit
+def capsules_kernel(
+    q: FloatArray, R_joint: FloatArray, p_joint: FloatArray, axis: NDArray[np.int64],
+    parent: NDArray[np.int64], a_local: FloatArray, b_local: FloatArray, a: FloatArray,
+    b: FloatArray,
+) -> None:  # fmt: skip
+    """:meth:`svcctl.core.robot.body.RobotBody.capsules_reference` compiled: the joints' poses
+    by :func:`~svcctl.core.robot.kinematics.forward_kinematics_kernel` (pinocchio's arithmetic)
+    at q (n,) [rad] in model order, then capsule k's ends ``R_j a_local[k] + p_j`` (its parent
+    joint j, 0 the base) into ``a``, ``b`` (K, 3) [m], summed as numpy's einsum sums."""
+    n = q.shape[0]
+    R_i, p_i, J_w = np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)), np.empty((6, n))
+    R_i[0] = np.eye(3)  # the base (pinocchio's universe joint)
+    p_i[0] = 0.0
+    forward_kinematics_kernel(q, R_joint, p_joint, axis, R_i[1:], p_i[1:], J_w)
+    for c in range(a_local.shape[0]):
+        R, t = R_i[parent[c]], p_i[parent[c]]
+        for e in range(2):
+            x = a_local[c] if e == 0 else b_local[c]
+            out = a[c] if e == 0 else b[c]
+            for r in range(3):
+                # einsum("kij,kj->ki") sums R[r, 0] x0, R[r, 1] x1, R[r, 2] x2 left to right
+                out[r] = ((R[r, 0] * x[0] + R[r, 1] * x[1]) + R[r, 2] * x[2]) + t[r]

@@ -617,6 +617,27 @@ def test_body_excess_rows_is_body_excess_m_at_every_row(robot: str) -> None:
     assert body_excess_rows(body, q[:0], circle).shape == (0,)
 
 
+@pytest.mark.parametrize("robot", ["franka-panda", "ur5", "xarm7", "z1"])
+def test_the_capsules_kernel_poses_the_body_as_pinocchio_and_numpy_do(robot: str) -> None:
+    """RobotBody.capsules (capsules_kernel: the compiled forward kinematics) against
+    capsules_reference (pinocchio, einsum) at random configurations: the same bits."""
+    from svcctl.core.robot.body import RobotBody
+
+    profile = load_robot_profile(robot)
+    lim, body = profile.arrays(), RobotBody(profile)
+    assert body.chain is not None  # every bundled robot is a serial revolute chain
+    q = lim.q_min + np.random.default_rng(2).uniform(size=(500, lim.n)) * (lim.q_max - lim.q_min)
+    for x in q:
+        got, ref = body.capsules(x), body.capsules_reference(x)
+        assert got.a.tobytes() == ref.a.tobytes()
+        assert got.b.tobytes() == ref.b.tobytes()
+        assert got.radius is ref.radius
+        assert got.names == ref.names
+    assert np.ptp(got.a, axis=0).min() > 0.0  # the capsules are not all at one place
+    with pytest.raises(ValueError, match="finite joint positions"):
+        body.capsules(np.full(lim.n, np.nan))
+
+
 def test_the_one_cholesky_matches_its_references_and_refuses_an_indefinite_matrix() -> None:
     rng = np.random.default_rng(3)
     for n in (1, 3, 7):
