@@ -69,7 +69,7 @@ def record(
     chosen: Any = choice(fmt) or ("ros1" if out.suffix == ".bag" else "ros2-mcap")
     compression_name = choice(compression) or "none"
     with Interrupt() as interrupt, progress_bar("record") as bar:
-        task = bar.add_task("simulate", total=1.0)
+        task = bar.add_task("record", total=1.0)
 
         def progress(phase: str, done: int, total: int) -> None:
             bar.update(task, description=phase, completed=done / max(total, 1))

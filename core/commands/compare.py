@@ -138,16 +138,21 @@ def mean_speed_m_s(run: RunResult, dt_s: float) -> float:
     return covered / taken if taken > 0 else 0.0
 
 
-def compare_summary(run: RunResult, report: dict[str, Any], dt_s: float) -> dict[str, Any]:
-    """The report's summary with the comparison's quantities added (module doc)."""
-    s = dict(report["summary"])
-    s["time_at_rest_s"] = time_at_rest_s(run, dt_s)
-    s["mean_speed"] = mean_speed_m_s(run, dt_s)
-    nominal = s.get("nominal_task_time_s")
-    done = s["task_time_s"] is not None and nominal is not None
-    s["task_time_lost_s"] = s["task_time_s"] - nominal if done else None
-    s["efficiency"] = nominal / s["task_time_s"] if done and s["task_time_s"] > 0 else None
-    return s
+def comparison_quantities(
+    run: RunResult, nominal_task_time_s: float | None, dt_s: float
+) -> dict[str, Any]:
+    """The comparison's quantities (module doc), added to each mode's report summary."""
+    task, nominal = run.task_time_s, nominal_task_time_s
+    lost = efficiency = None
+    if task is not None and nominal is not None:
+        lost = task - nominal
+        efficiency = nominal / task if task > 0 else None
+    return {
+        "time_at_rest_s": time_at_rest_s(run, dt_s),
+        "mean_speed": mean_speed_m_s(run, dt_s),
+        "task_time_lost_s": lost,
+        "efficiency": efficiency,
+    }
 
 
 def compare_modes(
@@ -170,8 +175,8 @@ def compare_modes(
         if progress is not None:
             cb = _bind(progress, mode)
         run = simulate(r, circle=circle, progress=cb)
-        report = build_report(r, run, nominal.task_time_s)
-        report["summary"] = compare_summary(run, report, r.config.controller.dt_s)
+        extra = comparison_quantities(run, nominal.task_time_s, r.config.controller.dt_s)
+        report = build_report(r, run, nominal.task_time_s, summary_extra=extra)
         runs[mode] = ModeRun(mode, r, run, report)
     return Comparison(runs, nominal, circle)
 

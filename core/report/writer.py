@@ -54,8 +54,11 @@ def build_report(
     run: RunResult,
     nominal_task_time_s: float | None,
     measured: MeasuredRun | None = None,
+    summary_extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The report document (DESIGN.md: Report).
+
+    ``summary_extra``: more quantities for the end of the summary (``compare``'s).
 
     ``measured``: the run was fed by a recording (no script, no ground truth): the summary
     gains the measured separation and is judged on it
@@ -109,6 +112,7 @@ def build_report(
         "sensing": sensing_accuracy(run, resolved.sensor.position_uncertainty_m),
     }
     apply_verdict(summary)
+    summary.update(summary_extra or {})
     doc: dict[str, Any] = to_jsonable(
         {
             "schema_version": SCHEMA_VERSION,
