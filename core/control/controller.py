@@ -128,6 +128,37 @@ class StepResult:
     fallback: str | None  # why the braking fallback was used, or None
 
 
+def step_tables_dtype(n: int) -> np.dtype[Any]:
+    """The layout of :class:`Controller`'s compiled-period record for ``n`` joints: its
+    constant tables and its workspaces, one numpy record, so that :func:`common_step_kernel`
+    takes them as one argument (numba unboxes each array argument on every call: ~18 arrays
+    cost ~1.3 us of a ~8 us period). Fields, in :func:`controller_period_kernel`'s terms:
+
+    - kinematics (:func:`frame_pose_jacobian_kernel`): ``R_joint`` (n, 3, 3), ``p_joint`` (n, 3)
+      [m], ``axis`` (n,), ``R_frame`` (3, 3), ``p_frame`` (3,) [m]; its scratch ``R_i``,
+      ``p_i``, ``J_world`` and the frame's pose and Jacobian ``R``, ``p``, ``J`` (6, n);
+    - the task: ``R_t`` (3, 3), ``duration_s`` [s], its sample at tau ``p_t`` [m], ``v_traj``
+      (6,) [m/s, rad/s];
+    - ``lim`` (5, n) = q_min, q_max [rad], qd_max [rad/s], qdd_max [rad/s^2], qddd_max
+      [rad/s^3]; ``k_p`` (6,) [1/s]; ``gains`` = k_p_reg [1/s], w_reg, dt [s], position margin
+      [rad], time-scale rise per period;
+    - outputs: ``e``, ``v_fb`` (6,), ``ws`` (8, n) = qd_reg, qd_brake, lo, hi, safe_lo,
+      safe_hi, u, g.
+    """
+    f8 = np.float64
+    return np.dtype(
+        [
+            ("R_joint", f8, (n, 3, 3)), ("p_joint", f8, (n, 3)), ("axis", np.int64, (n,)),
+            ("R_frame", f8, (3, 3)), ("p_frame", f8, (3,)),
+            ("R_i", f8, (n, 3, 3)), ("p_i", f8, (n, 3)), ("J_world", f8, (6, n)),
+            ("R", f8, (3, 3)), ("p", f8, (3,)), ("J", f8, (6, n)),
+            ("R_t", f8, (3, 3)), ("duration_s", f8), ("p_t", f8, (3,)), ("v_traj", f8, (6,)),
+            ("lim", f8, (5, n)), ("k_p", f8, (6,)), ("gains", f8, (5,)),
+            ("e", f8, (6,)), ("v_fb", f8, (6,)), ("ws", f8, (8, n)),
+        ]
+    )  # fmt: skip
+
+
 class Controller:
     """Eq. 7-10 with a reused QP workspace; ``tau`` is the trajectory clock [s]."""
 
@@ -169,37 +200,65 @@ class Controller:
         self.tau = 0.0
         n = self.lim.n
         self._qp = BoxQP(np.zeros((n, n), order="F"), np.zeros(n), np.zeros(n), np.zeros(n))
-        self._v_traj = np.zeros(6)
-        self._p_traj, self._v_lin = np.zeros(3), self._v_traj[:3]  # the task at tau (views)
+        # The compiled period's tables and workspaces in one record (step_tables_dtype): numba
+        # takes one argument instead of ~18 arrays each period. The named arrays are its views.
+        self._tables = np.zeros(1, dtype=step_tables_dtype(n))
+        field = self._field
+        self._v_traj = field("v_traj")
+        self._p_traj, self._v_lin = field("p_t"), self._v_traj[:3]  # the task at tau
         # The per-joint outputs, packed for controller_period_kernel (rows are the views).
-        self._ws = np.zeros((8, n))
+        self._ws = field("ws")
         self._qd_reg, self._qd_brake, self._lo, self._hi = self._ws[:4]
         self._safe_lo, self._safe_hi, self._u = self._ws[4:7]
         self._qp.g = self._ws[7]
         self._pinned = np.zeros(n, dtype=np.bool_)
-        self._e, self._v_fb = np.zeros(6), np.zeros(6)
+        self._e, self._v_fb = field("e"), field("v_fb")
         lim = self.lim
-        self._lim = np.vstack([lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max])
-        self._gains = np.array(
-            [self.k_p_reg, config.w_reg, self.dt, config.position_margin_rad,
-             self.dt / TIME_SCALE_RISE_S]
+        self._lim = field("lim")
+        self._lim[:] = np.vstack([lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max, lim.qddd_max])
+        self._gains = field("gains")
+        self._gains[:] = (
+            self.k_p_reg, config.w_reg, self.dt, config.position_margin_rad,
+            self.dt / TIME_SCALE_RISE_S,
         )  # fmt: skip
+        field("k_p")[:] = self.k_p
+        field("R_t")[:] = trajectory.R
+        self._tables["duration_s"] = trajectory.duration_s
         #: the compiled period (controller_period_kernel) needs the compiled kinematics
         self._chain = kinematics._fast
+        if self._chain is not None:
+            names = ("R_joint", "p_joint", "axis", "R_frame", "p_frame")
+            for name, table in zip(names, self._chain, strict=True):
+                field(name)[:] = table
         self._safe = config.mode == "adaptive" and config.safe_bounds
         self.time_scale = 1.0
         # The one result, refilled every period (its arrays are the controller's own).
         self._result = StepResult(
             np.zeros(n), self._qd_brake, self._lo, self._hi, 0.0, 0.0, 1.0, 0.0, 0.0, False, None
         )
-        #: Solve the box QP even when the unconstrained optimum is inside (benchmarks only).
-        self.always_solve = False
+        self._always_solve = False
         self._compiled = self.compiled_step_args()  # the one-call period (common_step_kernel)
         self._v_des_xyz = np.zeros(3)
 
+    def _field(self, name: str) -> Any:
+        """The view of one field of the compiled period's record (:func:`step_tables_dtype`)."""
+        return self._tables[name][0]
+
+    @property
+    def always_solve(self) -> bool:
+        """Solve the box QP even when the unconstrained optimum is inside (benchmarks only);
+        setting it decides again whether :meth:`step` takes the one-call period."""
+        return self._always_solve
+
+    @always_solve.setter
+    def always_solve(self, value: bool) -> None:
+        self._always_solve = bool(value)
+        self._compiled = self.compiled_step_args()
+
     def compiled_step_args(self) -> tuple[Any, ...] | None:
         """What :func:`common_step_kernel` needs besides the state (the controller's tables and
-        workspaces, in its order), or None when :meth:`step` needs Python on every period
+        workspaces: the record of :func:`step_tables_dtype`, the task's table, the pinned
+        joints, Eq. 10's H), or None when :meth:`step` needs Python on every period
         (``adaptive-links``, a baseline's speed override, a robot the compiled kinematics
         cannot handle, ``always_solve``, or a class other than this one: a subclass may
         change any method, the compiled period transcribes these)."""
@@ -212,11 +271,7 @@ class Controller:
             or self.always_solve
         ):
             return None
-        return (
-            *self._chain, self.traj.table, self.traj.duration_s, self.traj.R, self._lim,
-            self.k_p, self._gains, self._p_traj, self._v_traj, self._e, self._v_fb, self._ws,
-            self._pinned, self._qp.H,
-        )  # fmt: skip
+        return self._tables, self.traj.table, self._pinned, self._qp.H
 
     def step(
         self,
@@ -237,14 +292,14 @@ class Controller:
         feasible box holding the unconstrained optimum) with Eq. 4 and the clock, for the
         simulation's compiled loop: :func:`common_step_kernel`.
         """
-        cfg, lim, dt = self.cfg, self.lim, self.dt
-        if self._compiled is not None and not self.always_solve:  # Eq. 4 and the period at once
+        cfg = self.cfg
+        if self._compiled is not None:  # Eq. 4 and the period at once (always_solve False)
             (
                 ok, s, t_col, t_avail, binds, tracking, tau, inside, any_pinned, time_left,
                 feasible,
             ) = common_step_kernel(
-                q, qd, qdd, separation_m, cfg.v_h_m_s, dt, self._safe, self.tau,
-                self.time_scale, self._compiled, self._v_des_xyz,
+                q, qd, qdd, separation_m, cfg.v_h_m_s, self.dt, self._safe, self.tau,
+                self.time_scale, *self._compiled, self._v_des_xyz,
             )  # fmt: skip
             if not ok:
                 return self._finish(
@@ -257,6 +312,7 @@ class Controller:
             out.tracking_error_m, out.v_des_m_s = tracking, math.hypot(v[0], v[1], v[2])
             out.safe_bound_binds, out.fallback = bool(binds), None
             return out
+        lim, dt = self.lim, self.dt
         if self.links is not None:
             R, p, J = self.kin.update_pose_jacobian(q)
             self._sample_task()
@@ -579,14 +635,17 @@ def controller_period_kernel(
 @jit
 def common_step_kernel(
     q: FloatArray, qd: FloatArray, qdd: FloatArray, separation_m: float, v_h: float, dt: float,
-    safe: bool, tau: float, s_prev: float, args: Any, v_des_xyz: FloatArray,
+    safe: bool, tau: float, s_prev: float, tables: Any, table: FloatArray, pinned: BoolArray,
+    H: FloatArray, v_des_xyz: FloatArray,
 ) -> tuple[bool, float, float, float, bool, float, float, bool, bool, float, bool]:  # fmt: skip
     """:meth:`svcctl.core.control.controller.Controller.step` in the modes its
     :meth:`~svcctl.core.control.controller.Controller.compiled_step_args` allows, when the
     period takes the common path: Eq. 4 (:func:`time_to_collision`,
     :func:`available_stop_time` with t_acq 0), :func:`controller_period_kernel`, and, when no
     joint is pinned, the box is feasible and the unconstrained optimum ``u`` (``ws[6]``) is
-    inside it, ``_finish``'s clock and tracking error. ``args``: ``compiled_step_args()``.
+    inside it, ``_finish``'s clock and tracking error. ``tables`` .. ``H``:
+    ``compiled_step_args()`` (the record of :func:`step_tables_dtype`, the task's table, the
+    pinned joints, Eq. 10's H; separate arguments: numba types a record inside a tuple slowly).
 
     Returns (common path, s, t_col [s], t'_stop [s], a safe bound binds, tracking error [m],
     the new clock tau [s], then :func:`controller_period_kernel`'s u inside, any pinned,
@@ -594,37 +653,26 @@ def common_step_kernel(
     ``v_des_m_s``, is Python's ``math.hypot``: the caller takes it). Not the common path: the
     controller's state is untouched (``tau``, ``time_scale``); ``_finish`` takes the rare
     path from these outputs (or a caller redoes the period: they are all rewritten)."""
-    R_joint, p_joint, axis, R_frame, p_frame, table, duration, R_t = (
-        args[0],
-        args[1],
-        args[2],
-        args[3],
-        args[4],
-        args[5],
-        args[6],
-        args[7],
-    )
-    lim, k_p, gains, p_t, v_traj, e, v_fb, ws, pinned, H = (
-        args[8],
-        args[9],
-        args[10],
-        args[11],
-        args[12],
-        args[13],
-        args[14],
-        args[15],
-        args[16],
-        args[17],
-    )
+    c = tables[0]  # the record (step_tables_dtype); [:] views it as plain arrays
+    duration, e, v_fb, v_traj = c.duration_s, c.e[:], c.v_fb[:], c.v_traj[:]
     t_col = separation_m / v_h if separation_m == separation_m else 0.0  # time_to_collision
     t_avail = 0.0
     if not math.isnan(t_col):  # available_stop_time(t_col, dt, 0.0): Python's max(0.0, x)
         x = t_col - dt - 0.0
         t_avail = x if x > 0.0 else 0.0
-    s, inside, binds, any_pinned, time_left, feasible = controller_period_kernel(
-        q, qd, qdd, tau, t_avail, safe, True, math.nan, s_prev, R_joint, p_joint, axis,
-        R_frame, p_frame, table, duration, R_t, lim, k_p, gains, p_t, v_traj, e, v_fb, ws,
-        pinned, H,
+    # controller_period_kernel, with the record's scratch for the kinematics
+    R, p, J = c.R[:], c.p[:], c.J[:]
+    frame_pose_jacobian_kernel(
+        q, c.R_joint[:], c.p_joint[:], c.axis[:], c.R_frame[:], c.p_frame[:], c.R_i[:],
+        c.p_i[:], c.J_world[:], R, p, J,
+    )  # fmt: skip
+    trajectory_sample_kernel(table, tau, duration, c.p_t[:], v_traj[:3])
+    lim, gains, ws = c.lim[:], c.gains[:], c.ws[:]
+    s, inside, binds, any_pinned, time_left, feasible = control_kernel(
+        R, p, c.R_t[:], c.p_t[:], v_traj, J, q, qd, qdd, t_avail,
+        lim[0], lim[1], lim[2], lim[3], lim[4], c.k_p[:], gains[0], gains[1], gains[2],
+        gains[3], safe, True, math.nan, s_prev, gains[4],
+        e, v_fb, ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], pinned, H, ws[7], ws[6],
     )  # fmt: skip
     if any_pinned or not feasible or not inside:
         return False, s, t_col, t_avail, binds, 0.0, tau, inside, any_pinned, time_left, feasible

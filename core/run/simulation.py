@@ -1077,7 +1077,9 @@ def common_periods_kernel(
     estimate; ``v_des_xyz`` (T, 3) the linear part of v_des of each row done here
     (``compiled_rows``), whose norm the loop takes with Python's ``math.hypot``."""
     n = q.shape[0]
-    lim, duration, ws = ctl_args[8], ctl_args[6], ctl_args[15]
+    tables, table, pinned, H = ctl_args  # Controller.compiled_step_args()
+    c = tables[0]  # the controller's record (step_tables_dtype)
+    lim, duration, ws = c.lim[:], c.duration_s, c.ws[:]
     tau, s_prev, last_bind = fs[TAU], fs[TIME_SCALE], fs[LAST_BIND_S]
     value, anchor, captured = fs[EST_VALUE], fs[EST_ANCHOR], fs[EST_CAPTURED]
     latest, has, contradictions = fs[EST_LATEST], fs[EST_HAS] > 0.5, fs[EST_CONTRADICTIONS]
@@ -1133,7 +1135,7 @@ def common_periods_kernel(
             sep = x if x > 0.0 else 0.0
         # 2. controller
         ok, s, t_col, t_avail, binds, tracking, tau_new, _, _, _, _ = common_step_kernel(
-            q, qd, qdd, sep, ctl_v_h, dt, safe, tau, s_prev, ctl_args, xyz
+            q, qd, qdd, sep, ctl_v_h, dt, safe, tau, s_prev, tables, table, pinned, H, xyz
         )
         if not ok:
             why = PYTHON_PERIOD

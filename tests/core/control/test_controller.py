@@ -113,3 +113,91 @@ def test_the_time_scaling_follows_the_box_the_robot_is_held_in(tmp_path: Path) -
     assert run.monitor.violations == 0
     assert run.monitor.breaches == 0
     assert float(np.nanmax(run.columns["tracking_error_m"])) < 0.005
+
+
+class _TwoCallController(Controller):
+    """The same controller through the two-call period (controller_period_kernel + _finish):
+    a subclass never takes the one-call period (compiled_step_args is None)."""
+
+
+@pytest.mark.parametrize("robot", ["franka-panda", "ur5"])
+def test_the_one_call_step_is_the_two_call_step_bit_for_bit(robot: str) -> None:
+    """Controller.step's one compiled call (common_step_kernel on the controller's record,
+    step_tables_dtype) gives the bits of the two-call period: on the default run's states
+    (person far, approaching, close: the box inactive, binding, the QP solved) and on random
+    states (pinned joints, infeasible boxes, NaN separations)."""
+    r = resolve_pipeline(None, {"robot": robot, "sensor": "ideal"})
+    one, two = (
+        _controller(r),
+        _TwoCallController(
+            r.robot, Kinematics(r.robot), build_trajectory(r.config.trajectory), r.config.controller
+        ),
+    )
+    assert one.compiled_step_args() is not None
+    assert two.compiled_step_args() is None
+    c = run_pipeline(r).run.columns
+    lim = r.robot.arrays()
+
+    def col(name: str, k: int) -> np.ndarray:
+        return np.array([c[f"{name}_{i + 1}"][k] for i in range(lim.n)])
+
+    solves = []
+    solve = one.solver.solve
+    one.solver.solve = lambda qp: solves.append(1) or solve(qp)  # type: ignore[method-assign]
+    rng = np.random.default_rng(1)
+    binds = 0
+    periods = range(1, len(c["t_s"]), 9)
+    for k in list(periods) + [-1] * 300:
+        if k >= 0:
+            q, qd, qdd, sep = col("q", k), col("qd", k), col("qdd", k), c["separation_m"][k]
+            tau = c["task_progress"][k - 1] * one.traj.duration_s  # the clock before period k
+            s = c["time_scale"][k - 1]
+        else:  # random states, also outside what a run reaches
+            q = rng.uniform(lim.q_min, lim.q_max)
+            qd = rng.uniform(-1.0, 1.0, lim.n) * lim.qd_max * rng.uniform(0.0, 1.0)
+            qdd = rng.uniform(-1.0, 1.0, lim.n) * lim.qdd_max * rng.uniform(0.0, 1.0)
+            sep = float(rng.choice([0.0, 0.3, 0.8, 3.0, math.nan])) * rng.uniform(0.5, 1.5)
+            tau, s = rng.uniform(0.0, one.traj.duration_s), rng.uniform(0.0, 1.0)
+        one.tau, one.time_scale, two.tau, two.time_scale = tau, s, tau, s
+        outs = []
+        for ctl in (one, two):
+            out = ctl.step(q, qd, qdd, float(sep))
+            outs.append(
+                (out.command.tobytes(), out.qd_brake.tobytes(), out.lower.tobytes(),
+                 out.upper.tobytes(), out.t_col_s, out.t_stop_available_s, out.time_scale,
+                 out.tracking_error_m, out.v_des_m_s, out.safe_bound_binds, out.fallback,
+                 ctl.tau, ctl.time_scale)
+            )  # fmt: skip
+        assert all(
+            x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+            for x, y in zip(outs[0], outs[1], strict=True)
+        )
+        binds += out.safe_bound_binds
+    run_solves = len(periods)
+    assert 0 < len(solves) < run_solves  # the common path and the QP both occurred
+    assert binds > 0
+
+
+def test_always_solve_set_after_construction_solves_the_box_qp() -> None:
+    """The bench sets ``always_solve`` after construction: from then on every period solves
+    the box QP (no one-call period), and clearing it brings the one-call period back."""
+    r = resolve_pipeline(None)
+    ctl = _controller(r)
+    assert ctl.compiled_step_args() is not None
+    ctl.always_solve = True
+    assert ctl.compiled_step_args() is None
+    calls = []
+    solve = ctl.solver.solve
+    ctl.solver.solve = lambda qp: calls.append(1) or solve(qp)  # type: ignore[method-assign]
+    c = run_pipeline(resolve_pipeline(None, {"sensor": "ideal"})).run.columns
+    n = r.robot.n
+    q, qd, qdd = (np.array([c[f"{x}_{i + 1}"][100] for i in range(n)]) for x in ("q", "qd", "qdd"))
+    before = (c["task_progress"][99] * ctl.traj.duration_s, c["time_scale"][99])
+    ctl.tau, ctl.time_scale = before  # the clock before period 100
+    ctl.step(q, qd, qdd, 5.0)  # far, on the run's path: the optimum is inside the box
+    assert calls == [1]
+    ctl.always_solve = False
+    ctl.tau, ctl.time_scale = before
+    ctl.step(q, qd, qdd, 5.0)
+    assert calls == [1]
+    assert ctl.compiled_step_args() is not None
