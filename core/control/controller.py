@@ -294,12 +294,13 @@ class Controller:
         """
         cfg = self.cfg
         if self._compiled is not None:  # Eq. 4 and the period at once (always_solve False)
+            tables, table, pinned, H = self._compiled
             (
                 ok, s, t_col, t_avail, binds, tracking, tau, inside, any_pinned, time_left,
                 feasible,
             ) = common_step_kernel(
                 q, qd, qdd, separation_m, cfg.v_h_m_s, self.dt, self._safe, self.tau,
-                self.time_scale, *self._compiled, self._v_des_xyz,
+                self.time_scale, tables, table, pinned, H, self._v_des_xyz,
             )  # fmt: skip
             if not ok:
                 return self._finish(
