@@ -446,6 +446,24 @@ def cap_upper_1(
         return 1.0, 0.0
     if h_lo > 0.0:  # tight within round-off: only lo, which carries the residual no further
         return lo, lo
+    if n <= 0 and v == 0.0 and lo == 0.0:
+        # At rest with no period left (a joint stopped near the person): S_0 = 0, so every
+        # point the search tries, x in (lo, hi), x > 0, gives h = x dt > 0 exactly (0.0 + y ==
+        # y; its points are bisection midpoints >= 5e-14, Newton's aim -1e-9 x - 1e-15 < 0
+        # leaves the bracket): it ends at lo after ~46 bisections. The same bits at once.
+        return lo, lo
+    return lo, _cap_search_1(v, lo, hi, h_hi, n, A, J, dt)
+
+
+@jit
+def _cap_search_1(
+    v: float, lo: float, hi: float, h_hi: float, n: int, A: float, J: float, dt: float
+) -> float:
+    """:func:`cap_upper_1`'s search: the largest x in [lo, hi] found with
+    ``h(x) = v + x dt + S_n(x) dt <= 0``, given h(lo) <= 0 < h(hi) = ``h_hi``: Newton's method
+    on that convex piecewise-linear function, bracketed, from above, each step aimed just
+    below the root (a bisection step when the aim leaves the bracket)."""
+    u = J * dt
     good, bad, x, hx = lo, hi, hi, h_hi
     for _ in range(200):
         slope = dt * (1.0 + _stop_sum_slope(x, n, A, u))
@@ -462,7 +480,7 @@ def cap_upper_1(
             bad = x
         if bad - good <= 1e-13 * max(1.0, abs(bad)):
             break
-    return lo, good
+    return good
 
 
 @jit

@@ -25,8 +25,11 @@ import svcctl.core
 from svcctl.core.braking import discrete as braking
 from svcctl.core.braking.capability import braking_rollout
 from svcctl.core.braking.discrete import (
+    _cap_search_1,
     accel_interval_1,
     braking_accel_1,
+    cap_upper_1,
+    deadline_periods_1,
     release_accel_1,
     release_sum_1,
     rollout_periods_kernel,
@@ -113,6 +116,34 @@ def test_discrete_braking_kernels_match_the_references(
     braking_command_kernel(np.array([v]), np.array([acc]), np.array([A]), np.array([J]), DT, cmd)
     ref = braking_command(np.array([v]), np.array([acc]), np.array([A]), np.array([J]), DT)
     assert cmd[0] == pytest.approx(ref[0], abs=1e-10)
+
+
+def test_a_joint_at_rest_without_periods_left_takes_the_searchs_bits_at_once() -> None:
+    """cap_upper_1 answers a joint at rest with no period left (n = 0, v = 0, lo = +-0: a
+    joint stopped near the person, both ends of accel_interval_1) without its search: the
+    same bits as the search (_cap_search_1), which takes ~46 bisections there; and every
+    other state goes through the search unchanged."""
+    rng = np.random.default_rng(7)
+    at_rest = 0
+    for k in range(3000):
+        A, J = rng.uniform(1.0, 30.0), rng.uniform(100.0, 20000.0)
+        u = J * DT
+        if k % 2 == 0:  # at rest, no period left: lo is release_accel(0) = -0.0 or its mirror
+            v, lo, hi, n = float(rng.choice([0.0, -0.0])), float(rng.choice([0.0, -0.0])), 0.0, 0
+            hi = rng.uniform(1e-12, 1.0) * min(A, u)
+        else:
+            v = rng.uniform(-3.0, 3.0) * float(rng.choice([1.0, 1e-3, 0.0]))
+            lo = rng.uniform(-A, A) * float(rng.choice([1.0, 0.0]))
+            hi = lo + rng.uniform(0.0, 2.0 * u)
+            n = deadline_periods_1(rng.uniform(0.0, 0.05), A, J, DT) * int(rng.integers(0, 2))
+        got = cap_upper_1(v, lo, hi, n, A, J, DT)
+        h_lo, h_hi = (v + x * DT + DT * stop_sum_1(x, n, A, u) for x in (lo, hi))
+        if lo > hi or h_hi <= 0.0 or h_lo > 0.0:
+            continue  # answered before the search
+        at_rest += n == 0 and v == 0.0 and lo == 0.0
+        want = (lo, _cap_search_1(v, lo, hi, h_hi, n, A, J, DT))
+        assert np.array(got).tobytes() == np.array(want).tobytes()
+    assert at_rest > 1000
 
 
 def test_the_monitor_rollout_counts_the_exact_stop_of_every_joint() -> None:
