@@ -284,6 +284,33 @@ def test_a_strided_decode_of_a_real_organized_cloud(realbags: Path) -> None:
             np.testing.assert_array_equal(decode_xyz(msg, k), full[::k, ::k])
 
 
+@pytest.mark.parametrize("shift", [1, 2, 3])
+@pytest.mark.parametrize(("x_at", "step", "pad"), [(0, 12, 0), (0, 16, 3), (4, 20, 4), (8, 24, 1)])
+def test_packed_points_at_an_unaligned_address_decode_as_the_oracle(
+    shift: int, x_at: int, step: int, pad: int
+) -> None:
+    """Packed float32 x, y, z whose data starts at an odd address (ROS 1 hands out its message
+    buffers so): the rows read are copied to an aligned buffer first; every stride."""
+    rng = np.random.default_rng(shift * 100 + step)
+    h, w = 7, 9
+    row = w * step + pad
+    raw = np.zeros(h * row + shift, dtype=np.uint8)
+    data = raw[shift:]
+    data[:] = rng.integers(0, 256, size=data.size)
+    pts = rng.uniform(-3.0, 3.0, size=(h, w, 3)).astype("<f4")
+    pts[rng.random((h, w)) < 0.2] = np.nan
+    pts[rng.random((h, w)) < 0.1] = 0.0
+    for r in range(h):
+        for c in range(w):
+            b = r * row + c * step + x_at
+            data[b : b + 12] = pts[r, c].view(np.uint8)
+    fields = [Field("x", x_at, 7), Field("y", x_at + 4, 7), Field("z", x_at + 8, 7)]
+    cloud = Cloud(h, w, fields, False, step, row, data)
+    want = oracle_xyz(cloud)
+    for k in (1, 2, 3):
+        np.testing.assert_array_equal(decode_xyz(cloud, k), want[::k, ::k])
+
+
 def test_a_stride_below_one_is_refused() -> None:
     with pytest.raises(ValueError, match="stride must be >= 1, not 0"):
         decode_xyz(_float_cloud(), 0)
