@@ -53,6 +53,8 @@ clear).
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -82,6 +84,40 @@ _ROBOT_SAMPLES = 9
 
 #: Cell states of the grid.
 UNOBSERVED, FREE, BODY = 0, 1, 2
+
+#: :meth:`FreeSpaceGrid.observe` marches a frame's rows in two halves at once, one on a second
+#: thread, when it has at least this many rays and another core is idle (:func:`_idle_core`).
+#: Marking is a union (a cell once FREE stays FREE, and observing writes nothing else: the grid
+#: is the cell-wise maximum of its marks), so the grid and the counts are those of one pass.
+#: 0: always one pass.
+SPLIT_RAYS = 4000
+_second: tuple[int, ThreadPoolExecutor] | None = None  # (its process, the thread)
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def _idle_core() -> bool:
+    """Whether another core looks idle: the 1-minute load average leaves one free (a lone
+    process such as ``svcctl bench``; not a campaign's workers, nor a loaded machine, where a
+    second thread only waits for a core and adds ~0.2 ms of hand-over a frame)."""
+    cores = _cores()
+    return cores > 1 and os.getloadavg()[0] < cores - 0.5
+
+
+def _second_thread() -> ThreadPoolExecutor | None:
+    """The second thread of :meth:`FreeSpaceGrid.observe` (one per process, started on first
+    use; a forked child starts its own), or None when no other core is idle."""
+    global _second
+    if not SPLIT_RAYS or not _idle_core():
+        return None
+    if _second is None or _second[0] != os.getpid():
+        _second = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="svcctl-free-space"))
+    return _second[1]
 
 
 class VisibilityConfig(BaseModel):
@@ -333,6 +369,7 @@ class FreeSpaceGrid:
         self.inside_possible = np.zeros(0, dtype=np.int64)
         self._memory: _Memory | None = None
         self._rays: FloatArray = np.empty((0, 5))  # observe_kernel's scratch
+        self._second_grid: NDArray[np.uint8] | None = None  # the second thread's marks
         #: False: :meth:`robot_columns` in numpy (the reference of its kernel; for tests)
         self.compiled = True
 
@@ -349,21 +386,41 @@ class FreeSpaceGrid:
         """Mark what the rays of a sensor-frame cloud (H, W, 3) or (N, 3) observed free.
 
         -> (rays examined, rays that carry information: a return or "nothing within range").
+        Compiled (:func:`observe_kernel`); a large organized frame's rows on two threads
+        when another core is idle (:data:`SPLIT_RAYS`), the same grid.
         """
         g = grid_sensor if grid_sensor.ndim == 3 else grid_sensor[None]
         cfg = self.config
         R = np.ascontiguousarray(base_T_sensor[:3, :3])
         t = np.ascontiguousarray(base_T_sensor[:3, 3])
         stride = cfg.ray_stride if grid_sensor.ndim == 3 else 1
-        n = (-(-g.shape[0] // stride)) * (-(-g.shape[1] // stride))
-        if self._rays.shape[0] < n:
-            self._rays = np.empty((n, 5))
-        n_rays, n_info = observe_kernel(
-            g, R, t, range_min_m**2, range_max_m**2, range_max_m, cfg.free_margin_m,
-            cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m, stride, self.grid,
-            self._rays,
+        rows, cols = -(-g.shape[0] // stride), -(-g.shape[1] // stride)
+        if self._rays.shape[0] < rows * cols:
+            self._rays = np.empty((rows * cols, 5))
+        args = (
+            R, t, range_min_m**2, range_max_m**2, range_max_m, cfg.free_margin_m,
+            cfg.band_min_z_m, cfg.band_max_z_m, self.x0, self.y0, cfg.cell_m,
         )  # fmt: skip
-        return int(n_rays), int(n_info)
+        second = _second_thread() if rows >= 2 and rows * cols >= SPLIT_RAYS else None
+        if second is None:
+            n_rays, n_info = observe_kernel(g, *args, stride, self.grid, self._rays)
+            return int(n_rays), int(n_info)
+        # the same rays, the sampled rows taken alternately: every other one here, the others
+        # on the second thread (near and far rows alike on both) into a grid of its own (no
+        # cache line shared while marking), then the union of the two
+        s = stride
+        if self._second_grid is None:
+            self._second_grid = np.zeros_like(self.grid)
+        other = self._second_grid
+        other.fill(UNOBSERVED)
+        later = second.submit(
+            observe_kernel, g[s :: 2 * s, ::s], *args, 1, other,
+            self._rays[-(-rows // 2) * cols :],
+        )  # fmt: skip
+        n1, i1 = observe_kernel(g[:: 2 * s, ::s], *args, 1, self.grid, self._rays)
+        n2, i2 = later.result()
+        np.maximum(self.grid, other, out=self.grid)  # FREE where either marked it
+        return int(n1 + n2), int(i1 + i2)
 
     def observe_reference(
         self,
@@ -554,7 +611,7 @@ def _mark_free(flat: NDArray[np.uint8], nx: int, fnx: float, fny: float, fx: flo
             flat[k] = FREE
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def observe_kernel(
     pts: NDArray[np.floating], R: FloatArray, t: FloatArray, r2min: float, r2max: float,
     range_max: float, margin: float, zlo: float, zhi: float, x0: float, y0: float,

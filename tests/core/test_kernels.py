@@ -519,6 +519,63 @@ def test_the_observe_kernel_marks_the_cells_of_the_ray_by_ray_reference() -> Non
             assert 0 < int(np.count_nonzero(fast)) < fast.size
 
 
+def test_the_free_space_halves_on_two_threads_mark_the_grid_of_one_pass(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """FreeSpaceGrid.observe splits a frame's rows between two threads (a union of marks):
+    the grid and counts equal the single pass's, at every split size and stride."""
+    from svcctl.core.config.pipeline import resolve_pipeline
+    from svcctl.core.perception import visibility
+    from svcctl.core.robot.workspace import Circle
+    from svcctl.core.sensing.synthetic import RenderedSource, make_people
+
+    r = resolve_pipeline(None)
+    src = RenderedSource(r, make_people(r.scenario.people), Circle((0.28, 0.0), 0.46), 0)
+    grid, T, cfg = src.perception.free_space, src.perception.base_T_sensor, src.perception.config
+    assert grid is not None
+    assert src.camera is not None
+    vis = grid.config
+    monkeypatch.setattr(visibility, "_idle_core", lambda: True)  # split even on a busy machine
+    person = src.human[0].capsules(6.0)  # type: ignore[index]
+    cloud = src.camera.render(person.a, person.b, person.radius)
+    rng = np.random.default_rng(5)
+    flat = cloud.reshape(-1, 3)
+    flat[rng.choice(flat.shape[0], flat.shape[0] // 5, replace=False)] = np.nan
+    for rows in (cloud, cloud[:3], cloud[:, :40], cloud[1:]):  # odd and tiny heights too
+        for stride in (1, 2, 3):
+            grid.config = vis.model_copy(update={"ray_stride": stride})
+            monkeypatch.setattr(visibility, "SPLIT_RAYS", 0)
+            grid.reset()
+            one = grid.observe(rows, T, cfg.range_min_m, cfg.range_max_m)
+            want = grid.grid.copy()
+            monkeypatch.setattr(visibility, "SPLIT_RAYS", 1)
+            grid.reset()
+            two = grid.observe(rows, T, cfg.range_min_m, cfg.range_max_m)
+            assert two == one
+            np.testing.assert_array_equal(grid.grid, want)
+            assert np.count_nonzero(want) > 0
+    assert visibility._second is not None  # the second thread did run
+    grid.config = vis
+
+
+def test_the_free_space_splits_only_when_another_core_is_idle(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from svcctl.core.perception import visibility
+
+    monkeypatch.setattr(visibility, "_cores", lambda: 2)
+    monkeypatch.setattr(visibility.os, "getloadavg", lambda: (0.9, 1.0, 1.0))
+    assert visibility._second_thread() is not None  # one busy process: the other core is idle
+    monkeypatch.setattr(visibility.os, "getloadavg", lambda: (1.8, 1.0, 1.0))
+    assert visibility._second_thread() is None  # two busy processes (a campaign's workers)
+    monkeypatch.setattr(visibility, "_cores", lambda: 1)
+    monkeypatch.setattr(visibility.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert visibility._second_thread() is None  # one core
+    monkeypatch.setattr(visibility, "_cores", lambda: 2)
+    monkeypatch.setattr(visibility, "SPLIT_RAYS", 0)
+    assert visibility._second_thread() is None  # switched off
+
+
 def test_the_columns_kernel_finds_the_robot_columns_of_the_numpy_reference() -> None:
     from svcctl.core.config.pipeline import resolve_pipeline
     from svcctl.core.perception.visibility import FreeSpaceGrid, VisibilityConfig
