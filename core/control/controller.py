@@ -237,6 +237,8 @@ class Controller:
             np.zeros(n), self._qd_brake, self._lo, self._hi, 0.0, 0.0, 1.0, 0.0, 0.0, False, None
         )
         self._always_solve = False
+        #: a solver failure of this period already met (:meth:`solve_box`)
+        self.failed_solve: SolverError | None = None
         self._compiled = self.compiled_step_args()  # the one-call period (common_step_kernel)
         self._v_des_xyz = np.zeros(3)
 
@@ -356,6 +358,20 @@ class Controller:
             qd, qdd, s, inside, binds, any_pinned, time_left, feasible, t_col, t_avail
         )
 
+    def solve_box(self) -> FloatArray:
+        """Eq. 10's box QP as the last period left it (H, g, the box ``_lo``, ``_hi``): the
+        solver's checked solution [rad/s], or SolverError. :attr:`failed_solve`, when set,
+        is raised instead, once: the simulation's compiled periods solved this period's QP
+        already and it failed (the loop's period then takes the fallback without a second
+        solver call)."""
+        if self.failed_solve is not None:
+            exc, self.failed_solve = self.failed_solve, None
+            raise exc
+        qp = self._qp
+        qp.lb[:] = self._lo
+        qp.ub[:] = self._hi
+        return self.solver.solve(qp)
+
     def _sample_task(self) -> None:
         """The task at the clock ``tau``: position and velocity into ``_p_traj``, ``_v_lin``
         (:meth:`Trajectory.sample_into`, compiled: svcctl.core.control.trajectory.trajectory_sample_kernel)."""
@@ -368,7 +384,7 @@ class Controller:
         any_pinned: bool, time_left: float, feasible: bool, t_col: float, t_avail: float,
     ) -> StepResult:  # fmt: skip
         """The rare paths (pinned joints, infeasible box, the box QP) and the result."""
-        dt, qp = self.dt, self._qp
+        dt = self.dt
         fallback = None
         if any_pinned:  # rare: brake those joints at their limit, then solve the box QP
             self._pin_to_braking(qd, qdd)
@@ -384,10 +400,8 @@ class Controller:
         elif inside and not self.always_solve:
             command = self._u.copy()
         else:
-            qp.lb[:] = self._lo
-            qp.ub[:] = self._hi
             try:
-                command = self.solver.solve(qp)
+                command = self.solve_box()
             except SolverError as exc:
                 s = 0.0
                 fallback = str(exc)

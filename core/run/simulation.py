@@ -32,6 +32,7 @@ from ..control.baselines import speed_override_for
 from ..control.controller import Controller, common_step_kernel
 from ..control.links import PersonRegions
 from ..control.trajectory import Trajectory, build_trajectory
+from ..errors import SolverError
 from ..robot.body import RobotBody
 from ..robot.kinematic import CLIP_TOLERANCE, KinematicRobot, rate_limit_kernel
 from ..robot.kinematics import Kinematics, Pose
@@ -316,7 +317,8 @@ class CompiledPeriods:
         self.rows = np.zeros(data.shape[0], dtype=np.bool_)  # the rows done compiled
         self.fs = np.zeros(9)
         self.ints = np.zeros(2, dtype=np.int64)
-        self.flags = np.zeros(7, dtype=np.bool_)
+        self.flags = np.zeros(8, dtype=np.bool_)
+        self.command = np.zeros(controller.lim.n)  # a QP period's solution (QP_DUE)
         self.extra = np.full(3, math.nan)
 
     def run(
@@ -333,18 +335,31 @@ class CompiledPeriods:
         )  # fmt: skip
         self.ints[:] = (j_sched, 0)
         flags[:] = (braking, stopped, stale, task_done, self.report_progress, bool(last_extra),
-                    self.scheduled)  # fmt: skip
+                    self.scheduled, False)  # fmt: skip
         if last_extra:
             self.extra[:] = (
                 last_extra.get("people", math.nan), last_extra.get("closest_x_m", math.nan),
                 last_extra.get("closest_y_m", math.nan),
             )  # fmt: skip
-        k_next, why = common_periods_kernel(
-            k, self.data.shape[0], ctl.dt, t_sensor_s, self.sched, fs, self.ints, flags,
-            self.est_cfg, self.stale_after, self.extra, robot.q, robot.qd, robot.qdd,
-            ctl.cfg.v_h_m_s, ctl._safe, self.ctl_args, self.data, self.i_qd, self.i_err,
-            self.q_samples, self.v_des_xyz, self.rows,
-        )  # fmt: skip
+        while True:
+            k_next, why = common_periods_kernel(
+                k, self.data.shape[0], ctl.dt, t_sensor_s, self.sched, fs, self.ints, flags,
+                self.est_cfg, self.stale_after, self.extra, robot.q, robot.qd, robot.qdd,
+                ctl.cfg.v_h_m_s, ctl._safe, self.ctl_args, self.data, self.i_qd, self.i_err,
+                self.q_samples, self.v_des_xyz, self.rows, self.command,
+            )  # fmt: skip
+            flags[SOLVED] = False
+            if why != QP_DUE:
+                break
+            # period k_next's box QP, as Controller._finish solves it; a failure goes to the
+            # loop's period, which takes the fallback (not solving again: the same solver calls)
+            try:
+                self.command[:] = ctl.solve_box()
+            except SolverError as exc:
+                ctl.failed_solve = exc
+                why = PYTHON_PERIOD
+                break
+            k, flags[SOLVED] = int(k_next), True
         ctl.tau, ctl.time_scale = float(fs[TAU]), float(fs[TIME_SCALE])
         est.value_m, est.anchor_s = float(fs[EST_VALUE]), float(fs[EST_ANCHOR])
         est.captured_s, est.latest_m = float(fs[EST_CAPTURED]), float(fs[EST_LATEST])
@@ -1050,9 +1065,11 @@ EST_CONTRADICTIONS = 8
 J_SCHED, CLIPPED = 0, 1
 #: ... its flags (in): braking, stopped, stale, task done, report progress, a last extra to log,
 #: the measurements come from the schedule.
-BRAKING, STOPPED, STALE, TASK_DONE, REPORT_PROGRESS, HAS_EXTRA, SCHEDULED = range(7)
-#: Why it returned: every period done; the loop in Python must run period k; progress is due.
-ALL_DONE, PYTHON_PERIOD, PROGRESS_DUE = 0, 1, 2
+#: the box QP of period k0 was solved by the caller (its solution: ``command``).
+BRAKING, STOPPED, STALE, TASK_DONE, REPORT_PROGRESS, HAS_EXTRA, SCHEDULED, SOLVED = range(8)
+#: Why it returned: every period done; the loop in Python must run period k; progress is due;
+#: period k needs the box QP solved (Controller.solve_box), then the kernel goes on from k.
+ALL_DONE, PYTHON_PERIOD, PROGRESS_DUE, QP_DUE = 0, 1, 2, 3
 
 
 @jit
@@ -1061,17 +1078,23 @@ def common_periods_kernel(
     ints: Any, flags: Any, est_cfg: FloatArray, stale_after: float, extra: FloatArray,
     q: FloatArray, qd: FloatArray, qdd: FloatArray, ctl_v_h: float, safe: bool, ctl_args: Any,
     data: FloatArray, i_qd: int, i_err: int, q_samples: FloatArray, v_des_xyz: FloatArray,
-    compiled_rows: Any,
+    compiled_rows: Any, command: FloatArray,
 ) -> tuple[int, int]:  # fmt: skip
     """:func:`svcctl.core.run.simulation.simulate`'s loop from period ``k0`` for as long as
     its periods take the common path, which needs no Python object: no sensor capture or
     delivery due except the scheduled ones (``sched`` (4, M): delivered, captured,
     separation, people; :meth:`ScheduledSensor.schedule`) and none before ``t_sensor_s``, no
-    event, the controller's common path (:func:`common_step_kernel`). Per period, as the
+    event, the controller's common path (:func:`common_step_kernel`) or its box QP. Per
+    period, as the
     loop: the scheduled measurements delivered by now (:class:`SeparationEstimate`'s update
     and d_s(t)), the controller, the row, the q sample, the rate limiter
     (:func:`rate_limit_kernel`). The first period that needs more is left untouched for the
-    loop (returns (k, PYTHON_PERIOD)); after a period with ``k % 1000 == 0`` it returns
+    loop (returns (k, PYTHON_PERIOD)). A period that needs only the box QP of Eq. 10 (no
+    pinned joint, a feasible box without the unconstrained optimum: ``Controller._finish``'s
+    QP path) returns (k, QP_DUE) untouched, the controller's H, g and box filled; the caller
+    solves it and calls again from k with ``flags[SOLVED]`` and the solution in ``command``,
+    which that period then takes as ``_finish`` does. After a period with ``k % 1000 == 0`` it
+    returns
     (k + 1, PROGRESS_DUE) when progress is reported. ``fs``, ``ints`` hold the state (in and
     out, indices above), ``est_cfg`` = v_h, clear distance, Z_d of the
     estimate; ``v_des_xyz`` (T, 3) the linear part of v_des of each row done here
@@ -1080,6 +1103,7 @@ def common_periods_kernel(
     tables, table, pinned, H = ctl_args  # Controller.compiled_step_args()
     c = tables[0]  # the controller's record (step_tables_dtype)
     lim, duration, ws = c.lim[:], c.duration_s, c.ws[:]
+    e, v_fb, v_traj = c.e[:], c.v_fb[:], c.v_traj[:]
     tau, s_prev, last_bind = fs[TAU], fs[TIME_SCALE], fs[LAST_BIND_S]
     value, anchor, captured = fs[EST_VALUE], fs[EST_ANCHOR], fs[EST_CAPTURED]
     latest, has, contradictions = fs[EST_LATEST], fs[EST_HAS] > 0.5, fs[EST_CONTRADICTIONS]
@@ -1134,12 +1158,23 @@ def common_periods_kernel(
             x = e_value - v_h * (t - e_anchor)
             sep = x if x > 0.0 else 0.0
         # 2. controller
-        ok, s, t_col, t_avail, binds, tracking, tau_new, _, _, _, _ = common_step_kernel(
-            q, qd, qdd, sep, ctl_v_h, dt, safe, tau, s_prev, tables, table, pinned, H, xyz
-        )
-        if not ok:
+        ok, s, t_col, t_avail, binds, tracking, tau_new, _, any_pinned, _, feasible = (
+            common_step_kernel(
+                q, qd, qdd, sep, ctl_v_h, dt, safe, tau, s_prev, tables, table, pinned, H, xyz
+            )
+        )  # fmt: skip
+        cmd = ws[6]  # the common path's command: u
+        needs_qp = not ok and not any_pinned and feasible
+        if not ok and not needs_qp:  # pinned joints or an infeasible box: the loop's _finish
             why = PYTHON_PERIOD
             break
+        if needs_qp:  # _finish's QP path: the clock, the tracking error, v_des
+            advanced = tau + s * dt  # min(tau + s dt, duration)
+            tau_new = duration if duration < advanced else advanced
+            tracking = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+            for i in range(3):
+                xyz[i] = v_fb[i] + s * v_traj[i]
+            cmd = command
         bind_t = t if (binds or s < 1.0) else last_bind
         event = (binds and not braking) or (braking and t - bind_t >= RELEASE_HOLD_S)
         if not event and (braking or stopped):
@@ -1155,6 +1190,9 @@ def common_periods_kernel(
         if event or (not flags[TASK_DONE] and tau_new >= duration):
             why = PYTHON_PERIOD
             break
+        if needs_qp and not (k == k0 and flags[SOLVED]):
+            why = QP_DUE  # the box QP (no event: the loop would solve it again)
+            break
         # the period is the loop's: its row, its q sample, the robot
         row = data[k]
         row[0], row[1], row[3], row[4] = t, sep, t_col, t_avail
@@ -1162,7 +1200,7 @@ def common_periods_kernel(
             row[i_qd + i] = qd[i]
             row[i_qd + n + i] = qdd[i]
             row[i_qd + 2 * n + i] = ws[1, i]  # qd_brake
-            row[i_qd + 3 * n + i] = ws[6, i]  # the command: u
+            row[i_qd + 3 * n + i] = cmd[i]  # the command
             row[i_qd + 4 * n + i] = q[i]
         row[i_err], row[i_err + 1], row[i_err + 3], row[i_err + 4] = (
             tracking,
@@ -1179,7 +1217,7 @@ def common_periods_kernel(
         compiled_rows[k] = True
         if k % 50 == 0:
             q_samples[k // 50] = q
-        if rate_limit_kernel(ws[6], q, qd, qdd, lim[2], lim[3], lim[4], dt, CLIP_TOLERANCE):
+        if rate_limit_kernel(cmd, q, qd, qdd, lim[2], lim[3], lim[4], dt, CLIP_TOLERANCE):
             clipped += 1
         tau, s_prev, last_bind, j = tau_new, s, bind_t, jj
         value, anchor, captured, latest, has, contradictions = (

@@ -12,7 +12,11 @@ from mutants import MUTANTS
 from support import BUNDLED_PANDA
 
 from svcctl.core.config.pipeline import resolve_pipeline
+from svcctl.core.control.controller import Controller
+from svcctl.core.control.qp import BoxQP, make_solver
+from svcctl.core.errors import SolverError
 from svcctl.core.robot.workspace import Circle
+from svcctl.core.run.parts import RunParts
 from svcctl.core.run.simulation import (
     RunResult,
     ScheduledSensor,
@@ -251,3 +255,38 @@ def test_the_ideal_schedule_is_what_due_returns_capture_by_capture(sensor: str) 
     assert ScheduledSensor(regions, 1e-3, 0.0, r.scenario).schedule(1.0) is None
     dropout = resolve_pipeline(None, {"scenario": "fault-dropout"}).scenario
     assert ScheduledSensor(source, 1e-3, 0.0, dropout).schedule(1.0) is None
+
+
+class _SometimesFailing:
+    """piqp that fails every 7th solve (a SolverError, as piqp's own failures)."""
+
+    name = "piqp"
+
+    def __init__(self, n: int) -> None:
+        self.inner, self.calls = make_solver("piqp", n), 0
+
+    def solve(self, qp: BoxQP) -> np.ndarray:
+        self.calls += 1
+        if self.calls % 7 == 0:
+            raise SolverError("piqp: failed on purpose")
+        return self.inner.solve(qp)
+
+
+def test_the_compiled_qp_periods_call_the_solver_as_the_loop_does() -> None:
+    """The compiled periods hand the box QP back to the controller's solver (QP_DUE) and take
+    its solution; a failed solve is the loop's period with the braking fallback, without a
+    second call: the same run, bit for bit, and the same solver calls as the Python loop."""
+    r = resolve_pipeline(None, {"sensor": "ideal"})
+    circle = Circle((0.28, 0.0), 0.46)
+    solvers: list[_SometimesFailing] = []
+
+    def controller(*args: Any, **kw: Any) -> Controller:
+        solvers.append(_SometimesFailing(r.robot.n))
+        return Controller(*args, solver=solvers[-1], **kw)
+
+    parts = RunParts(controller=controller)
+    fast = simulate(r, circle=circle, parts=parts, duration_s=12.0)
+    ref = simulate(r, circle=circle, parts=parts, duration_s=12.0, should_stop=lambda: False)
+    _assert_same_run(fast, ref)
+    assert solvers[0].calls == solvers[1].calls > 100
+    assert sum(e.kind == "braking_fallback" for e in ref.events) > 0
