@@ -147,6 +147,10 @@ def test_the_readme_layout_names_every_layer_and_nothing_else() -> None:
         or (p.suffix == ".py" and p.name != "__init__.py")
     }
     assert named == present
+    # the "may import" column names layers of the table (or nothing of svcctl)
+    layers = {n.removesuffix("/").removesuffix(".py") for n in present}
+    allowed = {w for row in rows for w in re.findall(r"[a-z_]+", row.split("|")[3])}
+    assert allowed - {"nothing", "of", "svcctl"} <= layers
 
 
 def test_the_readme_equation_table_names_functions_and_kernels_that_exist() -> None:
