@@ -101,6 +101,35 @@ def cluster_xy_reference(points: FloatArray, tolerance_m: float, min_points: int
     return Clusters(labels=labels, sizes=counts[keep].astype(np.int64))
 
 
+def cell_components_reference(cells: IntArray, span: int) -> tuple[int, IntArray]:
+    """Connected components of occupied grid cells under the 8-neighbourhood, readable: the
+    cells ``cells`` (M,) (sorted unique keys ``i * span + j``) searched breadth first, each new
+    component started at the first cell not yet labelled, so labels 0..n-1 come in order of
+    each component's first cell. Returns (n, labels (M,)).
+
+    Compiled: :func:`cell_components_kernel` (union-find over binary searches).
+    """
+    where = {int(key): c for c, key in enumerate(cells)}  # key -> position
+    labels = np.full(len(cells), -1, dtype=np.int64)
+    n = 0
+    for start in range(len(cells)):
+        if labels[start] >= 0:
+            continue
+        labels[start] = n
+        queue = [start]
+        while queue:
+            c = queue.pop()
+            i, j = divmod(int(cells[c]), span)
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    nb = where.get((i + di) * span + (j + dj))
+                    if nb is not None and labels[nb] < 0:
+                        labels[nb] = n
+                        queue.append(nb)
+        n += 1
+    return n, labels
+
+
 # Compiled kernels: each transcribes the readable reference its docstring names.
 
 
@@ -120,7 +149,8 @@ def cell_components_kernel(cells: Any, span: int, comp: Any) -> int:
     ``cells`` (M,) sorted unique keys ``i * span + j`` (:mod:`svcctl.core.perception.clustering`);
     neighbours are found by binary search and joined by union-find. ``comp`` (M,) gets labels
     0..n-1 numbered in order of each component's first cell (as scipy's
-    ``connected_components`` numbers them); returns n.
+    ``connected_components`` numbers them); returns n. Readable reference:
+    :func:`cell_components_reference`.
     """
     m = cells.shape[0]
     parent = np.arange(m)

@@ -749,10 +749,7 @@ def test_the_one_cholesky_matches_its_references_and_refuses_an_indefinite_matri
 REF = re.compile(r":(?:func|meth|class):`~?([\w.]+)`")
 
 #: Kernels without a readable svcctl reference, with what their tests compare them with.
-WITHOUT_REFERENCE = {
-    "svcctl.core.perception.clustering.cell_components_kernel": "scipy.sparse.csgraph's "
-    "connected_components (tests/core/perception/test_clustering.py)",
-}
+WITHOUT_REFERENCE: dict[str, str] = {}
 
 
 def _kernels() -> list[tuple[ModuleType, str, Any]]:

@@ -71,7 +71,10 @@ def test_empty_and_errors() -> None:
     )
 )
 def test_cell_components_match_scipy(ij: list[tuple[int, int]]) -> None:
-    from svcctl.core.perception.clustering import cell_components_kernel
+    from svcctl.core.perception.clustering import (
+        cell_components_kernel,
+        cell_components_reference,
+    )
 
     span = 1 << 31
     pairs = np.array(sorted(ij), dtype=np.int64)  # sorted (i, j): the order of their keys
@@ -84,3 +87,6 @@ def test_cell_components_match_scipy(ij: list[tuple[int, int]]) -> None:
     n_ref, ref = connected_components(touching, directed=False)
     assert n == n_ref
     np.testing.assert_array_equal(comp, ref)  # numbered alike: by each component's first cell
+    n_read, readable = cell_components_reference(cells, span)  # and the readable reference
+    assert n_read == n
+    np.testing.assert_array_equal(readable, comp)
