@@ -29,7 +29,6 @@ the smallest circle around the robot's capsules over the *recorded* configuratio
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,9 +45,9 @@ from ..files.serialize import to_jsonable
 from ..report.schema import SCHEMA_VERSION
 from ..robot.body import RobotBody
 from ..robot.workspace import Circle, workspace_circle_auto
+from ..run.delivery import DeliveryQueue
 from ..run.measured import ReplayedCapture, judge_measured
 from ..run.monitor import joint_braking_s
-from ..run.observers import Measurement
 from ..run.separation import SeparationEstimate
 from ..run.simulation import REST_SPEED, Event
 from ..sensing.synthetic import as_recording, limb_reach_m, limb_reach_source
@@ -247,7 +246,7 @@ def audit_bags(
         # decoded: the audit's perception decimates, as it always did).
         stream = topic_stream(bags, span, placer, resolved, circle)
         clock = stream.clock
-        pending: deque[Measurement] = deque()  # measured, not yet delivered (t_acq)
+        pending = DeliveryQueue()  # measured, not yet delivered (t_acq)
         estimate = SeparationEstimate(
             ccfg.v_h_m_s, ccfg.clear_distance_m, z_d_m=resolved.sensor.position_uncertainty_m
         )
@@ -264,10 +263,9 @@ def audit_bags(
             # clouds captured by now, perceived with the robot at its last state by their
             # capture: before this one (stamps are whole nanoseconds apart), then at it
             if prev is not None:
-                pending.extend(stream.due(cur.t_s - 0.5 * STAMP_RESOLUTION_S, prev.q))
-            pending.extend(stream.due(cur.t_s, cur.q))
-            while pending and pending[0].delivered_s <= cur.t_s + 1e-12:
-                m = pending.popleft()
+                pending.add(stream.due(cur.t_s - 0.5 * STAMP_RESOLUTION_S, prev.q))
+            pending.add(stream.due(cur.t_s, cur.q))
+            while (m := pending.take(cur.t_s)) is not None:
                 estimate.update(m.separation_m, m.captured_s, bounded=m.extra["from_person"])
             _check(cur, prev, nxt, estimate, lim, names, ccfg.dt_s, ccfg.v_h_m_s, result)
             if progress is not None and result.joint_states % 1000 == 0:

@@ -15,7 +15,6 @@ state, every random draw seeded from the pipeline. Per period ``t_k = k dt``:
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -53,6 +52,7 @@ from .coverage import (
     fence_assumptions,
     in_view,
 )
+from .delivery import DeliveryQueue
 from .links_monitor import check_links_run
 from .monitor import (
     MonitorResult,
@@ -491,7 +491,7 @@ def simulate(
 
     period = sensor.period_s if sensor_period_s is None else sensor_period_s
     t_acq = sensor.t_acq_s
-    pending: deque[Measurement] = deque()
+    pending = DeliveryQueue()  # captures in flight (t_acq)
     events: list[Event] = []
     if controller.gains_capped:  # the jerk limits allow less feedback than configured
         events.append(
@@ -550,8 +550,7 @@ def simulate(
         if compiled is not None and k > python_at:
             assert timed is not None
             t_sensor = math.inf if schedule is not None else timed.next_due_s()
-            if pending:
-                t_sensor = min(t_sensor, pending[0].delivered_s)
+            t_sensor = min(t_sensor, pending.next_delivery_s())
             if t_sensor > t + 1e-12:  # else the sensor needs this period (the kernel's test)
                 skip_to, j_sched, last_bind_t, why = compiled.run(
                     k, j_sched, last_bind_t, braking, stopped, stale, task_time is not None,
@@ -572,11 +571,8 @@ def simulate(
                 j_sched += 1
         else:
             captured = stream.due(t, robot.q)
-            pending.extend(captured)
-            if len(pending) > 1 and pending[-1].delivered_s < pending[-2].delivered_s:
-                pending = deque(sorted(pending, key=lambda m: m.delivered_s))
-            while pending and pending[0].delivered_s <= t + 1e-12:
-                m = pending.popleft()
+            pending.add(captured)
+            while (m := pending.take(t)) is not None:
                 if not m.valid:  # no data is not "nobody": keep ageing the last measurement
                     if not invalid:
                         invalid = True
